@@ -1,0 +1,293 @@
+"""The arm: a serial chain of hinge, prismatic and ball joints, with types as data.
+
+Every joint owns three parameter *slots*; a joint vector in padded form is an
+``(n, 3)`` array. A hinge uses slot 0 (angle θ), a prismatic joint slot 0 (extension
+d), a ball joint all three (rotation vector ω). Unused slots have the box [0, 0], so
+projection pins them at zero and forward kinematics never reads them.
+
+Why types are arrays and not Python structure: one jit-compiled, vmapped call must cover
+a batch that mixes all 27 codes of the 3-joint arm (and random lengths and limits). With
+``joint_types`` an integer array, arms of the same length n are pytrees of the same
+structure, so they stack and vmap; the type only selects between formulas with
+``jnp.where``. The user-facing flat vector ``q`` (length ``n_dof``: hinge 1, prismatic
+1, ball 3, in joint order) needs a static layout; it is given by the static ``code``
+field. A stacked batch of arms (see `stack_arms`) has ``code=None`` and takes padded q.
+"""
+
+import dataclasses
+import math
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float, Int
+
+HINGE, PRISMATIC, BALL = 0, 1, 2
+_LETTERS = {"H": HINGE, "P": PRISMATIC, "B": BALL}
+_DOF = {HINGE: 1, PRISMATIC: 1, BALL: 3}
+
+#: Default limits of `Arm.from_code` (the seed's joint constraints).
+DEFAULT_HINGE_LIMITS = (-5 * math.pi / 6, 5 * math.pi / 6)  # ±150°
+DEFAULT_PRISMATIC_LIMITS = (-0.5, 0.5)  # link length 1 ± 0.5
+DEFAULT_BALL_LIMIT = 2 * math.pi / 3  # |ω| ≤ 120°
+
+# The default start pose of the solvers: bent, so not the singular straight pose.
+_START_HINGE = 0.4
+_START_PRISMATIC = 0.1
+_START_BALL = (0.3, 0.2, 0.3)
+
+
+def default_float():
+    """float64 when `jax_enable_x64` is on, else float32: the library follows the user."""
+    return jnp.float64 if jax.config.read("jax_enable_x64") else jnp.float32
+
+
+def _is_concrete(x) -> bool:
+    return not isinstance(x, jax.core.Tracer)
+
+
+def _check_code(code: str) -> list[int]:
+    if not isinstance(code, str) or len(code) == 0:
+        raise ValueError(f"arm code must be a non-empty string over H/P/B, got {code!r}")
+    bad = sorted({c for c in code.upper() if c not in _LETTERS})
+    if bad:
+        raise ValueError(
+            f"unknown joint letter(s) {bad} in arm code {code!r}: use H (hinge), "
+            "P (prismatic) or B (ball)"
+        )
+    return [_LETTERS[c] for c in code.upper()]
+
+
+def _per_joint(value, n: int, name: str, width: int | None = None) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    shape = (n,) if width is None else (n, width)
+    if arr.shape == shape[1:] or arr.shape == ():
+        arr = np.broadcast_to(arr, shape).copy()
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape[1:] or '()'} or {shape}, got {arr.shape}")
+    return arr
+
+
+class Arm(eqx.Module):
+    """A serial chain of n joints; joint i is followed by a link offset.
+
+    Kinematics (R₀ = I, p₀ = 0): hinge Rᵢ = Rᵢ₋₁·exp(θ[aᵢ]×); prismatic Rᵢ = Rᵢ₋₁;
+    ball Rᵢ = Rᵢ₋₁·exp([ωᵢ]×); then pᵢ = pᵢ₋₁ + Rᵢ·(linkᵢ + dᵢ·aᵢ) with dᵢ the prismatic
+    extension (0 for other joints). The end effector is E = pₙ.
+
+    Limits live in padded form: a box ``[lower, upper]`` per slot (hinge θ, prismatic d;
+    ±inf means off; unused slots [0, 0]) and ``ball_limit``, the largest |ω| of a ball
+    joint (inf means off).
+    """
+
+    joint_types: Int[Array, " n"]
+    axes: Float[Array, "n 3"]
+    links: Float[Array, "n 3"]
+    lower: Float[Array, "n 3"]
+    upper: Float[Array, "n 3"]
+    ball_limit: Float[Array, " n"]
+    code: str | None = eqx.field(static=True, default=None)
+
+    def __check_init__(self):
+        leaves = (self.joint_types, self.axes, self.links, self.lower, self.upper)
+        if not all(_is_concrete(x) for x in leaves + (self.ball_limit,)):
+            return
+        t = np.asarray(self.joint_types)
+        if t.ndim != 1:
+            return  # a stacked batch; each member was checked when built
+        n = t.shape[0]
+        for name, x, shape in [
+            ("axes", self.axes, (n, 3)),
+            ("links", self.links, (n, 3)),
+            ("lower", self.lower, (n, 3)),
+            ("upper", self.upper, (n, 3)),
+            ("ball_limit", self.ball_limit, (n,)),
+        ]:
+            if tuple(x.shape) != shape:
+                raise ValueError(f"Arm.{name} must have shape {shape}, got {tuple(x.shape)}")
+        if not np.isin(t, [HINGE, PRISMATIC, BALL]).all():
+            raise ValueError(f"joint_types must be 0 (H), 1 (P) or 2 (B), got {t}")
+        links, axes = np.asarray(self.links), np.asarray(self.axes)
+        if not np.isfinite(links).all():
+            raise ValueError(f"link offsets must be finite, got {links.tolist()}")
+        if not np.isfinite(axes).all():
+            raise ValueError(f"joint axes must be finite, got {axes.tolist()}")
+        norms = np.linalg.norm(axes, axis=1)
+        if not np.allclose(norms[t != BALL], 1.0, atol=1e-5):
+            raise ValueError(f"hinge and prismatic axes must be unit vectors, norms {norms}")
+        lo, hi = np.asarray(self.lower), np.asarray(self.upper)
+        if np.isnan(lo).any() or np.isnan(hi).any():
+            raise ValueError("joint limits must not be NaN (use ±inf to switch one off)")
+        if (lo > hi).any():
+            i, _ = np.argwhere(lo > hi)[0]
+            raise ValueError(
+                f"joint {i} ({'HPB'[t[i]]}): lower limit {lo[i, 0]} > upper limit {hi[i, 0]}"
+            )
+        if (np.isfinite(lo) != np.isfinite(hi)).any():
+            raise ValueError(
+                "a joint limit must be finite on both sides or switched off on both "
+                f"(got lower={lo[:, 0].tolist()}, upper={hi[:, 0].tolist()})"
+            )
+        bl = np.asarray(self.ball_limit)
+        if np.isnan(bl).any() or (bl <= 0).any():
+            raise ValueError(f"ball limits must be > 0 (inf switches off), got {bl}")
+        bb = bl[t == BALL]
+        if (np.isfinite(bb) & (bb > math.pi + 1e-6)).any():
+            raise ValueError(f"a ball limit |ω| ≤ θmax needs θmax ≤ π, got {bl[t == BALL]}")
+        if self.code is not None:
+            if len(self.code) != n or [_LETTERS.get(c, -1) for c in self.code] != t.tolist():
+                raise ValueError(f"code {self.code!r} does not match joint_types {t}")
+
+    # -- construction -----------------------------------------------------------
+    @classmethod
+    def from_code(
+        cls,
+        code: str,
+        *,
+        lengths: float | Sequence[float] = 1.0,
+        hinge_limits: tuple[float, float] | None = DEFAULT_HINGE_LIMITS,
+        prismatic_limits: tuple[float, float] | None = DEFAULT_PRISMATIC_LIMITS,
+        ball_limit: float | None = DEFAULT_BALL_LIMIT,
+        axes: Sequence[Sequence[float]] | None = None,
+        limits: bool = True,
+        dtype=None,
+    ) -> "Arm":
+        """The seed's standard arm from a code over {H, P, B}, e.g. ``"BHH"``.
+
+        Links of length ``lengths`` along local +y; hinges rotate about local +z;
+        prismatic joints slide along local +y (lengthening the following link); ball
+        joints rotate about all three axes. Any code length works (an n-joint arm).
+        ``hinge_limits``/``prismatic_limits`` are (lo, hi) boxes and ``ball_limit`` the
+        largest |ω|; ``None`` switches that limit off, ``limits=False`` all of them.
+        ``axes`` overrides each joint's local axis (hinge rotation / prismatic slide).
+        """
+        types = _check_code(code)
+        n = len(types)
+        dtype = default_float() if dtype is None else dtype
+        lengths_arr = _per_joint(lengths, n, "lengths")
+        if not np.isfinite(lengths_arr).all():
+            raise ValueError(f"link lengths must be finite, got {lengths_arr.tolist()}")
+        links = np.zeros((n, 3))
+        links[:, 1] = lengths_arr
+        default_axes = np.array([[0, 0, 1] if t == HINGE else [0, 1, 0] for t in types], float)
+        ax = default_axes if axes is None else _per_joint(axes, n, "axes", 3)
+        if not np.isfinite(ax).all():
+            raise ValueError(f"joint axes must be finite, got {ax.tolist()}")
+        norms = np.linalg.norm(ax, axis=1)
+        if (norms < 1e-12).any():
+            raise ValueError(f"joint axes must be non-zero, got {ax.tolist()}")
+        ax = ax / norms[:, None]
+        lower = np.zeros((n, 3))
+        upper = np.zeros((n, 3))
+        blim = np.full(n, np.inf)
+        for i, t in enumerate(types):
+            if t == BALL:
+                lower[i], upper[i] = -np.inf, np.inf
+                if limits and ball_limit is not None:
+                    blim[i] = ball_limit
+                continue
+            box = hinge_limits if t == HINGE else prismatic_limits
+            if limits and box is not None:
+                lo, hi = box
+            else:
+                lo, hi = -np.inf, np.inf
+            lower[i, 0], upper[i, 0] = lo, hi
+        return cls(
+            joint_types=jnp.asarray(types, dtype=jnp.int32),
+            axes=jnp.asarray(ax, dtype=dtype),
+            links=jnp.asarray(links, dtype=dtype),
+            lower=jnp.asarray(lower, dtype=dtype),
+            upper=jnp.asarray(upper, dtype=dtype),
+            ball_limit=jnp.asarray(blim, dtype=dtype),
+            code=code.upper(),
+        )
+
+    # -- layout -----------------------------------------------------------------
+    @property
+    def n_joints(self) -> int:
+        return self.joint_types.shape[-1]
+
+    @property
+    def n_dof(self) -> int:
+        """Length of the flat joint vector (hinge 1, prismatic 1, ball 3)."""
+        if self.code is None:
+            raise ValueError("a stacked arm batch has no flat layout; use padded q (n, 3)")
+        return sum(_DOF[_LETTERS[c]] for c in self.code)
+
+    @property
+    def dtype(self):
+        return self.links.dtype
+
+    def _flat_index(self) -> np.ndarray:
+        """Padded slot index (into q_padded.reshape(-1)) of each flat entry."""
+        assert self.code is not None
+        idx: list[int] = []
+        for i, c in enumerate(self.code):
+            idx.extend(3 * i + k for k in range(_DOF[_LETTERS[c]]))
+        return np.asarray(idx, dtype=np.int32)
+
+    def to_padded(self, q: Float[Array, "..."]) -> Float[Array, "n 3"]:
+        """A joint vector in padded (n, 3) form; flat (n_dof,) vectors are scattered."""
+        q = jnp.asarray(q)
+        n = self.n_joints
+        if q.shape == (n, 3):
+            return q
+        if self.code is None:
+            raise ValueError(
+                f"this stacked arm takes padded joint vectors of shape ({n}, 3), got {q.shape}"
+            )
+        if q.shape != (self.n_dof,):
+            raise ValueError(
+                f"arm {self.code!r} takes q of shape ({self.n_dof},) (or padded ({n}, 3)), "
+                f"got {q.shape}"
+            )
+        if not jnp.issubdtype(q.dtype, jnp.floating):
+            q = q.astype(self.dtype)
+        return jnp.zeros((3 * n,), q.dtype).at[self._flat_index()].set(q).reshape(n, 3)
+
+    def to_flat(self, q_padded: Float[Array, "n 3"]) -> Float[Array, " n_dof"]:
+        return q_padded.reshape(-1)[self._flat_index()]
+
+    def default_pose(self) -> Float[Array, "n 3"]:
+        """The solvers' default start pose (padded): bent, within limits, non-singular.
+
+        Hinges at 0.4 rad, prismatic joints at +0.1, ball joints at ω = (0.3, 0.2, 0.3);
+        projected onto the limits.
+        """
+        from ._limits import project  # local: _limits imports Arm
+
+        t = self.joint_types[..., None]
+        slot0 = jnp.arange(3) == 0
+        ball = jnp.asarray(_START_BALL, self.dtype)
+        hinge = jnp.where(slot0, _START_HINGE, 0.0).astype(self.dtype)
+        pris = jnp.where(slot0, _START_PRISMATIC, 0.0).astype(self.dtype)
+        q = jnp.where(t == BALL, ball, jnp.where(t == HINGE, hinge, pris))
+        return project(self, q)
+
+
+def stack_arms(arms: Sequence[Arm]) -> Arm:
+    """Stack arms of the same joint count into one batched Arm (``code=None``).
+
+    The result is vmappable: one compiled call covers any mix of codes, lengths and
+    limits. Its joint vectors are padded, shape (batch, n, 3).
+    """
+    arms = list(arms)
+    if not arms:
+        raise ValueError("stack_arms needs at least one arm")
+    ns = {a.n_joints for a in arms}
+    if len(ns) != 1:
+        raise ValueError(f"stack_arms needs arms with one joint count, got {sorted(ns)}")
+    dtypes = {a.dtype for a in arms}
+    if len(dtypes) != 1:
+        raise ValueError(f"stack_arms needs arms of one dtype, got {dtypes}")
+    arms = [dataclasses.replace(a, code=None) for a in arms]
+    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *arms)
+
+
+def all_codes(n: int = 3) -> list[str]:
+    """All 3ⁿ codes over H/P/B in lexicographic order (27 for the seed's arm)."""
+    import itertools
+
+    return ["".join(p) for p in itertools.product("HPB", repeat=n)]

@@ -1,0 +1,85 @@
+"""Random problems: poses uniform within the limits, reachable goals, random arms.
+
+Where a limit is switched off, hinge angles are drawn from [−π, π], prismatic
+extensions from [−0.5, 0.5] and ball rotations from |ω| ≤ π.
+"""
+
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float, PRNGKeyArray
+
+from ._arm import BALL, HINGE, Arm, stack_arms
+from ._kinematics import end_effector
+
+
+def random_pose(key: PRNGKeyArray, arm: Arm) -> Float[Array, "n 3"]:
+    """A padded pose drawn uniformly from the limit box (ball: uniform in |ω| ≤ θmax)."""
+    dtype = arm.dtype
+    k_box, k_dir, k_rad = jax.random.split(key, 3)
+    hinge = (arm.joint_types == HINGE)[:, None]
+    off = jnp.where(hinge, jnp.pi, 0.5).astype(dtype)
+    lo = jnp.where(jnp.isfinite(arm.lower), arm.lower, -off)
+    hi = jnp.where(jnp.isfinite(arm.upper), arm.upper, off)
+    box = jax.random.uniform(k_box, lo.shape, dtype, 0.0, 1.0) * (hi - lo) + lo
+    n = arm.n_joints
+    direction = jax.random.normal(k_dir, (n, 3), dtype)
+    direction = direction / jnp.linalg.norm(direction, axis=-1, keepdims=True)
+    radius_max = jnp.minimum(arm.ball_limit, jnp.pi)
+    radius = radius_max * jax.random.uniform(k_rad, (n,), dtype) ** (1.0 / 3.0)
+    ball = direction * radius[:, None]
+    return jnp.where((arm.joint_types == BALL)[:, None], ball, box)
+
+
+def reachable_goals(
+    key: PRNGKeyArray, arm: Arm, count: int
+) -> tuple[Float[Array, "count 3"], Float[Array, "count n 3"]]:
+    """``count`` goals E(q) of random in-limit poses q (returned too, padded)."""
+    if count < 1:
+        raise ValueError(f"count must be ≥ 1, got {count}")
+    keys = jax.random.split(key, count)
+    poses = jax.vmap(random_pose, in_axes=(0, None))(keys, arm)
+    goals = jax.vmap(end_effector, in_axes=(None, 0))(arm, poses)
+    return goals, poses
+
+
+def mixed_batch(
+    key: PRNGKeyArray,
+    codes: Sequence[str],
+    per_code: int,
+    *,
+    random_lengths: bool = False,
+    dtype=None,
+) -> tuple[Arm, Float[Array, "batch 3"], list[str]]:
+    """A stacked arm batch with ``per_code`` reachable goals for each code.
+
+    Returns (arms, goals, code of each row). With ``random_lengths`` each row gets link
+    lengths drawn from [0.5, 1.5].
+    """
+    rows: list[Arm] = []
+    labels: list[str] = []
+    goals = []
+    rng = np.random.default_rng(np.asarray(jax.random.key_data(key)).ravel()[-1])
+    for c_idx, code in enumerate(codes):
+        base = Arm.from_code(code, dtype=dtype)
+        if random_lengths:
+            lens = rng.uniform(0.5, 1.5, size=(per_code, len(code)))
+            arms_c = [
+                Arm.from_code(code, lengths=lens[j].tolist(), dtype=dtype) for j in range(per_code)
+            ]
+            stacked = stack_arms(arms_c)
+        else:
+            stacked = stack_arms([base])
+            stacked = jax.tree_util.tree_map(
+                lambda x: jnp.broadcast_to(x, (per_code,) + x.shape[1:]), stacked
+            )
+        k = jax.random.fold_in(key, c_idx)
+        keys = jax.random.split(k, per_code)
+        poses = jax.vmap(random_pose)(keys, stacked)
+        goals.append(jax.vmap(end_effector)(stacked, poses))
+        rows.append(stacked)
+        labels.extend([code] * per_code)
+    arms = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *rows)
+    return arms, jnp.concatenate(goals), labels

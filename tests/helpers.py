@@ -1,0 +1,39 @@
+"""The shared catalogue: arm codes, arms and random in-limit poses."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxik as jk
+
+CODES = jk.all_codes(3)
+SEED = 20261213
+
+
+def key(*ints: int):
+    k = jax.random.key(SEED)
+    for i in ints:
+        k = jax.random.fold_in(k, i)
+    return k
+
+
+def poses(arm: jk.Arm, count: int, seed: int = 0):
+    """count random padded in-limit poses."""
+    keys = jax.random.split(key(seed, len(arm.code or "")), count)
+    return jax.vmap(jk.random_pose, in_axes=(0, None))(keys, arm)
+
+
+def flat_poses(arm: jk.Arm, count: int, seed: int = 0):
+    return jax.vmap(arm.to_flat)(poses(arm, count, seed))
+
+
+def central_difference(f, x, h=1e-6):
+    x = np.asarray(x, dtype=np.float64)
+    cols = []
+    for i in range(x.size):
+        d = np.zeros_like(x)
+        d.flat[i] = h
+        cols.append(
+            (np.asarray(f(jnp.asarray(x + d))) - np.asarray(f(jnp.asarray(x - d)))) / (2 * h)
+        )
+    return np.stack(cols, axis=-1)

@@ -1,0 +1,107 @@
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxik as jk
+from helpers import CODES
+
+
+def test_all_27_codes_and_their_dof():
+    assert len(CODES) == 27 and len(set(CODES)) == 27
+    for code in CODES:
+        arm = jk.Arm.from_code(code)
+        assert arm.code == code
+        assert arm.n_dof == sum({"H": 1, "P": 1, "B": 3}[c] for c in code)
+    assert jk.Arm.from_code("bhh").code == "BHH"
+
+
+def test_default_limits_are_documented_values():
+    arm = jk.Arm.from_code("HPB")
+    np.testing.assert_allclose(arm.lower[0, 0], -5 * math.pi / 6)
+    np.testing.assert_allclose(arm.upper[1, 0], 0.5)
+    np.testing.assert_allclose(arm.ball_limit[2], 2 * math.pi / 3)
+    off = jk.Arm.from_code("HPB", limits=False)
+    assert np.isinf(off.lower[:, 0]).all() and np.isinf(off.ball_limit).all()
+    # unused slots are pinned at zero
+    np.testing.assert_array_equal(arm.lower[0, 1:], 0.0)
+    np.testing.assert_array_equal(arm.upper[1, 1:], 0.0)
+
+
+def test_flat_padded_round_trip():
+    arm = jk.Arm.from_code("BPH")
+    q = jnp.arange(1.0, 6.0) / 10
+    qp = arm.to_padded(q)
+    assert qp.shape == (3, 3)
+    np.testing.assert_array_equal(qp[0], q[:3])
+    np.testing.assert_array_equal(qp[1], [q[3], 0, 0])
+    np.testing.assert_array_equal(arm.to_flat(qp), q)
+
+
+def test_default_pose_is_inside_limits_and_not_singular():
+    for code in CODES:
+        arm = jk.Arm.from_code(code)
+        q = arm.default_pose()
+        assert bool(jk.within_limits(arm, q))
+
+        def rank(qp, arm=arm):
+            return np.linalg.matrix_rank(np.asarray(jk.jacobian(arm, qp, "analytic")), tol=1e-8)
+
+        generic = max(rank(jk.random_pose(jax.random.key(i), arm)) for i in range(10))
+        assert rank(q) == generic, code
+        # the straight zero pose is singular for most codes: the default is not it
+        assert not np.allclose(q, 0.0)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(code="HXZ"), "unknown joint letter"),
+        (dict(code=""), "non-empty"),
+        (dict(code="HHH", hinge_limits=(1.0, -1.0)), "lower limit"),
+        (dict(code="HHH", lengths=[1.0, float("nan"), 1.0]), "finite"),
+        (dict(code="HHH", lengths=[1.0, 1.0]), "shape"),
+        (dict(code="PPP", prismatic_limits=(float("nan"), 1.0)), "NaN"),
+        (dict(code="HHH", hinge_limits=(-1.0, float("inf"))), "both sides"),
+        (dict(code="BBB", ball_limit=4.0), "θmax ≤ π"),
+        (dict(code="BBB", ball_limit=-1.0), "> 0"),
+        (dict(code="HHH", axes=[[0, 0, 0]] * 3), "non-zero"),
+    ],
+)
+def test_bad_construction_raises_value_error(kwargs, match):
+    code = kwargs.pop("code")
+    with pytest.raises(ValueError, match=match):
+        jk.Arm.from_code(code, **kwargs)
+
+
+def test_wrong_q_shape_raises_and_never_broadcasts():
+    arm = jk.Arm.from_code("BHH")
+    for bad in (jnp.zeros(4), jnp.zeros(6), jnp.zeros((5, 1)), jnp.zeros((3, 2)), jnp.zeros(())):
+        with pytest.raises(ValueError, match="shape"):
+            jk.forward(arm, bad)
+        with pytest.raises(ValueError, match="shape"):
+            jk.jacobian(arm, bad)
+
+
+def test_non_finite_q_raises():
+    arm = jk.Arm.from_code("HHH")
+    with pytest.raises(ValueError, match="finite"):
+        jk.forward(arm, jnp.asarray([0.1, jnp.nan, 0.2]))
+    with pytest.raises(ValueError, match="finite"):
+        jk.end_effector(arm, jnp.asarray([0.1, jnp.inf, 0.2]))
+
+
+def test_stack_arms_rules():
+    arms = jk.stack_arms([jk.Arm.from_code(c) for c in ("HHH", "BPB")])
+    assert arms.code is None and arms.joint_types.shape == (2, 3)
+    with pytest.raises(ValueError, match="one joint count"):
+        jk.stack_arms([jk.Arm.from_code("HH"), jk.Arm.from_code("HHH")])
+    with pytest.raises(ValueError, match="at least one"):
+        jk.stack_arms([])
+    one = jax.tree_util.tree_map(lambda x: x[0], arms)
+    with pytest.raises(ValueError, match="padded"):
+        one.to_padded(jnp.zeros(3))
+    with pytest.raises(ValueError, match="stacked"):
+        _ = one.n_dof
