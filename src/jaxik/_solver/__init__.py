@@ -1,0 +1,9 @@
+from ._base import (
+    AbstractDifferentialSolver as AbstractDifferentialSolver,
+    AbstractSolver as AbstractSolver,
+)
+from .dls import DampedLeastSquares as DampedLeastSquares
+from .jacobian_transpose import JacobianTranspose as JacobianTranspose
+from .optimistix import Optimistix as Optimistix
+from .pseudo_inverse import PseudoInverse as PseudoInverse
+from .sdls import SelectivelyDampedLeastSquares as SelectivelyDampedLeastSquares

@@ -1,0 +1,31 @@
+"""Damped least squares (Levenberg's step with a fixed damping)."""
+
+from typing import ClassVar
+
+import jax.numpy as jnp
+
+from ._base import AbstractDifferentialSolver, _check_jacobian
+
+
+class DampedLeastSquares(AbstractDifferentialSolver):
+    """Δq = Jᵀ (JJᵀ + λ² I)⁻¹ e.
+
+    A 3×3 symmetric positive-definite solve per step, well defined at singular poses.
+    Larger λ is smoother and slower near the goal; Buss uses λ = 0.6 for his chains.
+    """
+
+    damping: float = 0.1
+    jacobian: str = "analytic"
+    max_step: float | None = 0.7853981633974483  # 45°, Buss's MaxAngleDLS
+    clamp: float | None = None
+
+    default_max_steps: ClassVar[int] = 200
+
+    def __check_init__(self):
+        _check_jacobian(self.jacobian)
+        if not self.damping > 0:
+            raise ValueError(f"damping λ must be > 0, got {self.damping}")
+
+    def direction(self, J, e):
+        A = J @ J.T + (self.damping**2) * jnp.eye(3, dtype=J.dtype)
+        return J.T @ jnp.linalg.solve(A, e)
