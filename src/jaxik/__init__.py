@@ -46,8 +46,10 @@ from ._solution import Result as Result, Solution as Solution
 from ._solve import (
     DEFAULT_TOL as DEFAULT_TOL,
     SOLVERS as SOLVERS,
+    compile_batch as compile_batch,
     compile_count as compile_count,
     get_solver as get_solver,
+    prepare_batch as prepare_batch,
     solve as solve,
     solve_batch as solve_batch,
 )

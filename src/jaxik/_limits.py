@@ -33,7 +33,9 @@ def project(arm: Arm, q: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
     q = jnp.clip(q, arm.lower, arm.upper)
     _, tiny, n = _safe_norm(q)
     lim = arm.ball_limit[..., None]
-    scale = jnp.where(tiny | (n <= lim), 1.0, lim / n)
+    # a hair inside, so that the rounded norm of the result never exceeds the limit
+    inside = 1.0 - 4 * jnp.finfo(q.dtype).eps
+    scale = jnp.where(tiny | (n <= lim), 1.0, inside * lim / n)
     return jnp.where(_ball_mask(arm), q * scale, q)
 
 

@@ -38,8 +38,8 @@ from ._solver import (
 )
 
 DEFAULT_TOL = 1e-6
-DEFAULT_RESTARTS = 4
-DEFAULT_PATIENCE = 10
+DEFAULT_RESTARTS = 8
+_PROGRESS = 0.5  # an attempt must halve its error every `patience` steps
 _OPTX_TOL = 1e-9  # optimistix's rtol/atol: a stall test, kept well below DEFAULT_TOL
 
 #: The solvers by their short names (the CLI's names), with jaxik's defaults.
@@ -122,15 +122,18 @@ def _run(
     attempts used)."""
     q0 = project(arm, q0)
 
-    def begin(attempt):
-        y = solver.from_q(arm, start_pose(arm, q0, attempt))
+    def begin(attempt, best_q):
+        # the last attempt polishes the best point found so far
+        polish = (attempt == restarts) & (attempt > 0)
+        pose = jnp.where(polish, best_q, start_pose(arm, q0, attempt))
+        y = solver.from_q(arm, pose)
         q = solver.to_q(arm, y)
         # Solver states may hold static parts (optimistix keeps jaxprs there): only
         # the arrays travel through the loop, the rest stays at its first value.
         state, static = eqx.partition(solver.init(arm, goal, y, tol), eqx.is_array)
         return y, q, _error(arm, goal, q), state, static
 
-    y0, q_start, err0, state0, static_state = begin(0)
+    y0, q_start, err0, state0, static_state = begin(jnp.asarray(0), q0)
     history0 = jnp.full((max_steps + 1,), err0)
     done0 = err0 <= tol
     result0 = jnp.where(done0, Result.CONVERGED, Result.MAX_STEPS).astype(jnp.int32)
@@ -145,6 +148,7 @@ def _run(
         best_q=q_start,
         best_err=err0,
         attempt_best=err0,
+        attempt_ref=err0,
         since=zero,
         attempt=zero,
     )
@@ -158,21 +162,24 @@ def _run(
         err1 = jnp.where(finite, err1, c["attempt_best"])
         k1 = c["k"] + 1
         converged = finite & (err1 <= tol)
-        improved = finite & (err1 < c["attempt_best"] * (1.0 - 1e-3))
+        improved = finite & (err1 < c["attempt_ref"] * _PROGRESS)
+        attempt_ref = jnp.where(improved, err1, c["attempt_ref"])
         since = jnp.where(improved, 0, c["since"] + 1)
-        stalled = solver.terminate(arm, goal, y1, full_state1) | (since >= patience)
+        impatient = (since >= patience) & (c["attempt"] < restarts)
+        stalled = solver.terminate(arm, goal, y1, full_state1) | impatient
         stuck = (~finite | stalled) & ~converged
         better = finite & (err1 < c["best_err"])
         best_q = jnp.where(better, q1, c["best_q"])
         best_err = jnp.where(better, err1, c["best_err"])
         restart = stuck & (c["attempt"] < restarts) & (k1 < max_steps)
         attempt = c["attempt"] + restart.astype(c["attempt"].dtype)
-        y_r, _, err_r, state_r, _ = begin(attempt)
+        y_r, _, err_r, state_r, _ = begin(attempt, best_q)
         pick = lambda a, b: jax.tree_util.tree_map(  # noqa: E731
             lambda u, v: jnp.where(restart, u, v), a, b
         )
         y_next, state_next = pick((y_r, state_r), (y1, state1))
         attempt_best = jnp.where(restart, err_r, jnp.minimum(err1, c["attempt_best"]))
+        attempt_ref = jnp.where(restart, err_r, attempt_ref)
         since = jnp.where(restart, 0, since)
         done = converged | (k1 >= max_steps) | (stuck & ~restart)
         result = jnp.where(
@@ -194,6 +201,7 @@ def _run(
             best_q=best_q,
             best_err=best_err,
             attempt_best=attempt_best,
+            attempt_ref=attempt_ref,
             since=since,
             attempt=attempt,
         )
@@ -243,7 +251,7 @@ def solve(
     tol: float = DEFAULT_TOL,
     loop: Literal["while", "scan"] = "while",
     restarts: int = DEFAULT_RESTARTS,
-    patience: int = DEFAULT_PATIENCE,
+    patience: int | None = None,
 ) -> Solution:
     """Position IK: q within the joint limits minimising ‖G − E(q)‖.
 
@@ -251,19 +259,27 @@ def solve(
     onto the limits. ``solver`` is a solver object or a short name (`SOLVERS`);
     ``max_steps`` (the total budget, restarts included) defaults to the solver's own.
 
-    An attempt that stalls — ``solver.terminate`` fires, or the error has not fallen
-    by 0.1% within ``patience`` steps (a local minimum, often against a joint limit) —
-    restarts, up to ``restarts`` times: from −q0 (the other elbow), then from random
-    in-limit poses with fixed keys. The returned q is the best iterate seen. Works
+    An attempt that stalls — ``solver.terminate`` fires, or the error has not halved
+    within ``patience`` steps (default: the solver's own; a local minimum, often against
+    a joint limit) — restarts, up to ``restarts`` times: from −q0 (the other elbow),
+    then from random in-limit poses with fixed keys; the last restart instead polishes
+    the best point found, with no patience limit (an unreachable goal's error plateaus
+    at its distance, and the approach to the closest point can be slow). The returned
+    q is the best iterate seen. Compiled once per (solver, settings, arm code); works
     under jit and vmap.
     """
     solver = get_solver(solver)
     max_steps = solver.default_max_steps if max_steps is None else max_steps
+    patience = solver.default_patience if patience is None else patience
     _check_settings(max_steps, tol, loop, restarts, patience)
     goal, qp0, flat = _prepare(arm, goal, q0)
-    q, err, k, result, history, attempts = _run(
-        solver, arm, goal, qp0, max_steps, tol, loop, restarts, patience
-    )
+    settings = (max_steps, tol, loop, restarts, patience)
+    return _solve_jit(solver, arm, goal, qp0, settings, flat)
+
+
+@eqx.filter_jit
+def _solve_jit(solver, arm, goal, qp0, settings, flat) -> Solution:
+    q, err, k, result, history, attempts = _run(solver, arm, goal, qp0, *settings)
     q_out = arm.to_flat(q) if flat else q
     return Solution(
         q=q_out,
@@ -295,7 +311,7 @@ def _solve_batch_jit(solver, arm, goals, q0, settings, arm_batched):
     return jax.vmap(one, in_axes=in_axes)(arm, goals, q0)
 
 
-def solve_batch(
+def prepare_batch(
     arms: Arm,
     goals: Float[Array, "batch 3"],
     q0: Float[Array, "batch ..."] | None = None,
@@ -305,15 +321,12 @@ def solve_batch(
     tol: float = DEFAULT_TOL,
     loop: Literal["while", "scan"] = "while",
     restarts: int = DEFAULT_RESTARTS,
-    patience: int = DEFAULT_PATIENCE,
-) -> Solution:
-    """Solve a batch in one compiled call: ``arms`` is one Arm (shared) or a stacked
-    batch from `stack_arms` (any code mix; padded q). Returns a batched `Solution`.
-
-    Compiles once per (solver, settings, batch shape); arm codes never recompile.
-    """
+    patience: int | None = None,
+) -> tuple:
+    """Check a batch and fill in its defaults: the arguments of the compiled call."""
     solver = get_solver(solver)
     max_steps = solver.default_max_steps if max_steps is None else max_steps
+    patience = solver.default_patience if patience is None else patience
     _check_settings(max_steps, tol, loop, restarts, patience)
     goals = jnp.asarray(goals)
     if goals.ndim != 2 or goals.shape[1] != 3:
@@ -335,4 +348,21 @@ def solve_batch(
     if q0.shape[0] != batch:
         raise ValueError(f"q0 has {q0.shape[0]} rows for {batch} goals")
     settings = dict(max_steps=max_steps, tol=tol, loop=loop, restarts=restarts, patience=patience)
-    return _solve_batch_jit(solver, arms, goals, q0, settings, arm_batched)
+    return solver, arms, goals, q0, settings, arm_batched
+
+
+def solve_batch(arms: Arm, goals: Float[Array, "batch 3"], q0=None, **kwargs) -> Solution:
+    """Solve a batch in one compiled call: ``arms`` is one Arm (shared) or a stacked
+    batch from `stack_arms` (any code mix; padded q). Keywords as in `solve`. Returns a
+    batched `Solution`.
+
+    Compiles once per (solver, settings, batch shape); arm codes never recompile.
+    """
+    return _solve_batch_jit(*prepare_batch(arms, goals, q0, **kwargs))
+
+
+def compile_batch(arms: Arm, goals: Float[Array, "batch 3"], q0=None, **kwargs):
+    """Compile `solve_batch` ahead of time for this batch's shapes and settings; call
+    the result on `prepare_batch`'s output: ``compiled(*prepare_batch(...))``."""
+    lowered = _solve_batch_jit.lower(*prepare_batch(arms, goals, q0, **kwargs))  # type: ignore[attr-defined]
+    return lowered.compile()

@@ -26,7 +26,9 @@ class AbstractSolver(eqx.Module):
     """A position-IK method: ``init``/``step``/``terminate`` over its own state."""
 
     #: The step budget `jaxik.solve` uses when ``max_steps`` is not given.
-    default_max_steps: ClassVar[int] = 200
+    default_max_steps: ClassVar[int] = 400
+    #: Steps an attempt may take without halving its error before it restarts.
+    default_patience: ClassVar[int] = 20
 
     def from_q(self, arm: Arm, q: Float[Array, "n 3"]) -> Any:
         return q
@@ -59,7 +61,8 @@ class AbstractDifferentialSolver(AbstractSolver):
     on the manifold for ball joints (additive in ω with ``jacobian="autodiff"``).
     ``max_step`` caps the largest joint change of one step (the whole step is scaled,
     as in Buss's reference code); ``clamp`` caps ‖e‖ (Buss & Kim's target clamping).
-    The state is the size of the last step: the solve has stalled when it no longer
+    A joint held at a box limit by the step is frozen for that step (one active-set
+    pass). The state is the size of the last step: the solve has stalled when it no longer
     moves q in floating point.
     """
 
@@ -86,6 +89,12 @@ class AbstractDifferentialSolver(AbstractSolver):
         else:
             J, axes = analytic_jacobian(arm, fr, self.jacobian, goal)
         dq = self.direction(J, e).reshape(y.shape)
+        # Active set, one pass: a joint at a box limit that the step pushes outward is
+        # frozen (its column removed) and the step recomputed, so the other joints take
+        # up its share instead of losing it to the projection.
+        blocked = ((y <= arm.lower) & (dq < 0)) | ((y >= arm.upper) & (dq > 0))
+        free = (~blocked).reshape(-1)
+        dq = jnp.where(blocked, 0.0, self.direction(J * free[None, :], e).reshape(y.shape))
         if self.max_step is not None:
             biggest = jnp.max(jnp.abs(dq))
             dq = dq * jnp.minimum(1.0, self.max_step / jnp.where(biggest > 0, biggest, 1.0))

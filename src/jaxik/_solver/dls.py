@@ -14,12 +14,12 @@ class DampedLeastSquares(AbstractDifferentialSolver):
     Larger λ is smoother and slower near the goal; Buss uses λ = 0.6 for his chains.
     """
 
-    damping: float = 0.1
+    damping: float = 0.05  # chosen by experiments/tune_dls.py (README)
     jacobian: str = "analytic"
     max_step: float | None = 0.7853981633974483  # 45°, Buss's MaxAngleDLS
     clamp: float | None = None
 
-    default_max_steps: ClassVar[int] = 200
+    default_max_steps: ClassVar[int] = 400
 
     def __check_init__(self):
         _check_jacobian(self.jacobian)

@@ -22,6 +22,7 @@ class JacobianTranspose(AbstractDifferentialSolver):
     clamp: float | None = None
 
     default_max_steps: ClassVar[int] = 1000
+    default_patience: ClassVar[int] = 100  # linear convergence: slow is not stuck
 
     def __check_init__(self):
         _check_jacobian(self.jacobian)

@@ -40,7 +40,7 @@ class Optimistix(AbstractSolver):
 
     solver: optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser
 
-    default_max_steps: ClassVar[int] = 200
+    default_max_steps: ClassVar[int] = 400
 
     def __check_init__(self):
         if not isinstance(self.solver, optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser):

@@ -20,7 +20,7 @@ class PseudoInverse(AbstractDifferentialSolver):
     max_step: float | None = 0.5
     clamp: float | None = None
 
-    default_max_steps: ClassVar[int] = 200
+    default_max_steps: ClassVar[int] = 400
 
     def __check_init__(self):
         _check_jacobian(self.jacobian)

@@ -21,7 +21,7 @@ class SelectivelyDampedLeastSquares(AbstractDifferentialSolver):
     clamp: float | None = None
     rcond: float = 1e-6
 
-    default_max_steps: ClassVar[int] = 200
+    default_max_steps: ClassVar[int] = 400
 
     def __check_init__(self):
         _check_jacobian(self.jacobian)

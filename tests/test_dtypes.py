@@ -1,0 +1,57 @@
+"""float32 with x64 *off* (the JAX default), in a subprocess so that this process keeps
+x64 on: every solver runs, stays float32 and converges on reachable goals."""
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+SCRIPT = textwrap.dedent(
+    """
+    import json, jax, jax.numpy as jnp, numpy as np
+    import jaxik as jk
+    assert not jax.config.read("jax_enable_x64")
+    out = {}
+    arms, goals, labels = jk.mixed_batch(jax.random.key(3), ["HHH", "BHH", "PHB", "BBP"], 8)
+    for name in NAMES:
+        sol = jk.solve_batch(arms, goals, solver=name, max_steps=150)
+        out[name] = {
+            "dtypes": [str(sol.q.dtype), str(sol.error.dtype), str(sol.history.dtype)],
+            "success_1e-4": float(np.mean(np.asarray(sol.error) < 1e-4)),
+            "finite": bool(jnp.all(jnp.isfinite(sol.q))),
+            "within": bool(jnp.all(jax.vmap(jk.within_limits)(arms, sol.q))),
+        }
+    arm = jk.Arm.from_code("BHH")
+    out["arm_dtype"] = str(arm.links.dtype)
+    out["fk_dtype"] = str(jk.forward(arm, jnp.ones(5) * 0.1).dtype)
+    print(json.dumps(out))
+    """
+)
+
+# Success at 1e-4 on the 32 goals above within 150 steps must reach these (measured in
+# float32: lm, bfgs, dls, pinv, sdls ≥ 0.9; jt-buss 0.81 — linear convergence; jt, gn and
+# dogleg are only required to stay finite and within limits).
+LEAST = {"lm": 0.9, "bfgs": 0.9, "dls": 0.9, "pinv": 0.9, "sdls": 0.9, "jt-buss": 0.75}
+GROUPS = {
+    "own": ["jt", "jt-buss", "pinv", "dls", "sdls"],
+    "optimistix": ["lm", "gn", "dogleg", "bfgs"],
+}
+
+
+@pytest.mark.parametrize("group", sorted(GROUPS))
+def test_float32_with_x64_off(group):
+    env = {"JAX_ENABLE_X64": "0", "JAX_PLATFORMS": "cpu", "PATH": "/usr/bin:/bin"}
+    script = f"NAMES = {GROUPS[group]!r}\n" + SCRIPT
+    proc = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=900
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["arm_dtype"] == "float32" and out["fk_dtype"] == "float32"
+    for name in GROUPS[group]:
+        r = out[name]
+        assert r["dtypes"] == ["float32"] * 3, name
+        assert r["finite"] and r["within"], name
+        assert r["success_1e-4"] >= LEAST.get(name, 0.0), (name, r)
