@@ -1,0 +1,122 @@
+"""The sweep end to end on a tiny setting, its files, the plot step, and CLI errors."""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from jaxik._cli import main
+from jaxik._plots import FIGURES, plot_results
+
+TINY = [
+    "--codes",
+    "HHH,BPB",
+    "--targets",
+    "3",
+    "--unreachable",
+    "1",
+    "--solvers",
+    "lm,dls",
+    "--max-steps",
+    "30",
+    "--no-progress",
+]
+
+
+@pytest.fixture(scope="module")
+def sweep_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep") / "res"
+    assert main(["sweep", *TINY, "--out", str(out)]) == 0
+    return out
+
+
+pytestmark = pytest.mark.xdist_group("sweep")
+
+
+def test_sweep_writes_parseable_results(sweep_dir):
+    with open(sweep_dir / "results.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert {(r["code"], r["solver"]) for r in rows} == {
+        (c, s) for c in ("HHH", "BPB") for s in ("dls", "jt-buss")
+    }
+    for r in rows:
+        assert 0.0 <= float(r["success_1e-6"]) <= 1.0
+        assert int(r["n_reachable"]) == 3 and int(r["n_unreachable"]) == 1
+        assert int(r["compilations"]) == 1  # one compiled call for both codes
+        assert float(r["unreachable_median_error"]) > 0.5  # goals lie beyond reach
+    results = json.loads((sweep_dir / "results.json").read_text())
+    prov = results["provenance"]
+    assert prov["config"]["seed"] == 0 and prov["config"]["dtype"] == "float64"
+    assert {"jax", "optimistix", "equinox"} <= set(prov["versions"])
+    assert prov["device"]["platform"] == "cpu" and "date" in prov
+    assert len(results["jacobian_check"]) == 2
+    assert all(r["max_abs_autodiff_vs_analytic"] < 1e-10 for r in results["jacobian_check"])
+    hist = np.load(sweep_dir / "histories.npz")
+    assert hist["dls/all"].shape == (3, 31)
+    for name in FIGURES:
+        assert (sweep_dir / f"{name}.png").stat().st_size > 1000
+        assert (sweep_dir / f"{name}.pdf").exists()
+    assert not [p for p in os.listdir(sweep_dir.parent) if p.startswith(".jaxik-tmp")]
+
+
+def test_plot_remakes_figures_from_files(sweep_dir):
+    for name in FIGURES:
+        (sweep_dir / f"{name}.png").unlink()
+    paths = plot_results(str(sweep_dir))
+    assert all(os.path.getsize(p) > 1000 for p in paths)
+
+
+def test_same_seed_same_results(sweep_dir, tmp_path):
+    out = tmp_path / "again"
+    assert main(["sweep", *TINY, "--out", str(out)]) == 0
+    # timings, and the compile count (this process has the programs compiled already)
+    timing = {"solves_per_s", "compile_s", "compilations"}
+
+    def values(folder):
+        with open(folder / "results.csv") as f:
+            return [{k: v for k, v in r.items() if k not in timing} for r in csv.DictReader(f)]
+
+    assert values(out) == values(sweep_dir)
+
+
+def _cli(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "jaxik", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["sweep", "--solvers", "newton"], "unknown solver"),
+        (["sweep", "--codes", "HXH"], "unknown joint letter"),
+        (["sweep", "--targets", "0"], "must be ≥ 1"),
+        (["sweep", "--targets", "many"], "expected an integer"),
+        (["sweep", "--out", "/proc/jaxik-cannot-write/x"], "cannot write"),
+        (["plot", "/nonexistent-folder"], "not a sweep results folder"),
+        (["frobnicate"], "invalid choice"),
+    ],
+)
+def test_cli_errors_are_one_line_with_nonzero_exit(args, fragment):
+    proc = _cli(*args)
+    assert proc.returncode != 0
+    assert fragment in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+def test_failed_run_leaves_no_results_folder(tmp_path, monkeypatch):
+    import jaxik._sweep as sweep
+
+    def boom(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sweep, "seed_poses", boom)
+    out = tmp_path / "res"
+    assert main(["sweep", *TINY, "--solvers", "dls", "--out", str(out)]) == 130
+    assert not out.exists()
+    assert os.listdir(tmp_path) == []
