@@ -4,23 +4,42 @@ import numpy as np
 import pytest
 
 import jaxik as jk
-from helpers import CODES, central_difference, flat_poses, poses
+from helpers import CODES, central_difference, flat_poses, key, poses
 from jaxik import _jacobian, _so3
 
 
-@pytest.mark.parametrize("code", CODES)
-def test_autodiff_and_analytic_agree_through_the_ball_map(code):
-    arm = jk.Arm.from_code(code)
-    Q = flat_poses(arm, 100, seed=1)
-    Ja = jax.vmap(lambda q: jk.jacobian(arm, q, "autodiff"))(Q)
-    Jn = jax.vmap(lambda q: jk.jacobian(arm, q, "analytic"))(Q)
-    Jt = jax.vmap(lambda q: jk.jacobian(arm, q, "tangent"))(Q)
-    M = jax.vmap(lambda q: jk.ball_jacobian_map(arm, q))(Q)
-    assert Ja.shape == (100, 3, arm.n_dof)
-    assert float(jnp.max(jnp.abs(Ja - Jn @ M))) < 1e-10
-    assert float(jnp.max(jnp.abs(Jt - Jn))) < 1e-10
-    if "B" not in code:  # no ball joint: the two are the same matrix
-        assert float(jnp.max(jnp.abs(Ja - Jn))) < 1e-10
+def test_autodiff_and_analytic_agree_through_the_ball_map_for_all_27_codes():
+    per_code = 100
+    arms = jk.stack_arms([jk.Arm.from_code(c) for c in CODES for _ in range(per_code)])
+    keys = jax.random.split(key(1), len(CODES) * per_code)
+
+    @jax.jit
+    @jax.vmap
+    def gaps(arm, k):
+        q = jk.random_pose(k, arm)  # padded: a column per slot
+        Ja = jk.jacobian(arm, q, "autodiff")
+        Jn = jk.jacobian(arm, q, "analytic")
+        Jt = jk.jacobian(arm, q, "tangent")
+        M = jk.ball_jacobian_map(arm, q)
+        return jnp.max(jnp.abs(Ja - Jn @ M)), jnp.max(jnp.abs(Jt - Jn)), jnp.max(jnp.abs(Ja - Jn))
+
+    auto_vs_map, tangent, plain = (np.asarray(x).reshape(27, per_code) for x in gaps(arms, keys))
+    for i, code in enumerate(CODES):
+        assert auto_vs_map[i].max() < 1e-10, code
+        assert tangent[i].max() < 1e-10, code
+        if "B" not in code:  # no ball joint: the two are the same matrix
+            assert plain[i].max() < 1e-10, code
+        else:  # with one, they differ by the map (so the map is not vacuous)
+            assert plain[i].max() > 1e-3, code
+
+
+def test_flat_layout_jacobians_and_map():
+    arm = jk.Arm.from_code("BPB")
+    for q in flat_poses(arm, 5, seed=4):
+        Ja, Jn = jk.jacobian(arm, q, "autodiff"), jk.jacobian(arm, q, "analytic")
+        M = jk.ball_jacobian_map(arm, q)
+        assert Ja.shape == (3, 7) and M.shape == (7, 7)
+        np.testing.assert_allclose(Ja, Jn @ M, atol=1e-12)
 
 
 @pytest.mark.parametrize("code", ["HHH", "PHB", "BHH", "BBB", "HPB", "PPP"])
@@ -90,13 +109,17 @@ def test_heuristic_needs_goal_and_unknown_method_raises():
 
 @pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
 def test_nan_free_at_the_straight_zero_pose(dtype):
-    for code in ("BBB", "HBP", "BHH"):
-        arm = jk.Arm.from_code(code, dtype=dtype)
-        q = jnp.zeros(arm.n_dof, dtype)
-        for method in ("autodiff", "analytic", "tangent"):
-            J = jk.jacobian(arm, q, method)
-            assert J.dtype == dtype and bool(jnp.all(jnp.isfinite(J)))
-        H = jax.jacfwd(lambda x, arm=arm: jk.jacobian(arm, x, "autodiff"))(q)
-        assert bool(jnp.all(jnp.isfinite(H)))
-        g = jax.grad(lambda x, arm=arm: jnp.sum(jk.end_effector(arm, x) ** 2))(q)
-        assert bool(jnp.all(jnp.isfinite(g)))
+    arms = jk.stack_arms([jk.Arm.from_code(c, dtype=dtype) for c in ("BBB", "HBP", "BHH")])
+    q = jnp.zeros((3, 3, 3), dtype)
+
+    @jax.jit
+    @jax.vmap
+    def everything(arm, x):
+        Js = [jk.jacobian(arm, x, m) for m in ("autodiff", "analytic", "tangent")]
+        H = jax.jacfwd(lambda y: jk.jacobian(arm, y, "autodiff"))(x)
+        g = jax.grad(lambda y: jnp.sum(jk.end_effector(arm, y) ** 2))(x)
+        return Js, H, g
+
+    Js, H, g = everything(arms, q)
+    for out in [*Js, H, g]:
+        assert out.dtype == dtype and bool(jnp.all(jnp.isfinite(out)))

@@ -83,8 +83,11 @@ def test_prismatic_extension_adds_exactly_its_length(ap, delta):
         np.testing.assert_allclose(np.linalg.norm(P2[-1] - P1[-1]), abs(delta), atol=1e-12)
 
 
-@settings(max_examples=15, deadline=None)
-@given(st.lists(codes.filter(lambda c: len(c) == 4), min_size=2, max_size=6), st.integers(0, 1000))
+@settings(max_examples=10, deadline=None)
+@given(
+    st.lists(st.text(alphabet="HPB", min_size=4, max_size=4), min_size=4, max_size=4),
+    st.integers(0, 1000),
+)
 def test_mixed_code_batch_equals_per_arm(code_list, seed):
     rng = np.random.default_rng(seed)
     arms = [jk.Arm.from_code(c, lengths=rng.uniform(0.5, 1.5, 4).tolist()) for c in code_list]

@@ -1,0 +1,45 @@
+"""Choose the damped-least-squares λ: success at 1e-6 and steps over a 27-code batch.
+
+Run: python experiments/tune_dls.py [--per-code N] [--seed S]
+Prints a table; the README quotes its output.
+"""
+
+import argparse
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+
+import jaxik as jk  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--per-code", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--lambdas", type=float, nargs="+", default=[0.02, 0.05, 0.1, 0.2, 0.4, 0.6]
+    )
+    args = parser.parse_args()
+    arms, goals, _ = jk.mixed_batch(jax.random.key(args.seed), jk.all_codes(), args.per_code)
+    print(f"{len(goals)} reachable goals, 27 codes, float64, default start pose and restarts")
+    print("| λ | success@1e-6 | success@1e-3 | median steps | p95 steps | restarts/goal | s |")
+    print("|---|---|---|---|---|---|---|")
+    for lam in args.lambdas:
+        t = time.perf_counter()
+        sol = jk.solve_batch(arms, goals, solver=jk.DampedLeastSquares(damping=lam))
+        err = np.asarray(sol.error)
+        steps = np.asarray(sol.steps)
+        dt = time.perf_counter() - t
+        print(
+            f"| {lam} | {np.mean(err < 1e-6):.4f} | {np.mean(err < 1e-3):.4f} | "
+            f"{np.median(steps):.0f} | {np.percentile(steps, 95):.0f} | "
+            f"{np.mean(np.asarray(sol.restarts)):.3f} | {dt:.1f} |"
+        )
+
+
+if __name__ == "__main__":
+    main()
