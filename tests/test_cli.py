@@ -20,7 +20,7 @@ TINY = [
     "--unreachable",
     "1",
     "--solvers",
-    "lm,dls",
+    "dls,jt-buss",
     "--max-steps",
     "30",
     "--no-progress",

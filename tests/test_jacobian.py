@@ -19,14 +19,12 @@ def test_autodiff_and_analytic_agree_through_the_ball_map_for_all_27_codes():
         q = jk.random_pose(k, arm)  # padded: a column per slot
         Ja = jk.jacobian(arm, q, "autodiff")
         Jn = jk.jacobian(arm, q, "analytic")
-        Jt = jk.jacobian(arm, q, "tangent")
         M = jk.ball_jacobian_map(arm, q)
-        return jnp.max(jnp.abs(Ja - Jn @ M)), jnp.max(jnp.abs(Jt - Jn)), jnp.max(jnp.abs(Ja - Jn))
+        return jnp.max(jnp.abs(Ja - Jn @ M)), jnp.max(jnp.abs(Ja - Jn))
 
-    auto_vs_map, tangent, plain = (np.asarray(x).reshape(27, per_code) for x in gaps(arms, keys))
+    auto_vs_map, plain = (np.asarray(x).reshape(27, per_code) for x in gaps(arms, keys))
     for i, code in enumerate(CODES):
         assert auto_vs_map[i].max() < 1e-10, code
-        assert tangent[i].max() < 1e-10, code
         if "B" not in code:  # no ball joint: the two are the same matrix
             assert plain[i].max() < 1e-10, code
         else:  # with one, they differ by the map (so the map is not vacuous)
@@ -35,9 +33,17 @@ def test_autodiff_and_analytic_agree_through_the_ball_map_for_all_27_codes():
 
 def test_flat_layout_jacobians_and_map():
     arm = jk.Arm.from_code("BPB")
+
+    @jax.jit
+    def three(q):
+        return (
+            jk.jacobian(arm, q, "autodiff"),
+            jk.jacobian(arm, q, "analytic"),
+            (jk.ball_jacobian_map(arm, q)),
+        )
+
     for q in flat_poses(arm, 5, seed=4):
-        Ja, Jn = jk.jacobian(arm, q, "autodiff"), jk.jacobian(arm, q, "analytic")
-        M = jk.ball_jacobian_map(arm, q)
+        Ja, Jn, M = three(q)
         assert Ja.shape == (3, 7) and M.shape == (7, 7)
         np.testing.assert_allclose(Ja, Jn @ M, atol=1e-12)
 
@@ -59,6 +65,10 @@ def test_both_jacobians_match_central_differences(code):
 
         fd_t = central_difference(along, np.zeros(arm.n_dof))
         np.testing.assert_allclose(jk.jacobian(arm, q, "analytic"), fd_t, atol=1e-8)
+        # the tangent-space autodiff Jacobian equals the analytic one exactly
+        np.testing.assert_allclose(
+            jk.jacobian(arm, q, "tangent"), jk.jacobian(arm, q, "analytic"), atol=1e-12
+        )
 
 
 def test_ball_map_is_identity_at_zero_and_left_jacobian_otherwise():
