@@ -41,7 +41,6 @@ def test_jacobian_transpose_leaves_the_seeds_gap_on_a_short_budget():
     jt = jk.solve_batch(arm, goals, solver="jt-buss", max_steps=budget, restarts=0)
     lm = jk.solve_batch(arm, goals, solver="lm", max_steps=budget, restarts=0)
     gap = float(np.median(np.asarray(jt.error)))
-    # measured (seed above): JT median ≈ 1e-3 after 20 steps; LM ≈ 1e-9
     assert gap > 1e-5, gap
     assert gap < float(np.median(np.asarray(jt.history[:, 0])))  # it did make progress
     assert float(np.median(np.asarray(lm.error))) < 1e-6
