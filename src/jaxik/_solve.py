@@ -95,6 +95,17 @@ def _check_settings(max_steps: int, tol: float, loop: str, restarts: int, patien
         raise ValueError(f"loop must be 'while' or 'scan', got {loop!r}")
 
 
+def _settings(solver, max_steps, tol, loop, restarts, patience) -> tuple[AbstractSolver, dict]:
+    """The solver object and checked settings, the solver's defaults filled in."""
+    solver = get_solver(solver)
+    max_steps = solver.default_max_steps if max_steps is None else max_steps
+    patience = solver.default_patience if patience is None else patience
+    _check_settings(max_steps, tol, loop, restarts, patience)
+    return solver, dict(
+        max_steps=max_steps, tol=tol, loop=loop, restarts=restarts, patience=patience
+    )
+
+
 def _error(arm: Arm, goal: Array, q: Array) -> Array:
     return jnp.linalg.norm(goal - end_effector(arm, q))
 
@@ -268,13 +279,9 @@ def solve(
     q is the best iterate seen. Compiled once per (solver, settings, arm code); works
     under jit and vmap.
     """
-    solver = get_solver(solver)
-    max_steps = solver.default_max_steps if max_steps is None else max_steps
-    patience = solver.default_patience if patience is None else patience
-    _check_settings(max_steps, tol, loop, restarts, patience)
+    solver, settings = _settings(solver, max_steps, tol, loop, restarts, patience)
     goal, qp0, flat = _prepare(arm, goal, q0)
-    settings = (max_steps, tol, loop, restarts, patience)
-    return _solve_jit(solver, arm, goal, qp0, settings, flat)
+    return _solve_jit(solver, arm, goal, qp0, tuple(settings.values()), flat)
 
 
 @eqx.filter_jit
@@ -324,10 +331,7 @@ def prepare_batch(
     patience: int | None = None,
 ) -> tuple:
     """Check a batch and fill in its defaults: the arguments of the compiled call."""
-    solver = get_solver(solver)
-    max_steps = solver.default_max_steps if max_steps is None else max_steps
-    patience = solver.default_patience if patience is None else patience
-    _check_settings(max_steps, tol, loop, restarts, patience)
+    solver, settings = _settings(solver, max_steps, tol, loop, restarts, patience)
     goals = jnp.asarray(goals)
     if goals.ndim != 2 or goals.shape[1] != 3:
         raise ValueError(f"goals must have shape (batch, 3), got {goals.shape}")
@@ -347,7 +351,6 @@ def prepare_batch(
     q0 = jnp.asarray(q0)
     if q0.shape[0] != batch:
         raise ValueError(f"q0 has {q0.shape[0]} rows for {batch} goals")
-    settings = dict(max_steps=max_steps, tol=tol, loop=loop, restarts=restarts, patience=patience)
     return solver, arms, goals, q0, settings, arm_batched
 
 
