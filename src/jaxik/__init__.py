@@ -18,6 +18,7 @@ from ._arm import (
     PRISMATIC as PRISMATIC,
     Arm as Arm,
     all_codes as all_codes,
+    repeat_arms as repeat_arms,
     stack_arms as stack_arms,
 )
 from ._jacobian import (
@@ -36,6 +37,13 @@ from ._limits import (
     project as project,
     to_unconstrained as to_unconstrained,
     within_limits as within_limits,
+)
+from ._motion import (
+    Motion as Motion,
+    animate as animate,
+    follow as follow,
+    follow_batch as follow_batch,
+    interpolate as interpolate,
 )
 from ._sample import (
     mixed_batch as mixed_batch,

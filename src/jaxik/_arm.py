@@ -250,6 +250,14 @@ class Arm(eqx.Module):
     def to_flat(self, q_padded: Float[Array, "n 3"]) -> Float[Array, " n_dof"]:
         return q_padded.reshape(-1)[self._flat_index()]
 
+    def reach(self) -> float:
+        """The largest distance from the base the end effector can have: the link
+        lengths plus every prismatic joint's largest extension (a concrete, single arm)."""
+        types = np.asarray(self.joint_types)
+        upper = np.asarray(self.upper[:, 0])
+        ext = np.where((types == PRISMATIC) & np.isfinite(upper), np.maximum(upper, 0.0), 0.0)
+        return float(np.sum(np.linalg.norm(np.asarray(self.links), axis=1) + ext))
+
     def default_pose(self) -> Float[Array, "n 3"]:
         """The solvers' default start pose (padded): bent, within limits, non-singular.
 
@@ -284,6 +292,13 @@ def stack_arms(arms: Sequence[Arm]) -> Arm:
         raise ValueError(f"stack_arms needs arms of one dtype, got {dtypes}")
     arms = [dataclasses.replace(a, code=None) for a in arms]
     return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *arms)
+
+
+def repeat_arms(arms: Sequence[Arm], counts: Sequence[int]) -> Arm:
+    """Stack ``arms`` and repeat row i ``counts[i]`` times (cheap: one stack, one repeat)."""
+    stacked = stack_arms(arms)
+    reps = np.asarray(counts)
+    return jax.tree_util.tree_map(lambda x: jnp.repeat(x, reps, axis=0), stacked)
 
 
 def all_codes(n: int = 3) -> list[str]:

@@ -1,10 +1,11 @@
-"""The ``jaxik`` command line: ``sweep`` (the main job) and ``plot``.
+"""The ``jaxik`` command line: ``sweep`` (the main job), ``plot``, ``animate``, ``track``.
 
 Errors in the user's input end with a one-line message and exit status 2, never a
 traceback.
 """
 
 import argparse
+import math
 import os
 import sys
 
@@ -28,6 +29,22 @@ def _positive_int(text: str) -> int:
 
 def _csv(text: str) -> tuple[str, ...]:
     return tuple(t.strip() for t in text.split(",") if t.strip())
+
+
+def _floats(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(t) for t in _csv(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, got {text!r}"
+        ) from None
+    if not values or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected finite numbers, got {text!r}")
+    return values
+
+
+def _ints(text: str) -> tuple[int, ...]:
+    return tuple(_positive_int(t) for t in _csv(text))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -63,6 +80,31 @@ def build_parser() -> argparse.ArgumentParser:
 
     pl = sub.add_parser("plot", help="remake the figures of a results folder")
     pl.add_argument("folder")
+
+    an = sub.add_parser("animate", help="a motion between two key poses or goals: GIF + arrays")
+    an.add_argument("--code", default="BHH", help="arm code over H/P/B (default BHH)")
+    an.add_argument("--start", type=_floats, help="start key pose, flat joint values")
+    an.add_argument("--end", type=_floats, help="end key pose (default: a random pose, --seed)")
+    an.add_argument("--start-goal", type=_floats, help="start key as a goal x,y,z (IK-solved)")
+    an.add_argument("--end-goal", type=_floats, help="end key as a goal x,y,z")
+    an.add_argument("--frames", type=_positive_int, default=60)
+    an.add_argument("--mode", choices=["joint", "task", "both"], default="both")
+    an.add_argument("--timing", choices=["minimum-jerk", "linear"], default="minimum-jerk")
+    an.add_argument("--solver", default="dls", help="task-space solver (default dls)")
+    an.add_argument("--steps", type=_positive_int, default=50, help="solver steps per frame")
+    an.add_argument("--seed", type=int, default=3)
+    an.add_argument("--dtype", choices=["float32", "float64"], default="float64")
+    an.add_argument("--out", default=os.path.join("results", "animate"))
+
+    tr = sub.add_parser("track", help="solvers tracking a moving goal, k steps per frame")
+    tr.add_argument("--codes", type=_csv, default=("HHH", "BHH", "PHH"))
+    tr.add_argument("--paths", type=_csv, default=("circle", "eight", "outside"))
+    tr.add_argument("--solvers", type=_csv, default=("jt", "jt-buss", "pinv", "dls", "sdls", "lm"))
+    tr.add_argument("--steps", type=_ints, default=(1, 3, 10), help="steps per frame, e.g. 1,3,10")
+    tr.add_argument("--frames", type=_positive_int, default=200)
+    tr.add_argument("--dtype", choices=["float32", "float64"], default="float64")
+    tr.add_argument("--out", default=os.path.join("results", "track"))
+    tr.add_argument("--no-progress", action="store_true")
     return parser
 
 
@@ -127,6 +169,66 @@ def _plot(args) -> int:
     return 0
 
 
+def _animate(args) -> int:
+    import jax
+
+    jax.config.update("jax_enable_x64", args.dtype == "float64")
+    from ._animation import MODES, AnimateConfig, run_animation
+
+    config = AnimateConfig(
+        code=args.code.upper(),
+        start=args.start,
+        end=args.end,
+        start_goal=args.start_goal,
+        end_goal=args.end_goal,
+        frames=args.frames,
+        modes=MODES if args.mode == "both" else (args.mode,),
+        timing=args.timing,
+        solver=args.solver,
+        steps=args.steps,
+        seed=args.seed,
+        dtype=args.dtype,
+    )
+    results = run_animation(config, args.out)
+    for mode, s in results["summary"].items():
+        print(
+            f"{mode:>5}: max IK error {s['max_error']:.2e}, final {s['final_error']:.2e}, "
+            f"largest joint move per frame {s['max_joint_move_per_frame']:.3f}"
+        )
+    print("\n".join(results["files"] + [os.path.join(args.out, "motion.npz")]))
+    return 0
+
+
+def _track(args) -> int:
+    import jax
+
+    jax.config.update("jax_enable_x64", args.dtype == "float64")
+    from ._tracking import TrackConfig, run_tracking
+
+    config = TrackConfig(
+        codes=tuple(c.upper() for c in args.codes),
+        paths=args.paths,
+        solvers=args.solvers,
+        steps=args.steps,
+        frames=args.frames,
+        dtype=args.dtype,
+    )
+    results = run_tracking(config, args.out, show_progress=not args.no_progress)
+    print(f"mean tracking error (mean excess over static IK), {config.frames} frames")
+    rows = results["rows"]
+    print(f"{'solver':>8} " + " ".join(f"{'k=' + str(k):>20}" for k in config.steps))
+    for name in config.solvers:
+        cells = []
+        for k in config.steps:
+            rs = [r for r in rows if r["solver"] == name and r["steps"] == k]
+            mean = sum(r["mean_error"] for r in rs) / len(rs)
+            excess = sum(r["mean_excess"] for r in rs) / len(rs)
+            cells.append(f"{mean:>9.2e} ({excess:.2e})")
+        print(f"{name:>8} " + " ".join(f"{c:>20}" for c in cells))
+    print(f"results and figures in {args.out}/")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -134,6 +236,10 @@ def main(argv: list[str] | None = None) -> int:
             return _sweep(args)
         if args.command == "plot":
             return _plot(args)
+        if args.command == "animate":
+            return _animate(args)
+        if args.command == "track":
+            return _track(args)
     except ValueError as exc:
         print(f"jaxik: error: {exc}", file=sys.stderr)
         return 2

@@ -43,3 +43,45 @@ def set_equal_box(ax, points: Sequence, pad: float = 0.3):
     ax.set_xlim(centre[0] - half, centre[0] + half)
     ax.set_ylim(centre[1] - half, centre[1] + half)
     ax.set_zlim(centre[2] - half, centre[2] + half)
+
+
+def save_animation(stem: str, panels: Sequence[dict], *, fps: int = 20) -> list[str]:
+    """Write ``stem``.gif (and ``stem``.mp4 where ffmpeg exists) with matplotlib's
+    animation writers. Each panel is a dict with ``positions`` (T, n+1, 3), ``code``,
+    ``goals`` (T, 3) and ``title``; panels play side by side, frame by frame, with the
+    goal and the end-effector trail drawn."""
+    import matplotlib.pyplot as plt
+    from matplotlib import animation
+
+    frames = {len(p["positions"]) for p in panels}
+    if len(frames) != 1:
+        raise ValueError(f"panels must have the same number of frames, got {sorted(frames)}")
+    (T,) = frames
+    fig = plt.figure(figsize=(4.2 * len(panels), 4.2))
+    axes = [fig.add_subplot(1, len(panels), i + 1, projection="3d") for i in range(len(panels))]
+    boxes = [
+        [np.asarray(p["positions"]).reshape(-1, 3), np.asarray(p["goals"]).reshape(-1, 3)]
+        for p in panels
+    ]
+
+    def draw(t):
+        for ax, p, box in zip(axes, panels, boxes, strict=True):
+            ax.cla()
+            P = np.asarray(p["positions"])
+            draw_arm(ax, P[t], p["code"], goal=np.asarray(p["goals"])[t], trail=P[: t + 1, -1])
+            ax.set_title(f"{p['title']}  (frame {t + 1}/{T})", fontsize=9)
+            set_equal_box(ax, box, pad=0.2)
+            ax.view_init(elev=p.get("elev", 35), azim=p.get("azim", -60))
+            if p.get("elev") == 90:  # a top view: z says nothing
+                ax.set_zticks([])
+                ax.set_zlabel("")
+        return []
+
+    anim = animation.FuncAnimation(fig, draw, frames=T, blit=False)
+    paths = [f"{stem}.gif"]
+    anim.save(paths[0], writer=animation.PillowWriter(fps=fps), dpi=80)
+    if animation.writers.is_available("ffmpeg"):
+        paths.append(f"{stem}.mp4")
+        anim.save(paths[1], writer=animation.FFMpegWriter(fps=fps), dpi=100)
+    plt.close(fig)
+    return paths

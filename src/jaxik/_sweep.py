@@ -10,24 +10,21 @@ Compute and save here; `_plots` only reads the files this writes:
 """
 
 import csv
-import datetime
 import json
 import math
 import os
-import platform
-import shutil
-import tempfile
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._arm import Arm, all_codes, stack_arms
+from ._arm import Arm, all_codes, repeat_arms, stack_arms
 from ._jacobian import ball_jacobian_map, jacobian
 from ._kinematics import end_effector, forward
+from ._results import check_dtype, provenance, results_folder
 from ._sample import random_pose
 from ._solve import SOLVERS, compile_batch, compile_count, get_solver, prepare_batch, solve_batch
 
@@ -82,44 +79,6 @@ class SweepConfig:
             raise ValueError(f"--max-steps must be ≥ 1, got {self.max_steps}")
 
 
-def provenance(config: SweepConfig) -> dict:
-    import equinox
-    import optimistix
-
-    import jaxik
-
-    dev = jax.devices()[0]
-    return {
-        "config": asdict(config),
-        "versions": {
-            "jaxik": jaxik.__version__,
-            "jax": jax.__version__,
-            "jaxlib": jax.lib.__version__ if hasattr(jax.lib, "__version__") else None,
-            "equinox": equinox.__version__,
-            "optimistix": optimistix.__version__,
-            "numpy": np.__version__,
-            "python": platform.python_version(),
-        },
-        "device": {"platform": dev.platform, "kind": dev.device_kind, "count": jax.device_count()},
-        "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count()},
-        "x64": bool(jax.config.read("jax_enable_x64")),
-        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-    }
-
-
-def _max_reach(arm: Arm) -> float:
-    ext = np.where(np.isfinite(np.asarray(arm.upper[:, 0])), np.asarray(arm.upper[:, 0]), 0.0)
-    ext = np.where(np.asarray(arm.joint_types) == 1, ext, 0.0)
-    return float(np.sum(np.linalg.norm(np.asarray(arm.links), axis=1) + np.maximum(ext, 0.0)))
-
-
-def repeat_arms(arms: Sequence[Arm], counts: Sequence[int]) -> Arm:
-    """Stack ``arms`` and repeat row i ``counts[i]`` times (cheap: one stack, one repeat)."""
-    stacked = stack_arms(arms)
-    reps = np.asarray(counts)
-    return jax.tree_util.tree_map(lambda x: jnp.repeat(x, reps, axis=0), stacked)
-
-
 @jax.jit
 def _sample_effectors(arms: Arm, keys):
     """Per row: a random in-limit pose and its end effector (one compiled call)."""
@@ -144,7 +103,7 @@ def make_problems(config: SweepConfig, dtype):
     rng = np.random.default_rng(config.seed)
     direction = rng.normal(size=(len(effectors), 3))
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
-    reach = np.repeat([_max_reach(a) for a in singles], per_code)
+    reach = np.repeat([a.reach() for a in singles], per_code)
     far = direction * (reach * rng.uniform(1.25, 2.0, len(effectors)))[:, None]
     reachable = np.tile(np.arange(per_code) < config.targets, len(singles))
     goals = jnp.where(jnp.asarray(reachable)[:, None], effectors, jnp.asarray(far, dtype))
@@ -313,42 +272,15 @@ def summarise(name, err, steps, restarts, timing, codes, reachable, ref) -> list
     return rows
 
 
-def _prepare_out(out: str) -> str:
-    """A fresh temporary folder beside ``out``; raises ValueError when not writable."""
-    parent = os.path.dirname(os.path.abspath(out)) or "."
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise ValueError(f"--out {out!r} exists and is not a folder")
-    try:
-        os.makedirs(parent, exist_ok=True)
-        return tempfile.mkdtemp(prefix=".jaxik-tmp-", dir=parent)
-    except OSError as exc:
-        raise ValueError(f"cannot write to --out {out!r}: {exc.strerror}") from None
-
-
-def _finish_out(tmp: str, out: str) -> None:
-    if os.path.isdir(out):
-        old = tmp + "-old"
-        os.replace(out, old)
-        os.replace(tmp, out)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(tmp, out)
-
-
 def run_sweep(config: SweepConfig, out: str, *, show_progress: bool = True) -> dict:
     """Run the sweep and write the results folder ``out`` (atomically: a temporary
     folder is renamed at the end, so an interrupted run leaves nothing half-written)."""
     from tqdm.auto import tqdm
 
     config.validate()
-    if (config.dtype == "float64") != bool(jax.config.read("jax_enable_x64")):
-        raise ValueError(
-            f"dtype {config.dtype} needs jax_enable_x64={config.dtype == 'float64'} "
-            "(the CLI sets it; set it before calling run_sweep)"
-        )
+    check_dtype(config.dtype)
     dtype = jnp.float64 if config.dtype == "float64" else jnp.float32
-    tmp = _prepare_out(out)
-    try:
+    with results_folder(out) as tmp:
         arms, goals, codes, reachable = make_problems(config, dtype)
         ref = reference_distances(config, goals, codes, reachable, dtype)
         arrays: dict[str, np.ndarray] = {}
@@ -387,8 +319,4 @@ def run_sweep(config: SweepConfig, out: str, *, show_progress: bool = True) -> d
         from ._plots import plot_results
 
         plot_results(tmp)
-        _finish_out(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return results

@@ -1,0 +1,286 @@
+"""Motion: keyframe animation between two poses, and following a moving goal.
+
+- **Joint space** (`interpolate`): hinge and prismatic joints move linearly; a ball
+  joint moves along the SO(3) geodesic between its two key rotations (a slerp of unit
+  quaternions). The slerp is taken between the quaternions with w ≥ 0 — every
+  rotation vector |ω| ≤ π has one — and, as a cap of S³ of radius < π/2 is convex,
+  the whole arc stays inside a ball limit |ω| ≤ θmax ≤ π: every frame is within
+  limits. It is the shortest geodesic whenever the relative rotation is ≤ π (always
+  when θmax ≤ π/2).
+- **Task space** (`follow`, used by `animate(mode="task")` and for tracking): the goal
+  moves along a path, and each frame takes up to ``steps`` solver steps warm-started
+  from the previous frame's pose (the seed's "continually solving"), stopping early
+  at error ≤ tol. One ``lax.scan`` over frames; no restarts (a restart would jump).
+"""
+
+from collections.abc import Callable
+from typing import Literal
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float, Int
+
+from . import _so3
+from ._arm import BALL, Arm
+from ._kinematics import end_effector
+from ._limits import project, within_limits
+from ._solve import DEFAULT_TOL, get_solver, solve
+from ._solver import AbstractSolver
+
+TIMINGS: dict[str, Callable] = {
+    "linear": lambda t: t,
+    # minimum jerk: zero velocity and acceleration at both keys
+    "minimum-jerk": lambda t: t**3 * (10.0 - 15.0 * t + 6.0 * t * t),
+}
+
+
+class Motion(eqx.Module):
+    """Frames of a motion: padded poses ``q`` (T, n, 3) (`Arm.to_flat` for the flat
+    layout), the goal of each frame, the end effector reached, their distance, and
+    the solver steps each frame took (0 in joint space)."""
+
+    q: Float[Array, "*batch T n 3"]
+    goals: Float[Array, "*batch T 3"]
+    effector: Float[Array, "*batch T 3"]
+    error: Float[Array, "*batch T"]
+    steps: Int[Array, "*batch T"]
+
+
+def _timing(timing: str, frames: int, dtype) -> Float[Array, " T"]:
+    if timing not in TIMINGS:
+        raise ValueError(f"unknown timing {timing!r}; choose one of {sorted(TIMINGS)}")
+    return TIMINGS[timing](jnp.linspace(0.0, 1.0, frames, dtype=dtype))
+
+
+def slerp_rotvec(w0: Float[Array, "3"], w1: Float[Array, "3"], s) -> Float[Array, "3"]:
+    """The rotation vector a fraction ``s`` along the great arc of S³ from
+    quat(w0) to quat(w1), both taken with w ≥ 0 (see the module docstring)."""
+    p, r = _so3.quat_from_rotvec(w0), _so3.quat_from_rotvec(w1)
+    cos = jnp.clip(jnp.dot(p, r), -1.0, 1.0)
+    angle = jnp.arccos(cos)
+    close = angle < 1e-4  # nearly equal keys: normalised lerp (error O(angle³))
+    safe = jnp.where(close, 1.0, angle)
+    a = jnp.where(close, 1.0 - s, jnp.sin((1.0 - s) * safe) / jnp.sin(safe))
+    b = jnp.where(close, s, jnp.sin(s * safe) / jnp.sin(safe))
+    quat = a * p + b * r
+    return _so3.rotvec_from_quat(quat / jnp.linalg.norm(quat))
+
+
+def _key_pose(arm: Arm, q, name: str) -> Float[Array, "n 3"]:
+    q = jnp.asarray(q)
+    try:
+        qp = arm.to_padded(q)
+    except ValueError as exc:
+        raise ValueError(f"{name} pose: {exc}") from None
+    if not jnp.issubdtype(qp.dtype, jnp.floating):
+        qp = qp.astype(arm.dtype)
+    if qp.dtype != arm.dtype:
+        raise ValueError(f"{name} pose dtype {qp.dtype} does not match the arm's {arm.dtype}")
+    if not bool(jnp.all(jnp.isfinite(qp))):
+        raise ValueError(f"{name} pose must be finite, got {q}")
+    if not bool(within_limits(arm, qp, slack=1e-6)):
+        raise ValueError(f"{name} pose {np.asarray(q).tolist()} is outside the joint limits")
+    return qp
+
+
+def _check_frames(frames) -> int:
+    if not isinstance(frames, int) or isinstance(frames, bool) or frames < 2:
+        raise ValueError(f"frames must be an integer ≥ 2, got {frames!r}")
+    return frames
+
+
+@eqx.filter_jit
+def _interpolate(arm: Arm, q0, q1, s):
+    ball = (arm.joint_types == BALL)[:, None]
+
+    def at(si):
+        lin = (1.0 - si) * q0 + si * q1
+        rot = jax.vmap(slerp_rotvec, in_axes=(0, 0, None))(q0, q1, si)
+        return project(arm, jnp.where(ball, rot, lin))
+
+    q = jax.vmap(at)(s)
+    return q.at[0].set(q0).at[-1].set(q1)  # the keys exactly
+
+
+def interpolate(
+    arm: Arm,
+    start: Float[Array, "..."],
+    end: Float[Array, "..."],
+    frames: int = 60,
+    *,
+    timing: str = "minimum-jerk",
+) -> Float[Array, "T n 3"]:
+    """``frames`` padded poses from key pose ``start`` to ``end`` (flat or padded, both
+    within limits): linear for hinge/prismatic, a geodesic slerp for ball joints;
+    ``timing`` ("linear" or "minimum-jerk") maps frame time to path fraction."""
+    frames = _check_frames(frames)
+    q0, q1 = _key_pose(arm, start, "start"), _key_pose(arm, end, "end")
+    return _interpolate(arm, q0, q1, _timing(timing, frames, arm.dtype))
+
+
+def _frame(solver: AbstractSolver, arm: Arm, goal, q, steps, tol):
+    """Up to ``steps`` solver steps from q towards goal (stop at error ≤ tol)."""
+    err = lambda qq: jnp.linalg.norm(goal - end_effector(arm, qq))  # noqa: E731
+    y = solver.from_q(arm, q)
+    state, static = eqx.partition(solver.init(arm, goal, y, tol), eqx.is_array)
+
+    def body(c):
+        i, y, state, _ = c
+        y1, full = solver.step(arm, goal, y, eqx.combine(state, static))
+        return i + 1, y1, eqx.filter(full, eqx.is_array), err(solver.to_q(arm, y1))
+
+    def cond(c):
+        i, _, _, e = c
+        return (i < steps) & (e > tol) & jnp.isfinite(e)
+
+    i, y, _, e = jax.lax.while_loop(cond, body, (jnp.asarray(0), y, state, err(q)))
+    q1 = solver.to_q(arm, y)
+    ok = jnp.all(jnp.isfinite(q1))  # a non-finite step keeps the previous pose
+    return jnp.where(ok, q1, q), jnp.where(ok, e, err(q)), i
+
+
+def _follow(solver, arm, goals, q0, steps, tol):
+    def frame(q, goal):
+        q1, e, i = _frame(solver, arm, goal, q, steps, tol)
+        return q1, (q1, e, i)
+
+    _, (q, e, i) = jax.lax.scan(frame, project(arm, q0), goals)
+    eff = jax.vmap(end_effector, in_axes=(None, 0))(arm, q)
+    return Motion(q=q, goals=goals, effector=eff, error=e, steps=i)
+
+
+@eqx.filter_jit
+def _follow_jit(solver, arm, goals, q0, steps, tol):
+    return _follow(solver, arm, goals, q0, steps, tol)
+
+
+@eqx.filter_jit
+def _follow_batch_jit(solver, arms, goals, q0, steps, tol, arm_batched):
+    in_axes = (0 if arm_batched else None, 0, 0, 0)
+    fn = lambda a, g, q, k: _follow(solver, a, g, q, k, tol)  # noqa: E731
+    return jax.vmap(fn, in_axes=in_axes)(arms, goals, q0, steps)
+
+
+def _check_steps(steps) -> None:
+    arr = np.asarray(steps)
+    if not np.issubdtype(arr.dtype, np.integer) or (arr < 1).any():
+        raise ValueError(f"steps must be positive integers, got {steps!r}")
+
+
+def _check_tol(tol) -> None:
+    if not (isinstance(tol, int | float) and np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be a positive finite number, got {tol!r}")
+
+
+def _check_goals(goals, dtype, shape_text: str, ndim: int) -> Array:
+    goals = jnp.asarray(goals)
+    if goals.ndim != ndim or goals.shape[-1] != 3 or goals.shape[-2] < 1:
+        raise ValueError(f"goals must have shape {shape_text}, got {goals.shape}")
+    if not jnp.issubdtype(goals.dtype, jnp.floating):
+        goals = goals.astype(dtype)
+    if goals.dtype != dtype:
+        raise ValueError(f"goals dtype {goals.dtype} does not match the arm's {dtype}")
+    if not bool(jnp.all(jnp.isfinite(goals))):
+        raise ValueError("goals must be finite")
+    return goals
+
+
+def follow(
+    arm: Arm,
+    goals: Float[Array, "T 3"],
+    q0: Float[Array, "..."] | None = None,
+    *,
+    solver: "str | AbstractSolver" = "dls",
+    steps: int = 10,
+    tol: float = DEFAULT_TOL,
+) -> Motion:
+    """Track a moving goal: frame t takes up to ``steps`` solver steps from frame t−1's
+    pose (frame 0 from ``q0``, default `Arm.default_pose`). Compiled once per (solver,
+    arm code, T); ``steps`` and ``tol`` are data."""
+    solver = get_solver(solver)
+    _check_steps(steps)
+    _check_tol(tol)
+    goals = _check_goals(goals, arm.dtype, "(T, 3)", 2)
+    qp0 = arm.default_pose() if q0 is None else _key_pose(arm, q0, "q0")
+    return _follow_jit(solver, arm, goals, qp0, jnp.asarray(steps), jnp.asarray(tol, arm.dtype))
+
+
+def follow_batch(
+    arms: Arm,
+    goals: Float[Array, "batch T 3"],
+    q0: Float[Array, "batch n 3"] | None = None,
+    *,
+    solver: "str | AbstractSolver" = "dls",
+    steps: "int | Int[Array, ' batch']" = 10,
+    tol: float = DEFAULT_TOL,
+) -> Motion:
+    """Many tracking runs in one compiled call: ``arms`` one Arm or a stacked batch
+    (any code mix), ``goals`` (batch, T, 3), ``steps`` one count or one per run (the
+    step counts are data: a sweep over them does not recompile). q0: padded poses."""
+    solver = get_solver(solver)
+    _check_steps(steps)
+    _check_tol(tol)
+    goals = _check_goals(goals, arms.dtype, "(batch, T, 3)", 3)
+    batch = goals.shape[0]
+    arm_batched = arms.joint_types.ndim == 2
+    if arm_batched and arms.joint_types.shape[0] != batch:
+        raise ValueError(f"{arms.joint_types.shape[0]} arms for {batch} goal paths")
+    if q0 is None:
+        q0 = (
+            jax.vmap(Arm.default_pose)(arms)
+            if arm_batched
+            else jnp.broadcast_to(arms.default_pose(), (batch, arms.n_joints, 3))
+        )
+    q0 = jnp.asarray(q0)
+    if q0.shape != (batch, arms.n_joints, 3):
+        raise ValueError(f"q0 must be padded, shape {(batch, arms.n_joints, 3)}, got {q0.shape}")
+    k = jnp.broadcast_to(jnp.asarray(steps), (batch,))
+    tol_arr = jnp.asarray(tol, arms.dtype)
+    return _follow_batch_jit(solver, arms, goals, q0, k, tol_arr, arm_batched)
+
+
+def animate(
+    arm: Arm,
+    start: Float[Array, "..."],
+    end: Float[Array, "..."],
+    frames: int = 60,
+    *,
+    mode: Literal["joint", "task"] = "joint",
+    keys: Literal["pose", "goal"] = "pose",
+    timing: str = "minimum-jerk",
+    solver: "str | AbstractSolver" = "dls",
+    steps: int = 50,
+    tol: float = DEFAULT_TOL,
+) -> Motion:
+    """The motion between two keys, ``frames`` frames long.
+
+    ``keys="pose"``: ``start``/``end`` are joint vectors within limits. ``keys="goal"``:
+    they are end-effector goals (3,), first solved by IK (`solve`, from the default
+    pose; the end key from the start key's solution) into key poses.
+    ``mode="joint"`` interpolates the key poses (`interpolate`); ``mode="task"`` moves
+    the goal along the straight segment between the keys' end effectors with
+    ``timing``, solving each frame from the previous one (`follow`).
+    """
+    frames = _check_frames(frames)
+    if mode not in ("joint", "task"):
+        raise ValueError(f"mode must be 'joint' or 'task', got {mode!r}")
+    if keys == "goal":
+        g0 = _check_goals(jnp.asarray(start)[None], arm.dtype, "(3,)", 2)[0]
+        g1 = _check_goals(jnp.asarray(end)[None], arm.dtype, "(3,)", 2)[0]
+        q_start = solve(arm, g0, arm.default_pose(), tol=tol).q
+        q_end = solve(arm, g1, q_start, tol=tol).q
+    elif keys == "pose":
+        q_start, q_end = _key_pose(arm, start, "start"), _key_pose(arm, end, "end")
+    else:
+        raise ValueError(f"keys must be 'pose' or 'goal', got {keys!r}")
+    s = _timing(timing, frames, arm.dtype)
+    if mode == "joint":
+        q = _interpolate(arm, q_start, q_end, s)
+        eff = jax.vmap(end_effector, in_axes=(None, 0))(arm, q)
+        zeros = jnp.zeros(frames, jnp.int32)
+        return Motion(q=q, goals=eff, effector=eff, error=jnp.zeros(frames, arm.dtype), steps=zeros)
+    e0, e1 = end_effector(arm, q_start), end_effector(arm, q_end)
+    goals = e0 + s[:, None] * (e1 - e0)
+    return follow(arm, goals, q_start, solver=solver, steps=steps, tol=tol)
