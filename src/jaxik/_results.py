@@ -70,9 +70,13 @@ def _prepare_out(out: str) -> str:
         raise ValueError(f"--out {out!r} exists and is not a folder")
     try:
         os.makedirs(parent, exist_ok=True)
-        return tempfile.mkdtemp(prefix=".jaxik-tmp-", dir=parent)
+        tmp = tempfile.mkdtemp(prefix=".jaxik-tmp-", dir=parent)
     except OSError as exc:
         raise ValueError(f"cannot write to --out {out!r}: {exc.strerror}") from None
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; a results folder is not
+    return tmp
 
 
 def _finish_out(tmp: str, out: str) -> None:
