@@ -106,6 +106,8 @@ def _cli(*args):
         (["animate", "--start", "nan"], "finite numbers"),
         (["track", "--paths", "spiral"], "unknown path"),
         (["track", "--steps", "0"], "must be ≥ 1"),
+        (["bench", "--solvers", "newton"], "unknown solver"),
+        (["bench", "--dtypes", "float16"], "--dtypes"),
     ],
 )
 def test_cli_errors_are_one_line_with_nonzero_exit(args, fragment):
@@ -165,3 +167,23 @@ def test_track_writes_rows_figures_and_gif(tmp_path):
     assert data["dls/error"].shape == (8, 12)
     for name in ("tracking.png", "tracking_steps.png", "tracking.gif"):
         assert (out / name).stat().st_size > 1000
+
+
+def test_bench_smoke_writes_json_with_ratios_and_provenance(tmp_path):
+    out = tmp_path / "bench"
+    argv = ["bench", "--solvers", "fast,dls", "--sizes", "3,5", "--dtypes", "float32"]
+    argv += ["--problems", "HHH", "--peers", "none", "--out", str(out)]
+    assert main(argv) == 0
+    results = json.loads((out / "bench.json").read_text())
+    rows = results["rows"]
+    assert {(r["solver"], r["batch"]) for r in rows} == {
+        (s, b) for s in ("fast", "dls") for b in (3, 5)
+    }
+    for r in rows:
+        assert r["dtype"] == "float32" and r["solves_per_s"] > 0 and 0 <= r["success_1e6"] <= 1
+        assert r["compile_s"] >= 0 and r["peak_rss_mb"] > 0
+    assert results["provenance"]["child_devices"]["float32"]  # the child's device list
+    machine = results["against_machine"]["HHH/float32"]
+    assert machine["flops_per_step"] > 100 and 0 < machine["fraction_of_matmul"] < 1
+    assert (out / "throughput.png").stat().st_size > 1000
+    assert (out / "hhh.urdf").read_text().count('type="revolute"') == 3

@@ -21,6 +21,7 @@ from ._arm import (
     repeat_arms as repeat_arms,
     stack_arms as stack_arms,
 )
+from ._fast import fast_solve as fast_solve
 from ._jacobian import (
     ball_jacobian_map as ball_jacobian_map,
     heuristic_ball_axis as heuristic_ball_axis,

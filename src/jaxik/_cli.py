@@ -96,6 +96,15 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--dtype", choices=["float32", "float64"], default="float64")
     an.add_argument("--out", default=os.path.join("results", "animate"))
 
+    be = sub.add_parser("bench", help="throughput, compile time, success; vs optimistix and peers")
+    be.add_argument("--quick", action="store_true", help="float32, a few solvers (< 2 min)")
+    be.add_argument("--dtypes", type=_csv, default=None, help="float32,float64")
+    be.add_argument("--solvers", type=_csv, default=None, help="fast,optx-lm,dls,…")
+    be.add_argument("--sizes", type=_ints, default=None, help="batch sizes, e.g. 1,100,10000")
+    be.add_argument("--problems", type=_csv, default=None, help="HHH,mixed")
+    be.add_argument("--peers", type=_csv, default=None, help="ikpy,rtb or none")
+    be.add_argument("--out", default=os.path.join("results", "bench"))
+
     tr = sub.add_parser("track", help="solvers tracking a moving goal, k steps per frame")
     tr.add_argument("--codes", type=_csv, default=("HHH", "BHH", "PHH"))
     tr.add_argument("--paths", type=_csv, default=("circle", "eight", "outside"))
@@ -199,6 +208,51 @@ def _animate(args) -> int:
     return 0
 
 
+def _bench(args) -> int:
+    import dataclasses
+
+    from ._bench import BenchConfig, run_bench
+
+    config = BenchConfig.quick_config() if args.quick else BenchConfig()
+    changes = {
+        k: v
+        for k, v in dict(
+            dtypes=args.dtypes, solvers=args.solvers, sizes=args.sizes, problems=args.problems
+        ).items()
+        if v is not None
+    }
+    if args.peers is not None:
+        changes["peers"] = () if args.peers == ("none",) else args.peers
+    config = dataclasses.replace(config, **changes)
+    results = run_bench(config, args.out)
+    print(
+        f"{'problem':>7} {'dtype':>8} {'solver':>8} {'batch':>9} {'solves/s':>11} "
+        f"{'succ@1e-6':>9} {'steps':>6} {'compile s':>9} {'cpu/wall':>8} {'RSS MB':>7}"
+    )
+    for r in results["rows"]:
+        head = f"{r['problem']:>7} {r['dtype']:>8} {r['solver']:>8} {r['batch']:>9}"
+        if "skipped" in r:
+            print(f"{head}  skipped: {r['skipped']}")
+            continue
+        print(
+            f"{head} {r['solves_per_s']:>11,.0f} {r['success_1e6']:>9.4f} {r['mean_steps']:>6.1f} "
+            f"{r['compile_s']:>9.2f} {r['cpu_per_wall']:>8.2f} {r['peak_rss_mb']:>7.0f}"
+        )
+    for p in results["peers"]:
+        if "skipped" in p:
+            print(f"peer {p['peer']}: skipped, {p['skipped']}")
+        else:
+            print(
+                f"peer {p['peer']} {p['version']}: {p['solves_per_s']:,.0f} solves/s, "
+                f"success@1e-6 {p['success_1e6']:.4f} ({p['goals']} HHH goals, one at a time)"
+            )
+    for key, v in results.items():
+        if key.startswith("speedup_vs_"):
+            print(f"{key}: {v['ratio']:.1f}×")
+    print(f"results in {args.out}/")
+    return 0
+
+
 def _track(args) -> int:
     import jax
 
@@ -240,9 +294,14 @@ def main(argv: list[str] | None = None) -> int:
             return _animate(args)
         if args.command == "track":
             return _track(args)
+        if args.command == "bench":
+            return _bench(args)
     except ValueError as exc:
         print(f"jaxik: error: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:  # a failed benchmark child: its last error line
+        print(f"jaxik: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("jaxik: interrupted; no results folder was written", file=sys.stderr)
         return 130
