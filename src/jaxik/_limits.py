@@ -35,7 +35,9 @@ def project(arm: Arm, q: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
     lim = arm.ball_limit[..., None]
     # a hair inside, so that the rounded norm of the result never exceeds the limit
     inside = 1.0 - 4 * jnp.finfo(q.dtype).eps
-    scale = jnp.where(tiny | (n <= lim), 1.0, inside * lim / n)
+    keep = tiny | (n <= lim) | ~jnp.isfinite(lim)
+    safe_lim = jnp.where(jnp.isfinite(lim), lim, 1.0)  # no inf/n: its gradient is NaN
+    scale = jnp.where(keep, 1.0, inside * safe_lim / n)
     return jnp.where(_ball_mask(arm), q * scale, q)
 
 

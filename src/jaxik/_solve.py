@@ -20,10 +20,12 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import lineax as lx
+import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float
 
 from ._arm import Arm
+from ._implicit import implicit_solution
 from ._kinematics import end_effector
 from ._limits import project
 from ._sample import random_pose
@@ -83,7 +85,9 @@ def _check_finite(name: str, x: Array) -> Array:
     return eqx.error_if(x, ~jnp.all(jnp.isfinite(x)), f"{name} must be finite")
 
 
-def _check_settings(max_steps: int, tol: float, loop: str, restarts: int, patience: int) -> None:
+def _check_settings(
+    max_steps: int, tol: float, loop: str, restarts: int, patience: int, adjoint: str
+) -> None:
     for name, value, least in (("restarts", restarts, 0), ("patience", patience, 1)):
         if not isinstance(value, int) or isinstance(value, bool) or value < least:
             raise ValueError(f"{name} must be an integer ≥ {least}, got {value!r}")
@@ -93,16 +97,30 @@ def _check_settings(max_steps: int, tol: float, loop: str, restarts: int, patien
         raise ValueError(f"tol must be a positive finite number, got {tol!r}")
     if loop not in ("while", "scan"):
         raise ValueError(f"loop must be 'while' or 'scan', got {loop!r}")
+    if adjoint not in ("implicit", "unrolled"):
+        raise ValueError(f"adjoint must be 'implicit' or 'unrolled', got {adjoint!r}")
+    if adjoint == "unrolled" and loop != "scan":
+        raise ValueError(
+            "adjoint='unrolled' differentiates through the loop: it needs loop='scan' "
+            "(a while-loop cannot be reverse-differentiated)"
+        )
 
 
-def _settings(solver, max_steps, tol, loop, restarts, patience) -> tuple[AbstractSolver, dict]:
+def _settings(
+    solver, max_steps, tol, loop, restarts, patience, adjoint="implicit"
+) -> tuple[AbstractSolver, dict]:
     """The solver object and checked settings, the solver's defaults filled in."""
     solver = get_solver(solver)
     max_steps = solver.default_max_steps if max_steps is None else max_steps
     patience = solver.default_patience if patience is None else patience
-    _check_settings(max_steps, tol, loop, restarts, patience)
+    _check_settings(max_steps, tol, loop, restarts, patience, adjoint)
     return solver, dict(
-        max_steps=max_steps, tol=tol, loop=loop, restarts=restarts, patience=patience
+        max_steps=max_steps,
+        tol=tol,
+        loop=loop,
+        restarts=restarts,
+        patience=patience,
+        adjoint=adjoint,
     )
 
 
@@ -263,6 +281,7 @@ def solve(
     loop: Literal["while", "scan"] = "while",
     restarts: int = DEFAULT_RESTARTS,
     patience: int | None = None,
+    adjoint: Literal["implicit", "unrolled"] = "implicit",
 ) -> Solution:
     """Position IK: q within the joint limits minimising ‖G − E(q)‖.
 
@@ -278,15 +297,33 @@ def solve(
     at its distance, and the approach to the closest point can be slow). The returned
     q is the best iterate seen. Compiled once per (solver, settings, arm code); works
     under jit and vmap.
+
+    Differentiable: ``q`` and ``error`` carry derivatives with respect to the goal and
+    the arm's float parameters (links, axes, limits). ``adjoint="implicit"`` (default)
+    uses the implicit function theorem at the solution (`_implicit`: the minimum-norm
+    derivative for redundant arms, zero along a clamped limit direction);
+    ``adjoint="unrolled"`` differentiates through every iteration (needs
+    ``loop="scan"``).
     """
-    solver, settings = _settings(solver, max_steps, tol, loop, restarts, patience)
+    solver, settings = _settings(solver, max_steps, tol, loop, restarts, patience, adjoint)
     goal, qp0, flat = _prepare(arm, goal, q0)
     return _solve_jit(solver, arm, goal, qp0, tuple(settings.values()), flat)
 
 
 @eqx.filter_jit
 def _solve_jit(solver, arm, goal, qp0, settings, flat) -> Solution:
-    q, err, k, result, history, attempts = _run(solver, arm, goal, qp0, *settings)
+    *loop_settings, adjoint = settings
+    if adjoint == "implicit":
+        no_grad = jax.lax.stop_gradient
+        q, err, k, result, history, attempts = _run(
+            solver, no_grad(arm), no_grad(goal), no_grad(qp0), *loop_settings
+        )
+        # the pseudo-inverse cutoff (relative): √eps, above the noise of H in this dtype
+        q = implicit_solution(q, arm, goal, float(np.sqrt(np.finfo(q.dtype).eps)))
+        e = jnp.linalg.norm(goal - end_effector(arm, q))
+        err = no_grad(err) + (e - no_grad(e))  # the loop's value, the solution's derivative
+    else:
+        q, err, k, result, history, attempts = _run(solver, arm, goal, qp0, *loop_settings)
     q_out = arm.to_flat(q) if flat else q
     return Solution(
         q=q_out,
@@ -329,9 +366,10 @@ def prepare_batch(
     loop: Literal["while", "scan"] = "while",
     restarts: int = DEFAULT_RESTARTS,
     patience: int | None = None,
+    adjoint: Literal["implicit", "unrolled"] = "implicit",
 ) -> tuple:
     """Check a batch and fill in its defaults: the arguments of the compiled call."""
-    solver, settings = _settings(solver, max_steps, tol, loop, restarts, patience)
+    solver, settings = _settings(solver, max_steps, tol, loop, restarts, patience, adjoint)
     goals = jnp.asarray(goals)
     if goals.ndim != 2 or goals.shape[1] != 3:
         raise ValueError(f"goals must have shape (batch, 3), got {goals.shape}")

@@ -1,0 +1,131 @@
+"""Derivatives of IK solutions: implicit (default) against central differences of the
+full solve and against unrolled differentiation; the minimum-norm derivative of a
+redundant arm; finite derivatives at singular and limit-active solutions; grad, jacfwd,
+jacrev and vmap; float32."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxik as jk
+from helpers import key
+
+# A spatial 3R arm (z, x, x axes): three DoF for a 3-D goal, so q*(G) is locally unique.
+SPATIAL = jk.Arm.from_code("HHH", axes=[[0, 0, 1], [1, 0, 0], [1, 0, 0]])
+
+
+def _interior_goals(arm, count, seed):
+    """Goals whose generating poses stay clear of the hinge limits (no active limit)."""
+    keys = jax.random.split(key(seed), count)
+    q = jax.vmap(jk.random_pose, in_axes=(0, None))(keys, arm) * 0.6
+    return jax.vmap(jk.end_effector, in_axes=(None, 0))(arm, q), q
+
+
+def _solve_q(arm, goal, **kw):
+    return jk.solve(arm, goal, tol=1e-13, solver="dls", **kw).q
+
+
+def _central(f, x, h=1e-6):
+    cols = []
+    for i in range(x.size):
+        d = jnp.zeros_like(x).reshape(-1).at[i].set(h).reshape(x.shape)
+        cols.append((np.asarray(f(x + d)) - np.asarray(f(x - d))) / (2 * h))
+    return np.stack(cols, axis=-1)
+
+
+def test_goal_derivative_matches_central_differences_of_the_solve():
+    goals, _ = _interior_goals(SPATIAL, 3, 1)
+    for g in goals:
+        D = jax.jacfwd(lambda g: _solve_q(SPATIAL, g))(g)  # (3 flat joints, 3)
+        np.testing.assert_allclose(D, _central(lambda g: _solve_q(SPATIAL, g), g), atol=1e-6)
+        np.testing.assert_allclose(jax.jacrev(lambda g: _solve_q(SPATIAL, g))(g), D, atol=1e-12)
+
+
+def test_link_derivative_matches_central_differences_of_the_solve():
+    goals, _ = _interior_goals(SPATIAL, 2, 2)
+
+    def objective(links, g):
+        arm = eqx.tree_at(lambda a: a.links, SPATIAL, links)
+        return jnp.sum(jnp.sin(_solve_q(arm, g)))
+
+    for g in goals:
+        grad = jax.grad(objective)(SPATIAL.links, g)
+        fd = _central(lambda lk, g=g: objective(lk, g), SPATIAL.links)
+        np.testing.assert_allclose(grad, fd.reshape(grad.shape), atol=1e-6)
+        assert float(jnp.abs(grad).max()) > 1e-2  # not vacuous
+
+
+def test_implicit_matches_unrolled_where_the_solution_is_unique():
+    poses = jnp.array([[0.4, 0.6, -0.9], [-0.7, -0.5, 1.2], [1.1, 0.3, 0.8]])  # bent
+    for g in jax.vmap(lambda q: jk.end_effector(SPATIAL, q))(poses):
+        q_imp = _solve_q(SPATIAL, g)
+        q_unr = _solve_q(SPATIAL, g, adjoint="unrolled", loop="scan", max_steps=100)
+        np.testing.assert_allclose(q_imp, q_unr, atol=1e-10)  # the same solution
+        D_imp = jax.jacfwd(lambda g: _solve_q(SPATIAL, g))(g)
+        unrolled = lambda g: _solve_q(SPATIAL, g, adjoint="unrolled", loop="scan", max_steps=100)  # noqa: E731
+        np.testing.assert_allclose(jax.jacrev(unrolled)(g), D_imp, atol=1e-8)
+
+
+@pytest.mark.parametrize("code", ["BHH", "HHH"])
+def test_redundant_arm_gets_the_minimum_norm_derivative(code):
+    """BHH has 5 DoF; the planar HHH has 3 for a 2-D task. dq*/dG is J⁺ restricted to
+    the reachable directions: J·D = the projector onto range(J), D ⟂ null(J)."""
+    arm = jk.Arm.from_code(code)
+    goals, _ = _interior_goals(arm, 3, 4)
+    for g in goals:
+        q = _solve_q(arm, g)
+        D = np.asarray(jax.jacfwd(lambda g: _solve_q(arm, g))(g))  # (n_dof, 3)
+        J = np.asarray(jk.jacobian(arm, q, "autodiff"))  # flat, (3, n_dof)
+        Jp = np.linalg.pinv(J, rcond=1e-10)
+        np.testing.assert_allclose(J @ D, J @ Jp, atol=1e-8)
+        np.testing.assert_allclose(D, Jp, atol=1e-8)  # minimum norm: in the row space
+
+
+def test_derivative_is_finite_at_a_singular_and_at_a_limit_active_solution():
+    arm = jk.Arm.from_code("HHH")
+    stretched = jnp.array([0.0, 3.0, 0.0])  # full stretch: J loses rank
+    D = jax.jacfwd(lambda g: jk.solve(arm, g, tol=1e-12).q)(stretched)
+    assert bool(jnp.all(jnp.isfinite(D)))
+    # beyond reach behind the base: the base hinge sits at its −150° limit (SDLS
+    # projects onto the bound exactly; optimistix's sigmoid only approaches it)
+    far = jnp.array([0.3, -4.0, 0.0])
+    solve = lambda arm, g: jk.solve(arm, g, solver="sdls").q  # noqa: E731
+    q = solve(arm, far)
+    assert float(q[0]) == float(arm.lower[0, 0])
+    D = jax.jacfwd(lambda g: solve(arm, g))(far)
+    assert bool(jnp.all(jnp.isfinite(D)))
+    np.testing.assert_array_equal(D[0], 0.0)  # the clamped joint does not move
+    # ... but it follows its bound when the bound moves
+    moved = lambda lo: solve(eqx.tree_at(lambda a: a.lower, arm, lo), far)[0]  # noqa: E731
+    lower = jax.jacfwd(moved)(arm.lower)
+    assert float(lower[0, 0]) == pytest.approx(1.0)
+
+
+def test_vmap_of_grad_and_float32():
+    arm = jk.Arm.from_code("BHH", dtype=jnp.float32)
+    goals, _ = _interior_goals(arm, 6, 5)
+    f = lambda g: jnp.sum(jk.solve(arm, g, solver="sdls").q ** 2)  # noqa: E731
+    grads = jax.vmap(jax.grad(f))(goals)
+    assert grads.shape == (6, 3) and grads.dtype == jnp.float32
+    assert bool(jnp.all(jnp.isfinite(grads)))
+    one = jax.grad(f)(goals[2])
+    np.testing.assert_allclose(grads[2], one, rtol=1e-4, atol=1e-5)
+
+
+def test_error_is_differentiable_and_unreachable_gradient_is_the_envelope():
+    """At an unreachable goal d‖G − E(q*)‖/dG = the unit residual (envelope theorem)."""
+    arm = jk.Arm.from_code("HHH")
+    g = jnp.array([0.6, 4.0, 0.0])
+    sol = jk.solve(arm, g, tol=1e-12)
+    r = g - jk.end_effector(arm, sol.q)
+    grad = jax.grad(lambda g: jk.solve(arm, g, tol=1e-12).error)(g)
+    np.testing.assert_allclose(grad, r / jnp.linalg.norm(r), atol=1e-6)
+
+
+def test_unrolled_needs_scan():
+    with pytest.raises(ValueError, match="loop='scan'"):
+        jk.solve(SPATIAL, jnp.ones(3), adjoint="unrolled")
+    with pytest.raises(ValueError, match="adjoint"):
+        jk.solve(SPATIAL, jnp.ones(3), adjoint="magic")  # type: ignore[arg-type]
