@@ -320,7 +320,9 @@ def _solve_jit(solver, arm, goal, qp0, settings, flat) -> Solution:
         )
         # the pseudo-inverse cutoff (relative): √eps, above the noise of H in this dtype
         q = implicit_solution(q, arm, goal, float(np.sqrt(np.finfo(q.dtype).eps)))
-        e = jnp.linalg.norm(goal - end_effector(arm, q))
+        r = goal - end_effector(arm, q)
+        sq = jnp.sum(r * r)
+        e = jnp.where(sq > 0, jnp.sqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)  # finite at 0
         err = no_grad(err) + (e - no_grad(e))  # the loop's value, the solution's derivative
     else:
         q, err, k, result, history, attempts = _run(solver, arm, goal, qp0, *loop_settings)
