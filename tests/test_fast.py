@@ -20,23 +20,16 @@ PER_CODE = 6
 ARMS, GOALS, LABELS = jk.mixed_batch(key(40), CODES, PER_CODE)
 
 
-def _lanes(arms, x):
+def _lanes(x):
     """A batch-first array as the fast path holds it: lanes last."""
     return jnp.moveaxis(x, 0, -1)
 
 
 def test_batch_minor_kinematics_match_frames_and_the_analytic_jacobian():
     B = len(GOALS)
-    L = _fast._Lanes(
-        ARMS.joint_types.T,
-        _lanes(ARMS, ARMS.axes),
-        _lanes(ARMS, ARMS.links),
-        _lanes(ARMS, ARMS.lower),
-        _lanes(ARMS, ARMS.upper),
-        ARMS.ball_limit.T,
-    )
+    L = _fast._soa(ARMS, B)
     q = jax.vmap(jk.random_pose)(jax.random.split(key(41), B), ARMS)
-    ps, Rs, _ = _fast._fk(L, _lanes(ARMS, q))
+    ps, Rs, _ = _fast._fk(L, _lanes(q))
     fr = jax.vmap(jk.frames)(ARMS, q)
     np.testing.assert_allclose(jnp.moveaxis(jnp.stack(ps), -1, 0), fr.positions, atol=1e-13)
     np.testing.assert_allclose(jnp.moveaxis(jnp.stack(Rs), -1, 0), fr.rotations[:, :-1], atol=1e-13)

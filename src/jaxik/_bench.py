@@ -230,17 +230,7 @@ def _flops_per_step(dtype, problem, seed) -> float:
 
     arms, goals = _problem(problem, 1024, seed, dtype)
     B = goals.shape[0]
-    cols = lambda x, nd: jnp.moveaxis(  # noqa: E731
-        jnp.broadcast_to(x, (B,) + x.shape) if x.ndim == nd else x, 0, -1
-    )
-    L = _fast._Lanes(
-        cols(arms.joint_types, 1),
-        cols(arms.axes, 2),
-        cols(arms.links, 2),
-        cols(arms.lower, 2),
-        cols(arms.upper, 2),
-        cols(arms.ball_limit, 1),
-    )
+    L = _fast._soa(arms, B)
     q = jnp.zeros((arms.n_joints, 3, B), dtype)
     step = lambda L, g, q: _fast._step(L, g, q, 0.1, 0.78)  # noqa: E731
     cost: Any = jax.jit(step).lower(L, goals.T, q).compile().cost_analysis()
@@ -288,11 +278,12 @@ def child(config: BenchConfig, dtype_name: str) -> dict:
         for solver in config.solvers:
             for size in sorted(config.sizes):
                 row: dict = dict(problem=problem, solver=solver, dtype=dtype_name, batch=size)
-                if rows and any(
-                    r["problem"] == problem and r["solver"] == solver and r.get("skipped") is None
-                    and r["steady_s"] * size / r["batch"] > config.time_cap
-                    for r in rows
-                ):  # fmt: skip
+                done = [
+                    r for r in rows
+                    if (r["problem"], r["solver"]) == (problem, solver) and "steady_s" in r
+                ]  # fmt: skip
+                # project from the largest batch measured so far (small ones are overhead)
+                if done and done[-1]["steady_s"] * size / done[-1]["batch"] > config.time_cap:
                     row["skipped"] = f"projected > {config.time_cap:g} s per call"
                     rows.append(row)
                     continue

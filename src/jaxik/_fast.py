@@ -1,22 +1,24 @@
-"""`fast_solve`: a lean, batch-major damped-least-squares path for throughput.
+"""`fast_solve`: a lean, batch-minor damped-least-squares path for throughput.
 
 The general driver (`solve_batch`) records a history, checks restarts every step and
 evaluates FK twice per step; that is right for comparing solvers, not for speed. Here
-the same mathematics as `DampedLeastSquares` (analytic cross-product Jacobian, a
-one-pass active set at box limits, a step cap, projection, ball joints retracted on
-SO(3)) is written on *batch-minor* arrays — every quantity has the batch as its last
-axis, every 3×3 product is spelled out elementwise — so that XLA fuses a step into a
-few vectorised loops over the batch instead of many tiny matrix ops per lane.
+one step is: FK (keeping each joint's frame), the analytic cross-product Jacobian, a
+damped step Jᵀ(JJᵀ + λ²I)⁻¹e with λ² = μ‖e‖² (Levenberg–Marquardt damping that vanishes
+at the goal) solved in closed form, a one-pass active set at box limits, a step cap,
+ball joints moved by ω + J_l(ω)⁻¹δ (composition to first order, reusing the FK's trig)
+and projection. It is written on *batch-minor* arrays — every quantity has the batch as
+its last axis and every small sum is spelled out as adds of slices (XLA's CPU
+reductions over short non-minor axes are many times slower) — so that XLA fuses a step
+into vectorised loops over the batch instead of many tiny matrix ops per lane.
 
-Rounds: all lanes start from the default pose (or ``q0``) and take up to ``steps[0]``
-steps; the lanes still above ``tol`` are gathered into a smaller batch (a fixed budget,
-``budget`` of the chunk per round) and restart from random in-limit poses drawn from
-(seed, lane index, round) — so a lane's result does not depend on the others, and a
-sharded run gives the same answers as an unsharded one. Each round's loop stops as
-soon as all its lanes are within ``tol``.
+Rounds: round 0 takes every lane from q0; then each of ``rounds`` rounds gathers the
+lanes still above ``tol`` (at most ``budget`` of the chunk) into ``starts`` copies each —
+copy 0 continues from the lane's best pose, the others restart from random in-limit
+poses keyed by (seed, lane, round, copy) — and keeps the best copy. A lane stops moving
+once within ``tol``, so its result does not depend on the other lanes. Chunks of the
+batch go through `lax.map`, each chunk sharded over the CPU devices with `shard_map`.
 
-`Arm` layouts are transposed once per call (`_soa`); the FK here is checked against
-`frames` in the tests.
+The kinematics here are checked against `frames` and `analytic_jacobian` in the tests.
 """
 
 import functools
