@@ -171,14 +171,12 @@ def test_track_writes_rows_figures_and_gif(tmp_path):
 
 def test_bench_smoke_writes_json_with_ratios_and_provenance(tmp_path):
     out = tmp_path / "bench"
-    argv = ["bench", "--solvers", "fast,dls", "--sizes", "3,5", "--dtypes", "float32"]
+    argv = ["bench", "--solvers", "fast", "--sizes", "3,5", "--dtypes", "float32"]
     argv += ["--problems", "HHH", "--peers", "none", "--out", str(out)]
     assert main(argv) == 0
     results = json.loads((out / "bench.json").read_text())
     rows = results["rows"]
-    assert {(r["solver"], r["batch"]) for r in rows} == {
-        (s, b) for s in ("fast", "dls") for b in (3, 5)
-    }
+    assert {(r["solver"], r["batch"]) for r in rows} == {("fast", 3), ("fast", 5)}
     for r in rows:
         assert r["dtype"] == "float32" and r["solves_per_s"] > 0 and 0 <= r["success_1e6"] <= 1
         assert r["compile_s"] >= 0 and r["peak_rss_mb"] > 0

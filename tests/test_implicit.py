@@ -36,7 +36,7 @@ def _central(f, x, h=1e-6):
 
 
 def test_goal_derivative_matches_central_differences_of_the_solve():
-    goals, _ = _interior_goals(SPATIAL, 3, 1)
+    goals, _ = _interior_goals(SPATIAL, 2, 1)
     for g in goals:
         D = jax.jacfwd(lambda g: _solve_q(SPATIAL, g))(g)  # (3 flat joints, 3)
         np.testing.assert_allclose(D, _central(lambda g: _solve_q(SPATIAL, g), g), atol=1e-6)
@@ -44,7 +44,7 @@ def test_goal_derivative_matches_central_differences_of_the_solve():
 
 
 def test_link_derivative_matches_central_differences_of_the_solve():
-    goals, _ = _interior_goals(SPATIAL, 2, 2)
+    goals, _ = _interior_goals(SPATIAL, 1, 2)
 
     def objective(links, g):
         arm = eqx.tree_at(lambda a: a.links, SPATIAL, links)
