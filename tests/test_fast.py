@@ -107,6 +107,8 @@ def test_bad_batches_are_rejected():
         jk.fast_solve(ARMS, GOALS[:5])
     with pytest.raises(ValueError, match="dtype"):
         jk.fast_solve(ARMS, GOALS.astype(jnp.float32))
+    with pytest.raises(ValueError, match="padded"):
+        jk.fast_solve(ARMS, GOALS, jnp.zeros((len(GOALS), 5)))
 
 
 SHARDED = textwrap.dedent(

@@ -427,7 +427,12 @@ def fast_solve(
     n = arms.n_joints
     if q0 is None:
         q0 = jax.vmap(Arm.default_pose)(arms) if batched else arms.default_pose()[None]
-    q0 = jnp.broadcast_to(jnp.asarray(q0, arms.dtype), (B, n, 3))
+    q0 = jnp.asarray(q0, arms.dtype)
+    if q0.shape[-2:] != (n, 3) or q0.ndim not in (2, 3) or q0.ndim == 3 and len(q0) not in (1, B):
+        raise ValueError(
+            f"q0 must be padded poses, shape ({B}, {n}, 3) or ({n}, 3), got {q0.shape}"
+        )
+    q0 = jnp.broadcast_to(q0, (B, n, 3))
     devices = tuple(jax.devices() if devices is None else devices)
     size = min(chunk, B)
     size = -(-size // len(devices)) * len(devices)  # a multiple of the device count
