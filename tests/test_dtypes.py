@@ -35,8 +35,8 @@ SCRIPT = textwrap.dedent(
 # dogleg are only required to stay finite and within limits).
 LEAST = {"lm": 0.9, "bfgs": 0.9, "dls": 0.9, "pinv": 0.9, "sdls": 0.9, "jt-buss": 0.75}
 GROUPS = {
-    "own": ["jt", "jt-buss", "pinv", "dls", "sdls"],
-    "optimistix": ["lm", "gn", "dogleg", "bfgs"],
+    "own": ["jt-buss", "dls", "sdls"],  # jt and pinv share this code path (CI minutes)
+    "optimistix": ["lm", "bfgs"],  # gn and dogleg: the same adapter
 }
 
 

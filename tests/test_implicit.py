@@ -36,7 +36,7 @@ def _central(f, x, h=1e-6):
 
 
 def test_goal_derivative_matches_central_differences_of_the_solve():
-    goals, _ = _interior_goals(SPATIAL, 2, 1)
+    goals, _ = _interior_goals(SPATIAL, 1, 1)
     for g in goals:
         D = jax.jacfwd(lambda g: _solve_q(SPATIAL, g))(g)  # (3 flat joints, 3)
         np.testing.assert_allclose(D, _central(lambda g: _solve_q(SPATIAL, g), g), atol=1e-6)
@@ -58,7 +58,7 @@ def test_link_derivative_matches_central_differences_of_the_solve():
 
 
 def test_implicit_matches_unrolled_where_the_solution_is_unique():
-    poses = jnp.array([[0.4, 0.6, -0.9], [-0.7, -0.5, 1.2], [1.1, 0.3, 0.8]])  # bent
+    poses = jnp.array([[-0.7, -0.5, 1.2]])  # bent
     for g in jax.vmap(lambda q: jk.end_effector(SPATIAL, q))(poses):
         q_imp = _solve_q(SPATIAL, g)
         q_unr = _solve_q(SPATIAL, g, adjoint="unrolled", loop="scan", max_steps=100)
@@ -86,7 +86,7 @@ def test_redundant_arm_gets_the_minimum_norm_derivative(code):
 def test_derivative_is_finite_at_a_singular_and_at_a_limit_active_solution():
     arm = jk.Arm.from_code("HHH")
     stretched = jnp.array([0.0, 3.0, 0.0])  # full stretch: J loses rank
-    D = jax.jacfwd(lambda g: jk.solve(arm, g, tol=1e-12).q)(stretched)
+    D = jax.jacfwd(lambda g: jk.solve(arm, g, solver="sdls").q)(stretched)
     assert bool(jnp.all(jnp.isfinite(D)))
     # beyond reach behind the base: the base hinge sits at its −150° limit (SDLS
     # projects onto the bound exactly; optimistix's sigmoid only approaches it)

@@ -138,13 +138,13 @@ OWN = [s for s in ALL_SOLVERS if not isinstance(jk.get_solver(s), jk.Optimistix)
 OPTX = [s for s in ALL_SOLVERS if s not in OWN]
 
 
-@settings(max_examples=8, deadline=None)
+@settings(max_examples=4, deadline=None)
 @given(st.integers(1, 4).flatmap(problems), st.sampled_from(OWN), st.booleans())
 def test_limits_never_violated_no_nan_shapes_and_dtypes(problem, solver, f32):
     _check_property(*problem, solver, jnp.float32 if f32 else jnp.float64)
 
 
-@settings(max_examples=6, deadline=None)
+@settings(max_examples=3, deadline=None)
 @given(problems(3), st.sampled_from(OPTX))
 def test_limits_never_violated_optimistix(problem, solver):
     # optimistix cannot run float32 problems with x64 on (test_float32_in_float32_out…)

@@ -1,0 +1,96 @@
+"""The motion and benchmark jobs end to end on tiny settings, and their CLI errors
+(apart from the sweep's group, so that xdist spreads them over the workers)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from jaxik._cli import main
+
+
+def _cli(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "jaxik", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["animate", "--frames", "1"], "frames must be ≥ 2"),
+        (["animate", "--code", "BHH", "--start", "0.1,0.2"], "start pose"),
+        (["animate", "--end", "0,0,0,3,0"], "outside the joint limits"),
+        (["animate", "--start-goal", "1,1,1"], "both --start-goal and --end-goal"),
+        (["animate", "--start", "nan"], "finite numbers"),
+        (["track", "--paths", "spiral"], "unknown path"),
+        (["track", "--steps", "0"], "must be ≥ 1"),
+        (["bench", "--solvers", "newton"], "unknown solver"),
+        (["bench", "--dtypes", "float16"], "--dtypes"),
+    ],
+)
+def test_job_errors_are_one_line_with_nonzero_exit(args, fragment):
+    proc = _cli(*args)
+    assert proc.returncode != 0
+    assert fragment in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+def test_animate_writes_gif_and_arrays(tmp_path):
+    from PIL import Image
+
+    out = tmp_path / "anim"
+    assert main(["animate", "--code", "BHH", "--frames", "4", "--out", str(out)]) == 0
+    with Image.open(out / "animation.gif") as im:
+        assert im.n_frames == 4
+    data = np.load(out / "motion.npz")
+    assert data["joint/q"].shape == (4, 3, 3) and data["task/error"].shape == (4,)
+    summary = json.loads((out / "animation.json").read_text())["summary"]
+    assert summary["task"]["final_error"] <= 1e-6
+    assert summary["joint"]["start_q"] == summary["task"]["start_q"]
+    assert not [p for p in os.listdir(tmp_path) if p.startswith(".jaxik-tmp")]
+
+
+def test_track_writes_rows_figures_and_gif(tmp_path):
+    out = tmp_path / "track"
+    argv = ["track", "--codes", "HHH,BHH", "--paths", "eight,outside", "--solvers", "jt,dls"]
+    argv += ["--steps", "1,4", "--frames", "12", "--no-progress", "--out", str(out)]
+    assert main(argv) == 0
+    results = json.loads((out / "tracking.json").read_text())
+    rows = results["rows"]
+    assert len(rows) == 2 * 2 * 2 * 2
+    assert results["provenance"]["config"]["steps"] == [1, 4]
+    err = {(r["code"], r["path"], r["solver"], r["steps"]): r for r in rows}
+    for code in ("HHH", "BHH"):
+        # the seed's Jᵀ gap, and the outside path's forced distance
+        assert (
+            err[(code, "eight", "jt", 1)]["mean_error"]
+            > err[(code, "eight", "dls", 1)]["mean_error"]
+        )
+        assert err[(code, "outside", "dls", 4)]["max_error"] > 0.3
+    data = np.load(out / "tracking.npz")
+    assert data["dls/error"].shape == (8, 12)
+    for name in ("tracking.png", "tracking_steps.png", "tracking.gif"):
+        assert (out / name).stat().st_size > 1000
+
+
+def test_bench_smoke_writes_json_with_ratios_and_provenance(tmp_path):
+    out = tmp_path / "bench"
+    argv = ["bench", "--solvers", "fast", "--sizes", "3,5", "--dtypes", "float32"]
+    argv += ["--problems", "HHH", "--peers", "none", "--out", str(out)]
+    assert main(argv) == 0
+    results = json.loads((out / "bench.json").read_text())
+    rows = results["rows"]
+    assert {(r["solver"], r["batch"]) for r in rows} == {("fast", 3), ("fast", 5)}
+    for r in rows:
+        assert r["dtype"] == "float32" and r["solves_per_s"] > 0 and 0 <= r["success_1e6"] <= 1
+        assert r["compile_s"] >= 0 and r["peak_rss_mb"] > 0
+    assert results["provenance"]["child_devices"]["float32"]  # the child's device list
+    machine = results["against_machine"]["HHH/float32"]
+    assert machine["flops_per_step"] > 100 and 0 < machine["fraction_of_matmul"] < 1
+    assert (out / "throughput.png").stat().st_size > 1000
+    assert (out / "hhh.urdf").read_text().count('type="revolute"') == 3
