@@ -1,5 +1,8 @@
 """The shared catalogue: arm codes, arms and random in-limit poses."""
 
+import subprocess
+import sys
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -37,3 +40,14 @@ def central_difference(f, x, h=1e-6):
             (np.asarray(f(jnp.asarray(x + d))) - np.asarray(f(jnp.asarray(x - d)))) / (2 * h)
         )
     return np.stack(cols, axis=-1)
+
+
+def assert_cli_error(*args: str, fragment: str) -> None:
+    """``python -m jaxik ARGS`` fails with one line naming ``fragment``, no traceback."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "jaxik", *args], capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode != 0
+    assert fragment in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr

@@ -3,12 +3,11 @@
 import csv
 import json
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
+from helpers import assert_cli_error
 from jaxik._cli import main
 from jaxik._plots import FIGURES, plot_results
 
@@ -83,12 +82,6 @@ def test_same_seed_same_results(sweep_dir, tmp_path):
     assert values(out) == values(sweep_dir)
 
 
-def _cli(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "jaxik", *args], capture_output=True, text=True, timeout=300
-    )
-
-
 @pytest.mark.parametrize(
     "args, fragment",
     [
@@ -102,11 +95,7 @@ def _cli(*args):
     ],
 )
 def test_cli_errors_are_one_line_with_nonzero_exit(args, fragment):
-    proc = _cli(*args)
-    assert proc.returncode != 0
-    assert fragment in proc.stderr
-    assert "Traceback" not in proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert_cli_error(*args, fragment=fragment)
 
 
 def test_failed_run_leaves_no_results_folder(tmp_path, monkeypatch):

@@ -3,19 +3,12 @@
 
 import json
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
+from helpers import assert_cli_error
 from jaxik._cli import main
-
-
-def _cli(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "jaxik", *args], capture_output=True, text=True, timeout=300
-    )
 
 
 @pytest.mark.parametrize(
@@ -33,11 +26,7 @@ def _cli(*args):
     ],
 )
 def test_job_errors_are_one_line_with_nonzero_exit(args, fragment):
-    proc = _cli(*args)
-    assert proc.returncode != 0
-    assert fragment in proc.stderr
-    assert "Traceback" not in proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert_cli_error(*args, fragment=fragment)
 
 
 def test_animate_writes_gif_and_arrays(tmp_path):
