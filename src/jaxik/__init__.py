@@ -22,6 +22,7 @@ from ._arm import (
     stack_arms as stack_arms,
 )
 from ._fast import fast_solve as fast_solve
+from ._interactive import JointSpec as JointSpec, Session as Session
 from ._jacobian import (
     ball_jacobian_map as ball_jacobian_map,
     heuristic_ball_axis as heuristic_ball_axis,
@@ -71,5 +72,6 @@ from ._solver import (
     PseudoInverse as PseudoInverse,
     SelectivelyDampedLeastSquares as SelectivelyDampedLeastSquares,
 )
+from ._viewer import Viewer as Viewer
 
 __version__ = importlib.metadata.version("jaxik")

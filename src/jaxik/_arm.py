@@ -291,7 +291,13 @@ def stack_arms(arms: Sequence[Arm]) -> Arm:
     if len(dtypes) != 1:
         raise ValueError(f"stack_arms needs arms of one dtype, got {dtypes}")
     arms = [dataclasses.replace(a, code=None) for a in arms]
-    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *arms)
+
+    def stack(*xs):
+        if all(_is_concrete(x) for x in xs):  # one host copy: jnp.stack of 1000s is slow
+            return jnp.asarray(np.stack([np.asarray(x) for x in xs]), dtype=xs[0].dtype)
+        return jnp.stack(xs)
+
+    return jax.tree_util.tree_map(stack, *arms)
 
 
 def repeat_arms(arms: Sequence[Arm], counts: Sequence[int]) -> Arm:

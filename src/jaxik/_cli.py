@@ -1,4 +1,5 @@
-"""The ``jaxik`` command line: ``sweep`` (the main job), ``plot``, ``animate``, ``track``.
+"""The ``jaxik`` command line: ``sweep`` (the main job), ``plot``, ``animate``, ``track``,
+``bench`` and ``view``.
 
 Errors in the user's input end with a one-line message and exit status 2, never a
 traceback.
@@ -114,7 +115,28 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--dtype", choices=["float32", "float64"], default="float64")
     tr.add_argument("--out", default=os.path.join("results", "track"))
     tr.add_argument("--no-progress", action="store_true")
+
+    vi = sub.add_parser("view", help="the interactive viewer in a web browser (viewer extra)")
+    vi.add_argument("--code", default="HHH", help="arm code over H/P/B (default HHH)")
+    vi.add_argument("--solver", default="jt-buss", help="live solver (default jt-buss)")
+    vi.add_argument("--steps", type=_positive_int, default=10, help="solver steps per frame")
+    vi.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
+    vi.add_argument("--port", type=int, default=8080, help="port (default 8080; 0: any free)")
+    vi.add_argument("--dtype", choices=["float32", "float64"], default="float64")
     return parser
+
+
+def _view(args) -> int:
+    import jax
+
+    jax.config.update("jax_enable_x64", args.dtype == "float64")
+    from ._interactive import Session
+    from ._viewer import check_address, serve
+
+    check_address(args.host, args.port)
+    session = Session(args.code, solver=args.solver, steps=args.steps)
+    serve(session, args.host, args.port)
+    return 0
 
 
 def _sweep(args) -> int:
@@ -296,6 +318,8 @@ def main(argv: list[str] | None = None) -> int:
             return _track(args)
         if args.command == "bench":
             return _bench(args)
+        if args.command == "view":
+            return _view(args)
     except ValueError as exc:
         print(f"jaxik: error: {exc}", file=sys.stderr)
         return 2
@@ -303,7 +327,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"jaxik: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print("jaxik: interrupted; no results folder was written", file=sys.stderr)
+        if args.command == "view":
+            print("jaxik: viewer stopped", file=sys.stderr)
+        else:
+            print("jaxik: interrupted; no results folder was written", file=sys.stderr)
         return 130
     return 2
 

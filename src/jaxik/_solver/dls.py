@@ -2,6 +2,7 @@
 
 from typing import ClassVar
 
+import jax
 import jax.numpy as jnp
 
 from ._base import AbstractDifferentialSolver, _check_jacobian
@@ -12,9 +13,10 @@ class DampedLeastSquares(AbstractDifferentialSolver):
 
     A 3×3 symmetric positive-definite solve per step, well defined at singular poses.
     Larger λ is smoother and slower near the goal; Buss uses λ = 0.6 for his chains.
+    λ may be a JAX scalar: then it is data, and changing it does not recompile.
     """
 
-    damping: float = 0.05  # chosen by experiments/tune_dls.py (README)
+    damping: float | jax.Array = 0.05  # chosen by experiments/tune_dls.py (README)
     jacobian: str = "analytic"
     max_step: float | None = 0.7853981633974483  # 45°, Buss's MaxAngleDLS
     clamp: float | None = None

@@ -2,9 +2,20 @@
 
 from typing import ClassVar, Literal
 
+import jax
 import jax.numpy as jnp
 
 from ._base import AbstractDifferentialSolver, _check_jacobian
+
+
+def _positive_scalar(x) -> bool:
+    if isinstance(x, bool):
+        return False
+    if isinstance(x, int | float):
+        return x > 0
+    if isinstance(x, jax.Array) and x.shape == () and not isinstance(x, jax.core.Tracer):
+        return bool(jnp.isfinite(x) & (x > 0))
+    return False
 
 
 class JacobianTranspose(AbstractDifferentialSolver):
@@ -14,9 +25,11 @@ class JacobianTranspose(AbstractDifferentialSolver):
     α = ⟨e, JJᵀe⟩ / ⟨JJᵀe, JJᵀe⟩, the α that minimises ‖e − α JJᵀ e‖² under the
     linearisation. Buss caps the step at 30° (``max_step``). Jᵀ is cheap but converges
     linearly; on a short budget it leaves the seed's "gap" between goal and effector.
+    A fixed ``alpha`` may be a JAX scalar: it is then data, and changing it does not
+    recompile (the interactive viewer relies on this).
     """
 
-    alpha: float | Literal["buss"] = "buss"
+    alpha: float | jax.Array | Literal["buss"] = "buss"
     jacobian: str = "analytic"
     max_step: float | None = 0.5235987755982988  # 30°, Buss's MaxAngleJtranspose
     clamp: float | None = None
@@ -26,12 +39,15 @@ class JacobianTranspose(AbstractDifferentialSolver):
 
     def __check_init__(self):
         _check_jacobian(self.jacobian)
-        if self.alpha != "buss" and not (isinstance(self.alpha, int | float) and self.alpha > 0):
+        if isinstance(self.alpha, str):
+            if self.alpha != "buss":
+                raise ValueError(f"alpha must be a positive number or 'buss', got {self.alpha!r}")
+        elif not _positive_scalar(self.alpha):
             raise ValueError(f"alpha must be a positive number or 'buss', got {self.alpha!r}")
 
     def direction(self, J, e):
         g = J.T @ e
-        if self.alpha != "buss":
+        if not isinstance(self.alpha, str):
             return self.alpha * g
         Jg = J @ g
         denom = jnp.dot(Jg, Jg)

@@ -1,0 +1,356 @@
+"""The interactive session behind `jaxik view`: an arm whose joint types, limits and
+lengths the user edits, a target it follows, and a replay between two stored poses.
+
+A `Session` is plain Python and JAX, no GUI: the viewer (`_viewer.py`) draws what a
+session holds and forwards the user's edits to it, so all of the behaviour is tested
+without a browser.
+
+No recompiles while the user plays: the arm is held with ``code=None`` (joint types are
+integer data; limits and lengths float data), the solver's α and λ are JAX scalars, and
+the steps per frame and the tolerance are arrays. A type change, a new limit, a new α or
+a new step count reuses the compiled frame; only choosing another solver compiles, once
+per solver. A frame is the seed's "continual solving": up to ``steps`` solver steps from
+the current pose towards the target (`_motion._frame`), so the Jacobian transpose's gap
+between target and effector shows while the target moves.
+"""
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from typing import Any, Literal
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array
+
+from . import _solve
+from ._arm import (
+    DEFAULT_BALL_LIMIT,
+    DEFAULT_HINGE_LIMITS,
+    DEFAULT_PRISMATIC_LIMITS,
+    Arm,
+    _check_code,
+    default_float,
+)
+from ._kinematics import frames
+from ._limits import project
+from ._motion import Motion, _frame, animate
+from ._solve import DEFAULT_TOL, get_solver
+from ._solver import AbstractSolver, DampedLeastSquares, JacobianTranspose
+
+JOINT_TYPES = ("H", "P", "B")
+#: The solvers the viewer offers (short names of `jaxik.SOLVERS`).
+LIVE_SOLVERS = ("jt", "jt-buss", "pinv", "dls", "sdls", "lm")
+MAX_STEPS_PER_FRAME = 10_000
+
+
+@dataclasses.dataclass(frozen=True)
+class JointSpec:
+    """One joint as the user sets it. ``lower``/``upper`` bound a hinge's angle in
+    degrees or a prismatic joint's extension (link-length units); ``ball_limit`` is a
+    ball joint's largest rotation in degrees. ``limited=False`` switches the joint's
+    limit off. ``length`` is the link after the joint."""
+
+    type: str = "H"
+    limited: bool = True
+    lower: float = round(math.degrees(DEFAULT_HINGE_LIMITS[0]), 9)
+    upper: float = round(math.degrees(DEFAULT_HINGE_LIMITS[1]), 9)
+    ball_limit: float = round(math.degrees(DEFAULT_BALL_LIMIT), 9)
+    length: float = 1.0
+
+    @classmethod
+    def default(cls, joint_type: str, length: float = 1.0, limited: bool = True) -> "JointSpec":
+        """The seed's limits for a joint type: hinge ±150°, prismatic ±0.5, ball 120°."""
+        if joint_type == "P":
+            lo, hi = DEFAULT_PRISMATIC_LIMITS
+        else:
+            lo, hi = (round(math.degrees(x), 9) for x in DEFAULT_HINGE_LIMITS)
+        return cls(joint_type, limited, lo, hi, cls.ball_limit, length)
+
+
+def _number(name: str, value, *, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    if not math.isfinite(value) or (positive and value <= 0):
+        raise ValueError(
+            f"{name} must be {'a positive' if positive else 'a'} finite number, got {value!r}"
+        )
+    return float(value)
+
+
+def arm_from_specs(specs: Sequence[JointSpec], dtype=None) -> Arm:
+    """The arm the specs describe, with ``code=None``: its types are data, so arms of one
+    joint count share compiled calls. Raises ValueError naming the bad joint value."""
+    if not specs:
+        raise ValueError("an arm needs at least one joint")
+    for i, s in enumerate(specs):
+        if s.type not in JOINT_TYPES:
+            raise ValueError(f"joint {i + 1}: type must be H, P or B, got {s.type!r}")
+        _number(f"joint {i + 1} link length", s.length, positive=True)
+        if s.limited and s.type == "B":
+            limit = _number(f"joint {i + 1} ball limit", s.ball_limit, positive=True)
+            if limit > 180.0:
+                raise ValueError(f"joint {i + 1}: a ball limit must be ≤ 180°, got {limit}°")
+        elif s.limited:
+            lo = _number(f"joint {i + 1} lower limit", s.lower)
+            hi = _number(f"joint {i + 1} upper limit", s.upper)
+            if lo > hi:
+                raise ValueError(f"joint {i + 1}: lower limit {lo} > upper limit {hi}")
+    code = "".join(s.type for s in specs)
+    base = Arm.from_code(code, lengths=[s.length for s in specs], limits=False, dtype=dtype)
+    lower, upper = np.array(base.lower, np.float64), np.array(base.upper, np.float64)
+    ball = np.full(len(specs), np.inf)
+    for i, s in enumerate(specs):
+        if not s.limited:
+            continue
+        if s.type == "B":
+            ball[i] = min(math.radians(s.ball_limit), math.pi)
+        else:
+            scale = math.pi / 180.0 if s.type == "H" else 1.0
+            lower[i, 0], upper[i, 0] = s.lower * scale, s.upper * scale
+    return Arm(
+        joint_types=base.joint_types,
+        axes=base.axes,
+        links=base.links,
+        lower=jnp.asarray(lower, base.dtype),
+        upper=jnp.asarray(upper, base.dtype),
+        ball_limit=jnp.asarray(ball, base.dtype),
+    )
+
+
+@eqx.filter_jit
+def _live_frame(solver, arm, goal, q, steps, tol):
+    _solve._TRACES["live_frame"] = _solve._TRACES.get("live_frame", 0) + 1
+    q1, error, taken = _frame(solver, arm, goal, q, steps, tol)
+    return q1, error, taken, frames(arm, q1).positions
+
+
+@dataclasses.dataclass(frozen=True)
+class _Key:
+    q: np.ndarray
+    specs: tuple[JointSpec, ...]
+
+
+class Session:
+    """The viewer's state: joint specs, the arm, its pose, the target, the solver and
+    its settings, stored key poses and the last replay. Every method validates its input
+    and raises ValueError before changing anything; the viewer shows the message."""
+
+    def __init__(
+        self,
+        code: str = "HHH",
+        *,
+        solver: str = "jt-buss",
+        alpha: float = 0.05,
+        damping: float = 0.05,
+        steps: int = 10,
+        tol: float = DEFAULT_TOL,
+        frames: int = 60,
+        dtype=None,
+    ):
+        self.dtype = jnp.dtype(default_float() if dtype is None else dtype)
+        self.specs = tuple(JointSpec.default("HPB"[t]) for t in _check_code(code))
+        self.arm = arm_from_specs(self.specs, self.dtype)
+        self.solver_name, self.alpha, self.damping = "jt-buss", 0.05, 0.05
+        self.steps, self.tol = 10, DEFAULT_TOL
+        self.solver: AbstractSolver = get_solver("jt-buss")
+        self.set_solver(solver, alpha=alpha, damping=damping, steps=steps, tol=tol)
+        self.frames = _frames(frames)
+        self.start: _Key | None = None
+        self.end: _Key | None = None
+        self.motion: Motion | None = None
+        self.q: Array = self.arm.default_pose()
+        self.positions: np.ndarray = np.zeros((len(self.specs) + 1, 3))
+        self.goal: np.ndarray = np.zeros(3)
+        self.last_steps = 0
+        self._moved = False
+        self.reset()
+
+    # -- what the viewer draws -----------------------------------------------------
+    @property
+    def code(self) -> str:
+        return "".join(s.type for s in self.specs)
+
+    @property
+    def effector(self) -> np.ndarray:
+        return self.positions[-1]
+
+    @property
+    def error(self) -> float:
+        """Distance from the end effector to the target."""
+        return float(np.linalg.norm(self.goal - self.effector))
+
+    # -- edits -----------------------------------------------------------------------
+    def set_joint(
+        self,
+        index: int,
+        *,
+        type: str | None = None,
+        limited: bool | None = None,
+        lower: float | None = None,
+        upper: float | None = None,
+        ball_limit: float | None = None,
+        length: float | None = None,
+    ) -> None:
+        """Change joint ``index`` (0-based). A new type starts from that type's default
+        limits (unless given) and its default start value; the pose is projected onto
+        the new limits. The compiled frame is reused (types and limits are data)."""
+        if not isinstance(index, int) or not 0 <= index < len(self.specs):
+            raise ValueError(f"joint index must be 0…{len(self.specs) - 1}, got {index!r}")
+        old = self.specs[index]
+        spec = old
+        if type is not None:
+            joint_type = type.upper() if isinstance(type, str) else type
+            if joint_type not in JOINT_TYPES:
+                raise ValueError(f"joint {index + 1}: type must be H, P or B, got {type!r}")
+            if joint_type != old.type:
+                spec = JointSpec.default(joint_type, old.length, old.limited)
+        changes: dict[str, Any] = dict(
+            lower=lower, upper=upper, ball_limit=ball_limit, length=length
+        )
+        spec = dataclasses.replace(spec, **{k: v for k, v in changes.items() if v is not None})
+        if limited is not None:
+            spec = dataclasses.replace(spec, limited=bool(limited))
+        specs = self.specs[:index] + (spec,) + self.specs[index + 1 :]
+        arm = arm_from_specs(specs, self.dtype)  # raises before anything changes
+        q = np.asarray(self.q).copy()
+        if spec.type != old.type:
+            q[index] = np.asarray(arm.default_pose())[index]
+        self.specs, self.arm = specs, arm
+        self.motion = None
+        self._set_pose(project(arm, jnp.asarray(q, self.dtype)))
+        self._moved = True
+
+    def set_solver(
+        self,
+        name: str | None = None,
+        *,
+        alpha: float | None = None,
+        damping: float | None = None,
+        steps: int | None = None,
+        tol: float | None = None,
+    ) -> None:
+        """Choose the live solver (`LIVE_SOLVERS`) and its settings: ``alpha`` (Jᵀ's
+        fixed step), ``damping`` (DLS's λ), ``steps`` per frame, ``tol`` (stop a frame at
+        error ≤ tol). α, λ, steps and tol are data: changing them does not recompile."""
+        name = self.solver_name if name is None else name
+        if name not in LIVE_SOLVERS:
+            raise ValueError(f"unknown live solver {name!r}; choose one of {LIVE_SOLVERS}")
+        alpha = self.alpha if alpha is None else _number("α (alpha)", alpha, positive=True)
+        damping = (
+            self.damping if damping is None else _number("λ (damping)", damping, positive=True)
+        )
+        tol = self.tol if tol is None else _number("tolerance", tol, positive=True)
+        if steps is None:
+            steps = self.steps
+        elif isinstance(steps, bool) or not isinstance(steps, int | np.integer):
+            raise ValueError(f"steps per frame must be an integer, got {steps!r}")
+        if not 1 <= steps <= MAX_STEPS_PER_FRAME:
+            raise ValueError(f"steps per frame must be 1…{MAX_STEPS_PER_FRAME}, got {steps}")
+        if name == "jt":
+            solver: AbstractSolver = JacobianTranspose(alpha=jnp.asarray(alpha, self.dtype))
+        elif name == "dls":
+            solver = DampedLeastSquares(damping=jnp.asarray(damping, self.dtype))
+        else:
+            solver = get_solver(name)
+        self.solver_name, self.alpha, self.damping = name, alpha, damping
+        self.steps, self.tol, self.solver = int(steps), tol, solver
+        self._moved = True
+
+    def move_target(self, goal) -> None:
+        """Put the target at ``goal`` (3,) and solve one frame towards it."""
+        g = np.asarray(goal, dtype=np.float64)
+        if g.shape != (3,) or not np.isfinite(g).all():
+            raise ValueError(f"the target must be 3 finite numbers, got {goal!r}")
+        self.goal = g
+        self._moved = True
+        self.step()
+
+    def step(self) -> bool:
+        """One frame: up to ``steps`` solver steps from the current pose towards the
+        target. Returns whether the pose changed (False once converged or stalled)."""
+        if not self._moved:  # nothing changed since a frame that did not move the arm
+            return False
+        q, error, taken, positions = _live_frame(
+            self.solver,
+            self.arm,
+            jnp.asarray(self.goal, self.dtype),
+            self.q,
+            jnp.asarray(self.steps, jnp.int32),
+            jnp.asarray(self.tol, self.dtype),
+        )
+        change = float(jnp.max(jnp.abs(q - self.q)))
+        self.q, self.positions = q, np.asarray(positions, np.float64)
+        self.last_steps = int(taken)
+        self._moved = change > 10 * float(jnp.finfo(self.dtype).eps)
+        return self._moved
+
+    def reset(self) -> None:
+        """The default pose with the target on its end effector; keys and replay cleared
+        (joint types, limits and solver settings are kept)."""
+        self.start = self.end = self.motion = None
+        self._set_pose(self.arm.default_pose())
+        self.goal = self.effector.copy()
+        self._moved = False
+
+    # -- keys and replay ---------------------------------------------------------------
+    def store_start(self) -> None:
+        """Store the current pose as the start key."""
+        self.start = _Key(np.asarray(self.q).copy(), self.specs)
+
+    def store_end(self) -> None:
+        """Store the current pose as the end key."""
+        self.end = _Key(np.asarray(self.q).copy(), self.specs)
+
+    def replay(self, mode: Literal["joint", "task"] = "joint", frames: int | None = None) -> Motion:
+        """The animation from the start key to the end key (`jaxik.animate` with these
+        keys, the live solver and its settings), shown from frame 0 (`show`)."""
+        frames = self.frames if frames is None else _frames(frames)
+        if mode not in ("joint", "task"):
+            raise ValueError(f"replay mode must be 'joint' or 'task', got {mode!r}")
+        for key, name in ((self.start, "start"), (self.end, "end")):
+            if key is None:
+                raise ValueError(f"store a {name} pose first")
+            if key.specs != self.specs:
+                raise ValueError(
+                    f"the arm changed since the {name} pose was stored; store it again"
+                )
+        assert self.start is not None and self.end is not None
+        self.frames = frames
+        self.motion = animate(
+            self.arm,
+            jnp.asarray(self.start.q, self.dtype),
+            jnp.asarray(self.end.q, self.dtype),
+            frames,
+            mode=mode,
+            solver=self.solver,
+            steps=self.steps,
+            tol=self.tol,
+        )
+        self.show(0)
+        return self.motion
+
+    def show(self, index: int) -> None:
+        """Pose the arm at replay frame ``index``; the target moves to that frame's goal."""
+        if self.motion is None:
+            raise ValueError("nothing to show: play a replay first")
+        total = self.motion.q.shape[0]
+        if isinstance(index, bool) or not isinstance(index, int | np.integer):
+            raise ValueError(f"frame index must be an integer, got {index!r}")
+        if not 0 <= index < total:
+            raise ValueError(f"frame index must be 0…{total - 1}, got {index}")
+        self._set_pose(self.motion.q[index])
+        self.goal = np.asarray(self.motion.goals[index], np.float64)
+        self._moved = False
+
+    def _set_pose(self, q) -> None:
+        self.q = q
+        self.positions = np.asarray(frames(self.arm, q).positions, np.float64)
+        self.last_steps = 0
+
+
+def _frames(frames) -> int:
+    if isinstance(frames, bool) or not isinstance(frames, int) or not 2 <= frames <= 10_000:
+        raise ValueError(f"replay frames must be an integer 2…10000, got {frames!r}")
+    return frames

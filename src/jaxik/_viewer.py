@@ -1,0 +1,417 @@
+"""`jaxik view`: the seed's interactive arm in a web browser, drawn with viser.
+
+The viewer owns no IK logic: it draws a `Session` (`_interactive.py`) and forwards the
+user's edits to it. The target is a drag gizmo; each move solves one frame from the
+current pose, and a background loop keeps solving (30 frames a second) while the arm is
+still moving, so a Jacobian-transpose arm closes its gap once the target stops.
+
+Every callback runs under one lock and inside a guard: an exception (a bad limit typed
+in, a replay without keys, a solver failure) is shown in the GUI's status line and
+logged, never raised into viser, so the server keeps running.
+"""
+
+import contextlib
+import math
+import socket
+import sys
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from ._interactive import LIVE_SOLVERS, Session
+from ._kinematics import frames
+
+#: Joint colours by type (hinge, prismatic, ball) — the legend in the GUI says the same.
+COLORS = {"H": (52, 120, 230), "P": (40, 170, 80), "B": (240, 130, 40)}
+_NAMES = {"H": "hinge", "P": "prismatic", "B": "ball"}
+
+
+def _import_viser():
+    try:
+        import viser
+    except ImportError:
+        raise RuntimeError(
+            "jaxik view needs the viewer extra: pip install -e '.[viewer]' (or 'jaxik[viewer]')"
+        ) from None
+    return viser
+
+
+def _wxyz(R: np.ndarray) -> np.ndarray:
+    """The unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method)."""
+    tr = np.trace(R)
+    if tr > 0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
+    else:
+        i = int(np.argmax(np.diag(R)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(max(1.0 + R[i, i] - R[j, j] - R[k, k], 1e-300))
+        q = [0.0] * 4
+        q[0] = (R[k, j] - R[j, k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (R[j, i] + R[i, j]) / s
+        q[1 + k] = (R[k, i] + R[i, k]) / s
+    out = np.asarray(q)
+    return out / np.linalg.norm(out)
+
+
+def check_address(host: str, port: int) -> None:
+    """ValueError unless a server can listen on ``host`` (port 0: any free port). viser
+    itself would retry a failing address on port after port; a busy port is fine (viser
+    takes the next free one and `Viewer.url` says which)."""
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+        raise ValueError(f"port must be 0…65535, got {port!r}")
+    try:
+        with socket.create_server((host, 0)):
+            pass
+    except OSError as exc:
+        raise ValueError(f"cannot serve on host {host!r}: {exc.strerror or exc}") from None
+    except OverflowError as exc:
+        raise ValueError(f"cannot serve on host {host!r}: {exc}") from None
+
+
+class _JointControls:
+    """The GUI inputs of one joint."""
+
+    def __init__(self, gui, index: int, spec):
+        self.type = gui.add_dropdown("type", JOINT_LABELS, initial_value=_label(spec.type))
+        self.limited = gui.add_checkbox("limit on", spec.limited)
+        self.lower = gui.add_number("lower", spec.lower, step=0.01)
+        self.upper = gui.add_number("upper", spec.upper, step=0.01)
+        self.ball_limit = gui.add_number("ball limit (°)", spec.ball_limit, step=1.0)
+        self.length = gui.add_number("link length", spec.length, min=0.01, step=0.05)
+        self.show(spec)
+
+    def show(self, spec) -> None:
+        """Show the inputs that apply to the joint's type, with its values."""
+        self.type.value = _label(spec.type)
+        self.limited.value = spec.limited
+        self.lower.value, self.upper.value = spec.lower, spec.upper
+        self.ball_limit.value, self.length.value = spec.ball_limit, spec.length
+        box = spec.type != "B"
+        self.lower.visible = self.upper.visible = box
+        self.ball_limit.visible = not box
+
+
+JOINT_LABELS = ("H — hinge (°)", "P — prismatic", "B — ball")
+
+
+def _label(joint_type: str) -> str:
+    return next(x for x in JOINT_LABELS if x.startswith(joint_type))
+
+
+class Viewer:
+    """A viser server showing ``session``: ``Viewer(Session("BHH"), port=8080)``.
+
+    ``url`` is the address to open; `set_target` moves the target from Python (as a
+    drag would); `close` stops the loop and the server. The GUI's buttons call the
+    methods of the same names (`store_start`, `store_end`, `play`, `reset`).
+    """
+
+    def __init__(
+        self,
+        session: Session,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        *,
+        rate: float = 30.0,
+        log: Callable[[str], Any] | None = None,
+    ):
+        viser = _import_viser()
+        check_address(host, port)
+        if not rate > 0:
+            raise ValueError(f"rate must be > 0 frames per second, got {rate!r}")
+        self.session = session
+        self._log = log or (lambda text: print(text, file=sys.stderr))
+        self._lock = threading.RLock()
+        self._syncing = False
+        self._playing = False
+        self._frame = 0
+        self.last_error: str | None = None
+        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self._build_scene()
+        self._build_gui()
+        self.redraw()
+        self._period = 1.0 / rate
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="jaxik-view", daemon=True)
+        self._thread.start()
+
+    @property
+    def url(self) -> str:
+        host = self.server.get_host()
+        host = "127.0.0.1" if host in ("0.0.0.0", "") else host
+        return f"http://{host}:{self.server.get_port()}"
+
+    # -- scene -----------------------------------------------------------------------
+    def _build_scene(self) -> None:
+        scene = self.server.scene
+        scene.set_up_direction("+y")
+        reach = sum(x.length + max(x.upper, 0.0) * (x.type == "P") for x in self.session.specs)
+        scene.add_grid("/grid", width=2 * reach, height=2 * reach, plane="xz", cell_size=0.25)
+        self.server.initial_camera.position = (0.5 * reach, 0.8 * reach, 1.3 * reach)
+        self.server.initial_camera.look_at = (0.0, 0.35 * reach, 0.0)
+        self._links = scene.add_line_segments(
+            "/arm/links", self._segments(), colors=(70, 70, 80), thickness=0.06
+        )
+        self._joints: list[Any] = []
+        self._joint_code = ""
+        self._effector = scene.add_icosphere(
+            "/arm/effector", radius=0.07, color=(30, 30, 30), position=self.session.effector
+        )
+        self._label = scene.add_label("/arm/effector/error", "", position=(0.08, 0.08, 0.0))
+        self._target = scene.add_transform_controls(
+            "/target", scale=0.35, disable_rotations=True, position=self.session.goal
+        )
+        scene.add_icosphere("/target/ball", radius=0.09, color=(220, 30, 40))
+        self._target.on_update(lambda _: self._guarded(self._on_drag))
+
+    def _segments(self) -> np.ndarray:
+        p = self.session.positions.astype(np.float32)
+        return np.stack([p[:-1], p[1:]], axis=1)
+
+    def _draw_joints(self) -> None:
+        s = self.session
+        if s.code != self._joint_code:  # a type changed: new shapes
+            for node in self._joints:
+                node.remove()
+            self._joints = []
+            for i, t in enumerate(s.code):
+                name, color = f"/arm/joint{i}", COLORS[t]
+                if t == "H":  # a disc about the hinge axis (local z)
+                    node = self.server.scene.add_cylinder(name, 0.13, 0.12, color)
+                elif t == "P":  # a slider block along the link
+                    node = self.server.scene.add_box(name, color, (0.16, 0.26, 0.16))
+                else:
+                    node = self.server.scene.add_icosphere(name, 0.13, color)
+                self._joints.append(node)
+            self._joint_code = s.code
+        rotations = np.asarray(_rotations(s), np.float64)
+        for i, node in enumerate(self._joints):
+            node.position = s.positions[i]
+            node.wxyz = _wxyz(rotations[i])
+
+    def redraw(self) -> None:
+        """Draw the session's state: arm, effector, target, error and status."""
+        s = self.session
+        self._links.points = self._segments()
+        self._draw_joints()
+        self._effector.position = s.effector
+        if not np.allclose(self._target.position, s.goal):
+            with self._quiet():
+                self._target.position = s.goal
+        self._label.text = f"error {s.error:.2e}"
+        status = (
+            f"**{s.code}** · {s.solver_name} · error {s.error:.2e} · "
+            f"{s.last_steps} step(s) last frame"
+        )
+        if self.last_error is not None:
+            status = f"**⚠ {self.last_error}**\n\n{status}"
+        self._status.content = status
+
+    # -- GUI -------------------------------------------------------------------------
+    def _build_gui(self) -> None:
+        gui, s = self.server.gui, self.session
+        legend = " · ".join(
+            f"<span style='color:rgb{COLORS[t]}'>●</span> {_NAMES[t]}" for t in "HPB"
+        )
+        gui.add_markdown(f"**jaxik** — drag the red target.  \n{legend}")
+        self._status = gui.add_markdown("")
+        self.joint_controls: list[_JointControls] = []
+        for i, spec in enumerate(s.specs):
+            with gui.add_folder(f"Joint {i + 1}", expand_by_default=i == 0):
+                controls = _JointControls(gui, i, spec)
+            for field in ("type", "limited", "lower", "upper", "ball_limit", "length"):
+                getattr(controls, field).on_update(
+                    lambda _, i=i: self._guarded(lambda: self._on_joint(i))
+                )
+            self.joint_controls.append(controls)
+        with gui.add_folder("Solver"):
+            self.solver = gui.add_dropdown("solver", LIVE_SOLVERS, initial_value=s.solver_name)
+            self.alpha = gui.add_number("α (jt)", s.alpha, min=1e-6, step=0.01)
+            self.damping = gui.add_number("λ (dls)", s.damping, min=1e-6, step=0.01)
+            self.steps = gui.add_slider("steps / frame", 1, 100, 1, min(s.steps, 100))
+            self.tol = gui.add_number("tolerance", s.tol, min=1e-12, step=1e-6)
+            self.live = gui.add_checkbox("solve continually", True)
+        for handle in (self.solver, self.alpha, self.damping, self.steps, self.tol):
+            handle.on_update(lambda _: self._guarded(self._on_solver))
+        with gui.add_folder("Keys and replay"):
+            buttons = {
+                "store start": self.store_start,
+                "store end": self.store_end,
+                "play": self.play,
+                "reset": self.reset,
+            }
+            self.mode = gui.add_dropdown("space", ("joint", "task"), initial_value="joint")
+            self.frames = gui.add_number("frames", s.frames, min=2, max=10_000, step=1)
+            self.buttons = {}
+            for label, action in buttons.items():
+                button = gui.add_button(label)
+                button.on_click(lambda _, action=action: action())
+                self.buttons[label] = button
+            self.slider = gui.add_slider("frame", 0, s.frames - 1, 1, 0)
+        self.slider.on_update(lambda _: self._guarded(self._on_slider))
+        self.frames.on_update(lambda _: self._guarded(self._on_frames))
+
+    @contextlib.contextmanager
+    def _quiet(self):
+        """Set GUI values without running their callbacks (viser runs them on set)."""
+        old, self._syncing = self._syncing, True
+        try:
+            yield
+        finally:
+            self._syncing = old
+
+    def _guarded(self, fn: Callable[[], Any], *, user: bool = True) -> None:
+        """Run fn under the lock; show an exception instead of raising it. A user action
+        that succeeds clears the shown error; the loop's ticks (user=False) do not, and
+        redraw only when fn returns something other than False."""
+        if self._syncing:
+            return
+        with self._lock:
+            try:
+                changed = fn()
+                if user:
+                    self.last_error = None
+            except Exception as exc:  # shown, never raised into viser
+                message = f"{type(exc).__name__}: {exc}".splitlines()[0]
+                if message != self.last_error:
+                    self._log(f"jaxik view: {message}")
+                self.last_error, changed = message, True
+            if changed is False:
+                return
+            try:
+                self.redraw()
+            except Exception as exc:
+                self._log(f"jaxik view: redraw failed: {exc}")
+
+    def _on_drag(self) -> None:
+        self._playing = False
+        self.session.move_target(np.asarray(self._target.position, np.float64))
+
+    def _on_joint(self, i: int) -> None:
+        c = self.joint_controls[i]
+        self._playing = False
+        joint_type = c.type.value[0]
+        if joint_type != self.session.specs[i].type:  # the limits shown are the old type's
+            self.session.set_joint(i, type=joint_type, length=c.length.value)
+        else:
+            self.session.set_joint(
+                i,
+                limited=c.limited.value,
+                lower=c.lower.value,
+                upper=c.upper.value,
+                ball_limit=c.ball_limit.value,
+                length=c.length.value,
+            )
+        # Show the joint as the session now holds it (a new type: its default limits).
+        # A rejected edit keeps what was typed, so a second edit can make it valid.
+        with self._quiet():
+            c.show(self.session.specs[i])
+
+    def _on_solver(self) -> None:
+        self.session.set_solver(
+            self.solver.value,
+            alpha=self.alpha.value,
+            damping=self.damping.value,
+            steps=int(self.steps.value),
+            tol=self.tol.value,
+        )
+
+    def _on_frames(self) -> None:
+        frames = self.frames.value
+        if not float(frames).is_integer():
+            raise ValueError(f"frames must be an integer, got {frames}")
+        if not 2 <= frames <= 10_000:
+            raise ValueError(f"replay frames must be 2…10000, got {frames}")
+        self.session.frames = int(frames)
+
+    def _on_slider(self) -> None:
+        self._playing = False
+        if self.session.motion is not None:
+            self.session.show(min(int(self.slider.value), self.session.motion.q.shape[0] - 1))
+
+    # -- actions (the GUI's buttons) ---------------------------------------------------
+    def set_target(self, goal) -> None:
+        """Move the target to ``goal`` and solve a frame, as a drag in the page would."""
+        self._guarded(lambda: self._set_target(goal))
+
+    def _set_target(self, goal) -> None:
+        self._playing = False
+        self.session.move_target(goal)
+
+    def store_start(self) -> None:
+        self._guarded(self.session.store_start)
+
+    def store_end(self) -> None:
+        self._guarded(self.session.store_end)
+
+    def play(self) -> None:
+        """Compute the replay from the start key to the end key and play it."""
+        self._guarded(self._play)
+
+    def _play(self) -> None:
+        motion = self.session.replay(self.mode.value)
+        with self._quiet():
+            self.slider.max = motion.q.shape[0] - 1
+            self.slider.value = 0
+        self._frame, self._playing = 0, True
+
+    def reset(self) -> None:
+        def _reset():
+            self._playing = False
+            self.session.reset()
+
+        self._guarded(_reset)
+
+    # -- the loop ----------------------------------------------------------------------
+    def _loop(self) -> None:
+        while not self._stop.wait(self._period):
+            self._guarded(self._tick, user=False)
+
+    def _tick(self) -> bool:
+        """One frame of the loop: the next replay frame, else a solver frame while the
+        arm still moves. False when nothing changed (no redraw)."""
+        s = self.session
+        if self._playing and s.motion is not None:
+            self._frame += 1
+            if self._frame >= s.motion.q.shape[0]:
+                self._playing = False
+                return False
+            s.show(self._frame)
+            with self._quiet():
+                self.slider.value = self._frame
+            return True
+        return bool(self.live.value) and s.step()
+
+    def close(self) -> None:
+        """Stop the solving loop and the server."""
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self.server.stop()
+
+
+def _rotations(session: Session) -> np.ndarray:
+    """R_i after joint i, one per joint: a joint's shape turns with it."""
+    return np.asarray(frames(session.arm, session.q).rotations)[1:]
+
+
+def serve(session: Session, host: str, port: int) -> None:
+    """Run the viewer until Ctrl-C (the CLI's `jaxik view`)."""
+    t0 = time.perf_counter()
+    viewer = Viewer(session, host, port)
+    viewer.set_target(session.goal)  # compile the first frame before anyone drags
+    busy = f" (port {port} was busy)" if port and viewer.server.get_port() != port else ""
+    print(
+        f"jaxik viewer: {viewer.url}{busy}  (arm {session.code}, solver "
+        f"{session.solver_name}, ready in {time.perf_counter() - t0:.1f} s; Ctrl-C stops)",
+        flush=True,
+    )
+    try:
+        while True:
+            time.sleep(1.0)
+    finally:
+        viewer.close()

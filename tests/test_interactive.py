@@ -1,0 +1,193 @@
+"""The viewer's logic through its Python API (`Session`), no browser and no server."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+import jaxik as jk
+from helpers import key
+from jaxik._interactive import JointSpec, Session, arm_from_specs
+
+pytestmark = pytest.mark.xdist_group("viewer")  # one worker: compiled frames are shared
+
+
+def _reachable(code: str, seed: int) -> np.ndarray:
+    """A goal known reachable: the effector of a random in-limit pose (float64 FK)."""
+    arm = jk.Arm.from_code(code)
+    return np.asarray(jk.end_effector(arm, jk.random_pose(key(seed), arm)))
+
+
+def test_arm_from_specs_matches_from_code_with_types_as_data():
+    specs = [JointSpec.default(t) for t in "HPB"]
+    arm = arm_from_specs(specs)
+    ref = jk.Arm.from_code("HPB")
+    assert arm.code is None  # types are data: no static layout
+    for field in ("joint_types", "axes", "links", "lower", "upper", "ball_limit"):
+        np.testing.assert_allclose(getattr(arm, field), getattr(ref, field), atol=1e-12)
+    # degrees in the specs, radians in the arm; a switched-off limit is ±inf
+    arm2 = arm_from_specs(
+        [JointSpec("H", True, -30.0, 45.0), JointSpec.default("P", limited=False)]
+    )
+    np.testing.assert_allclose(arm2.lower[0, 0], -math.pi / 6)
+    np.testing.assert_allclose(arm2.upper[0, 0], math.pi / 4)
+    assert np.isinf(arm2.lower[1, 0]) and np.isinf(arm2.upper[1, 0])
+
+
+def test_target_moves_the_arm_and_edits_do_not_recompile():
+    s = Session("HHH", solver="dls", steps=20)
+    goal = _reachable("HHH", 1)
+    s.move_target(goal)
+    for _ in range(20):
+        if not s.step():
+            break
+    assert s.error <= s.tol
+    # what the viewer draws is the forward kinematics of the held pose (independent FK)
+    ref = jk.Arm.from_code("HHH")
+    np.testing.assert_allclose(s.positions, jk.forward(ref, s.q), atol=1e-12)
+    np.testing.assert_allclose(s.effector, goal, atol=2 * s.tol)
+    traces = jk.compile_count("live_frame")
+    s.set_joint(1, type="B")
+    s.set_joint(2, type="p")  # letters in either case
+    s.set_joint(0, lower=-90.0, upper=90.0, length=1.3)
+    s.set_solver(damping=0.3, steps=3, tol=1e-8)
+    assert s.code == "HBP"
+    g2 = _reachable("HBP", 2)
+    s.move_target(g2)
+    for _ in range(200):
+        if not s.step():
+            break
+    assert jk.compile_count("live_frame") == traces  # types, limits, λ, steps are data
+    assert bool(jk.within_limits(s.arm, s.q))
+    assert abs(float(s.q[0, 0])) <= math.pi / 2 + 1e-12
+    assert s.error < 0.1  # λ = 0.3 and the new link: near, not necessarily exact
+
+
+def test_a_new_type_starts_from_its_default_and_keeps_the_other_joints():
+    s = Session("HHH", solver="dls")
+    s.move_target(_reachable("HHH", 3))
+    before = np.asarray(s.q).copy()
+    s.set_joint(2, type="B")
+    np.testing.assert_array_equal(np.asarray(s.q)[:2], before[:2])
+    np.testing.assert_allclose(s.q[2], [0.3, 0.2, 0.3])  # the ball's default start
+    assert s.specs[2] == JointSpec.default("B")
+    s.set_joint(2, type="P")
+    assert (s.specs[2].lower, s.specs[2].upper) == jk.DEFAULT_PRISMATIC_LIMITS
+
+
+def test_jacobian_transpose_leaves_the_seeds_gap_that_dls_closes():
+    """One step per frame along a moving target: Jᵀ lags behind, DLS keeps up."""
+    path = [np.asarray(jk.end_effector(jk.Arm.from_code("HHH"), q)) for q in _path_poses()]
+    lag = {}
+    for solver in ("jt-buss", "dls"):
+        s = Session("HHH", solver=solver, steps=1)
+        errors = []
+        for goal in path:
+            s.move_target(goal)
+            errors.append(s.error)
+        lag[solver] = float(np.mean(errors[5:]))
+    assert lag["jt-buss"] > 5 * lag["dls"], lag
+
+
+def _path_poses():
+    # a smooth joint-space sweep, so every goal is reachable and the effector moves fast
+    t = jnp.linspace(0.0, 1.0, 30)[:, None]
+    q = jnp.stack([0.4 + 1.2 * t, 0.4 - 0.8 * t, 0.4 + 0.9 * t], axis=1)
+    return jnp.concatenate([q, jnp.zeros((30, 3, 2))], axis=2)
+
+
+@settings(max_examples=6, deadline=None)
+@given(
+    code=st.text(alphabet="HPB", min_size=3, max_size=3),
+    limited=st.lists(st.booleans(), min_size=3, max_size=3),
+    seed=st.integers(0, 2**16),
+)
+def test_poses_stay_within_limits_and_finite(code, limited, seed):
+    s = Session("HHH", solver="dls", steps=5)
+    for i, (t, on) in enumerate(zip(code, limited, strict=True)):
+        s.set_joint(i, type=t, limited=on)
+        if t == "H":
+            s.set_joint(i, lower=-40.0, upper=60.0)
+        elif t == "B":
+            s.set_joint(i, ball_limit=35.0)
+    goals = np.asarray(jax.random.normal(key(seed), (4, 3))) * 2.5  # some out of reach
+    for g in goals:
+        s.move_target(g)
+        s.step()
+        assert np.isfinite(np.asarray(s.q)).all() and np.isfinite(s.positions).all()
+        assert bool(jk.within_limits(s.arm, s.q, slack=1e-9))
+
+
+def test_keys_and_replay_in_joint_and_task_space():
+    s = Session("BHH", solver="dls", steps=20, frames=12)
+    s.move_target(_reachable("BHH", 4))
+    for _ in range(30):
+        s.step()
+    s.store_start()
+    start = np.asarray(s.q).copy()
+    s.move_target(_reachable("BHH", 5))
+    for _ in range(30):
+        s.step()
+    s.store_end()
+    end = np.asarray(s.q).copy()
+    m = s.replay("joint")
+    assert m.q.shape == (12, 3, 3)
+    np.testing.assert_allclose(m.q[0], start, atol=1e-12)
+    np.testing.assert_allclose(m.q[-1], end, atol=1e-12)
+    assert all(bool(jk.within_limits(s.arm, q, slack=1e-9)) for q in m.q)
+    np.testing.assert_allclose(s.q, start, atol=1e-12)  # the replay shows frame 0
+    s.show(11)
+    np.testing.assert_allclose(s.q, end, atol=1e-12)
+    np.testing.assert_allclose(s.goal, s.effector, atol=1e-12)  # the target rides along
+    m = s.replay("task")
+    e_end = np.asarray(jk.end_effector(s.arm, jnp.asarray(end)))
+    np.testing.assert_allclose(m.goals[-1], e_end, atol=1e-12)
+    assert float(m.error[-1]) <= 1e-6  # the last task frame reaches the end key
+    s.set_joint(0, type="H")
+    with pytest.raises(ValueError, match="arm changed since the start pose"):
+        s.replay("joint")
+
+
+def test_reset_returns_to_the_default_pose_and_clears_keys():
+    s = Session("HPH", solver="dls")
+    s.move_target(_reachable("HPH", 6))
+    s.store_start()
+    s.reset()
+    np.testing.assert_allclose(s.q, s.arm.default_pose())
+    assert s.error == 0.0 and s.start is None and s.motion is None
+    assert s.step() is False  # nothing to do: no frame is solved
+
+
+@pytest.mark.parametrize(
+    "call, fragment",
+    [
+        (lambda s: s.set_joint(3, type="H"), "joint index must be 0…2"),
+        (lambda s: s.set_joint(0, type="X"), "type must be H, P or B"),
+        (lambda s: s.set_joint(0, lower=10.0, upper=-10.0), "lower limit 10.0 > upper limit"),
+        (lambda s: s.set_joint(0, lower=float("nan")), "lower limit must be a finite"),
+        (lambda s: s.set_joint(1, type="B", ball_limit=200.0), "ball limit must be ≤ 180°"),
+        (lambda s: s.set_joint(2, length=0.0), "link length must be a positive"),
+        (lambda s: s.set_solver("newton"), "unknown live solver"),
+        (lambda s: s.set_solver(alpha=-1.0), "α (alpha) must be a positive"),
+        (lambda s: s.set_solver(steps=0), "steps per frame must be 1…"),
+        (lambda s: s.set_solver(steps=2.5), "steps per frame must be an integer"),
+        (lambda s: s.set_solver(tol=0.0), "tolerance must be a positive"),
+        (lambda s: s.move_target([1.0, 2.0]), "the target must be 3 finite numbers"),
+        (lambda s: s.move_target([1.0, np.inf, 0.0]), "the target must be 3 finite numbers"),
+        (lambda s: s.replay("joint"), "store a start pose first"),
+        (lambda s: s.replay("sideways"), "replay mode must be"),
+        (lambda s: s.show(0), "play a replay first"),
+    ],
+)
+def test_bad_input_is_rejected_and_changes_nothing(call, fragment):
+    s = Session("HHH")
+    specs, q, goal = s.specs, np.asarray(s.q).copy(), s.goal.copy()
+    with pytest.raises(ValueError, match=fragment.replace("(", r"\(").replace(")", r"\)")):
+        call(s)
+    assert s.specs == specs
+    np.testing.assert_array_equal(np.asarray(s.q), q)
+    np.testing.assert_array_equal(s.goal, goal)
+    assert s.solver_name == "jt-buss" and s.steps == 10

@@ -1,0 +1,111 @@
+"""The viser viewer's wiring, without a browser: GUI edits reach the session, errors
+are shown in the GUI and never stop the server, the loop plays replays."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxik as jk
+from helpers import free_port, key, wait_for
+from jaxik._interactive import Session
+from jaxik._so3 import exp
+from jaxik._viewer import Viewer, _wxyz
+
+pytestmark = pytest.mark.xdist_group("viewer")
+
+
+@pytest.fixture
+def viewer():
+    logged: list[str] = []
+    v = Viewer(Session("HHH", solver="dls", frames=8), port=free_port(), log=logged.append)
+    v.logged = logged
+    yield v
+    v.close()
+
+
+def test_wxyz_is_the_rotation():
+    rng = np.random.default_rng(0)
+    # random rotations, and angles near π where Shepperd's method switches branch
+    rotvecs = list(rng.normal(size=(5, 3)) * 1.5) + [
+        np.array([0.0, 3.1, 0.2]),
+        np.array([3.14, 0, 0]),
+    ]
+    for w in rotvecs:
+        R = np.asarray(exp(jnp.asarray(w)))
+        q = _wxyz(R)
+        # rotate a vector by the quaternion and by the matrix
+        v = rng.normal(size=3)
+        u, s = q[1:], q[0]
+        rotated = 2 * np.dot(u, v) * u + (s * s - np.dot(u, u)) * v + 2 * s * np.cross(u, v)
+        np.testing.assert_allclose(rotated, R @ v, atol=1e-12)
+
+
+def test_gui_edits_reach_the_session_and_errors_stay_in_the_gui(viewer):
+    s = viewer.session
+    controls = viewer.joint_controls[1]
+    controls.type.value = "B — ball"  # as a click in the dropdown would
+    assert s.code == "HBH" and viewer.last_error is None
+    assert controls.ball_limit.visible and not controls.lower.visible
+    controls.type.value = "P — prismatic"  # the new type's own limits, not the old ones
+    assert s.specs[1].type == "P" and (s.specs[1].lower, s.specs[1].upper) == (-0.5, 0.5)
+    assert (controls.lower.value, controls.upper.value) == (-0.5, 0.5)
+    controls.type.value = "B — ball"
+    controls = viewer.joint_controls[0]
+    controls.lower.value = 100.0  # valid: below the upper limit 150
+    controls.upper.value = 50.0  # now lower > upper: rejected, shown, server alive
+    assert "lower limit 100.0 > upper limit 50.0" in viewer.last_error
+    assert "⚠" in viewer._status.content
+    assert s.specs[0].upper == 150.0 and controls.upper.value == 50.0  # kept as typed
+    assert viewer._thread.is_alive()
+    controls.upper.value = 120.0  # the second edit makes it valid: error cleared
+    assert viewer.last_error is None and s.specs[0].upper == 120.0
+    viewer.steps.value = 3
+    viewer.damping.value = 0.2
+    viewer.solver.value = "jt-buss"
+    assert (s.solver_name, s.steps, s.damping) == ("jt-buss", 3, 0.2)
+    viewer.alpha.value = -1.0
+    assert "α (alpha) must be a positive" in viewer.last_error
+    assert any("α (alpha)" in line for line in viewer.logged)
+
+
+def test_target_drag_solves_and_the_loop_keeps_solving(viewer):
+    s = viewer.session
+    arm = jk.Arm.from_code("HHH")
+    goal = np.asarray(jk.end_effector(arm, jk.random_pose(key(7), arm)))
+    viewer.set_target(goal)
+    np.testing.assert_allclose(viewer._target.position, goal, atol=1e-6)
+    assert wait_for(lambda: s.error <= s.tol, timeout=20)  # the loop went on solving
+    np.testing.assert_allclose(viewer._links.points[-1, 1], s.effector, atol=1e-6)
+
+
+def test_a_failing_solver_is_shown_and_the_loop_survives(viewer, monkeypatch):
+    s = viewer.session
+
+    def broken():
+        raise RuntimeError("the solver blew up")
+
+    monkeypatch.setattr(s, "step", broken)
+    assert wait_for(lambda: viewer.last_error is not None, timeout=5)
+    assert "RuntimeError: the solver blew up" in viewer.last_error
+    assert viewer._thread.is_alive()
+    assert sum("blew up" in line for line in viewer.logged) == 1  # logged once, not per tick
+    monkeypatch.undo()
+    viewer.reset()
+    assert viewer.last_error is None
+
+
+def test_buttons_store_keys_and_play_the_replay(viewer):
+    viewer.play()
+    assert "store a start pose first" in viewer.last_error
+    viewer.store_start()
+    viewer.set_target(viewer.session.goal + np.array([0.4, -0.3, 0.0]))
+    assert wait_for(lambda: viewer.session.step() is False, timeout=20)
+    viewer.store_end()
+    viewer.play()
+    assert viewer.last_error is None
+    assert viewer.slider.max == 7
+    assert wait_for(lambda: not viewer._playing, timeout=20)
+    assert viewer.slider.value == 7  # the loop stepped through every frame
+    np.testing.assert_allclose(viewer.session.q, viewer.session.end.q, atol=1e-12)
+    viewer.slider.value = 2  # scrubbing shows that frame
+    np.testing.assert_allclose(viewer.session.q, viewer.session.motion.q[2])
