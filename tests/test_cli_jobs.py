@@ -23,6 +23,9 @@ from jaxik._cli import main
         (["track", "--steps", "0"], "must be ≥ 1"),
         (["bench", "--solvers", "newton"], "unknown solver"),
         (["bench", "--dtypes", "float16"], "--dtypes"),
+        (["view", "--port", "70000"], "port must be 0…65535"),
+        (["view", "--host", "10.255.255.7", "--port", "0"], "cannot serve on host"),
+        (["view", "--code", "HXH", "--port", "0"], "unknown joint letter"),
     ],
 )
 def test_job_errors_are_one_line_with_nonzero_exit(args, fragment):

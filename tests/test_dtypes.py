@@ -26,6 +26,11 @@ SCRIPT = textwrap.dedent(
     arm = jk.Arm.from_code("BHH")
     out["arm_dtype"] = str(arm.links.dtype)
     out["fk_dtype"] = str(jk.forward(arm, jnp.ones(5) * 0.1).dtype)
+    if "dls" in NAMES:  # the viewer's session in float32: a frame keeps the dtype
+        s = jk.Session("BHP", solver="dls", steps=20)
+        s.move_target(np.asarray(jk.end_effector(s.arm, jnp.full((3, 3), 0.2))))
+        s.step()
+        out["session"] = [str(s.q.dtype), s.error]
     print(json.dumps(out))
     """
 )
@@ -55,3 +60,5 @@ def test_float32_with_x64_off(group):
         assert r["dtypes"] == ["float32"] * 3, name
         assert r["finite"] and r["within"], name
         assert r["success_1e-4"] >= LEAST.get(name, 0.0), (name, r)
+    if "session" in out:
+        assert out["session"][0] == "float32" and out["session"][1] < 1e-4, out["session"]

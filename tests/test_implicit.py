@@ -12,6 +12,10 @@ import pytest
 import jaxik as jk
 from helpers import key
 
+# One worker for the file: the tests share the compiled DLS solve and its derivatives
+# (HHH arms share a compile whatever their axes).
+pytestmark = pytest.mark.xdist_group("implicit")
+
 # A spatial 3R arm (z, x, x axes): three DoF for a 3-D goal, so q*(G) is locally unique.
 SPATIAL = jk.Arm.from_code("HHH", axes=[[0, 0, 1], [1, 0, 0], [1, 0, 0]])
 
@@ -86,12 +90,12 @@ def test_redundant_arm_gets_the_minimum_norm_derivative(code):
 def test_derivative_is_finite_at_a_singular_and_at_a_limit_active_solution():
     arm = jk.Arm.from_code("HHH")
     stretched = jnp.array([0.0, 3.0, 0.0])  # full stretch: J loses rank
-    D = jax.jacfwd(lambda g: jk.solve(arm, g, solver="sdls").q)(stretched)
+    D = jax.jacfwd(lambda g: _solve_q(arm, g))(stretched)
     assert bool(jnp.all(jnp.isfinite(D)))
-    # beyond reach behind the base: the base hinge sits at its −150° limit (SDLS
-    # projects onto the bound exactly; optimistix's sigmoid only approaches it)
+    # beyond reach behind the base: the base hinge sits at its −150° limit (jaxik's own
+    # solvers project onto the bound exactly; optimistix's sigmoid only approaches it)
     far = jnp.array([0.3, -4.0, 0.0])
-    solve = lambda arm, g: jk.solve(arm, g, solver="sdls").q  # noqa: E731
+    solve = _solve_q
     q = solve(arm, far)
     assert float(q[0]) == float(arm.lower[0, 0])
     D = jax.jacfwd(lambda g: solve(arm, g))(far)
@@ -106,7 +110,7 @@ def test_derivative_is_finite_at_a_singular_and_at_a_limit_active_solution():
 def test_vmap_of_grad_and_float32():
     arm = jk.Arm.from_code("BHH", dtype=jnp.float32)
     goals, _ = _interior_goals(arm, 6, 5)
-    f = lambda g: jnp.sum(jk.solve(arm, g, solver="sdls").q ** 2)  # noqa: E731
+    f = lambda g: jnp.sum(jk.solve(arm, g, solver="dls").q ** 2)  # noqa: E731
     grads = jax.vmap(jax.grad(f))(goals)
     assert grads.shape == (6, 3) and grads.dtype == jnp.float32
     assert bool(jnp.all(jnp.isfinite(grads)))
@@ -118,8 +122,8 @@ def test_error_is_differentiable_and_unreachable_gradient_is_the_envelope():
     """At an unreachable goal d‖G − E(q*)‖/dG = the unit residual (envelope theorem)."""
     arm = jk.Arm.from_code("HHH")
     g = jnp.array([0.6, 4.0, 0.0])
-    sol = jk.solve(arm, g, tol=1e-12)
-    r = g - jk.end_effector(arm, sol.q)
+    sol = jk.solve(arm, g, tol=1e-12)  # LM: DLS's damped approach stops short of the
+    r = g - jk.end_effector(arm, sol.q)  # stationary point the envelope theorem needs
     grad = jax.grad(lambda g: jk.solve(arm, g, tol=1e-12).error)(g)
     np.testing.assert_allclose(grad, r / jnp.linalg.norm(r), atol=1e-6)
 
