@@ -26,6 +26,7 @@ from jaxik._cli import main
         (["view", "--port", "70000"], "port must be 0…65535"),
         (["view", "--host", "10.255.255.7", "--port", "0"], "cannot serve on host"),
         (["view", "--code", "HXH", "--port", "0"], "unknown joint letter"),
+        (["view", "--damping", "-1", "--port", "0"], "λ (damping) must be a positive"),
     ],
 )
 def test_job_errors_are_one_line_with_nonzero_exit(args, fragment):

@@ -120,6 +120,9 @@ def build_parser() -> argparse.ArgumentParser:
     vi.add_argument("--code", default="HHH", help="arm code over H/P/B (default HHH)")
     vi.add_argument("--solver", default="jt-buss", help="live solver (default jt-buss)")
     vi.add_argument("--steps", type=_positive_int, default=10, help="solver steps per frame")
+    vi.add_argument("--alpha", type=float, default=0.05, help="Jᵀ's fixed step α (solver jt)")
+    vi.add_argument("--damping", type=float, default=0.05, help="DLS damping λ (solver dls)")
+    vi.add_argument("--tol", type=float, default=1e-6, help="a frame stops at error ≤ tol")
     vi.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
     vi.add_argument("--port", type=int, default=8080, help="port (default 8080; 0: any free)")
     vi.add_argument("--dtype", choices=["float32", "float64"], default="float64")
@@ -134,7 +137,14 @@ def _view(args) -> int:
     from ._viewer import check_address, serve
 
     check_address(args.host, args.port)
-    session = Session(args.code, solver=args.solver, steps=args.steps)
+    session = Session(
+        args.code,
+        solver=args.solver,
+        steps=args.steps,
+        alpha=args.alpha,
+        damping=args.damping,
+        tol=args.tol,
+    )
     serve(session, args.host, args.port)
     return 0
 

@@ -311,7 +311,7 @@ class Session:
             raise ValueError(f"replay mode must be 'joint' or 'task', got {mode!r}")
         for key, name in ((self.start, "start"), (self.end, "end")):
             if key is None:
-                raise ValueError(f"store a {name} pose first")
+                raise ValueError(f"store {'a start' if name == 'start' else 'an end'} pose first")
             if key.specs != self.specs:
                 raise ValueError(
                     f"the arm changed since the {name} pose was stored; store it again"
