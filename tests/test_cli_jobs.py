@@ -3,11 +3,14 @@
 
 import json
 import os
+import signal
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
-from helpers import assert_cli_error
+from helpers import assert_cli_error, wait_for
 from jaxik._cli import main
 
 
@@ -31,6 +34,25 @@ from jaxik._cli import main
 )
 def test_job_errors_are_one_line_with_nonzero_exit(args, fragment):
     assert_cli_error(*args, fragment=fragment)
+
+
+def test_sigterm_leaves_no_half_written_folder(tmp_path):
+    """A job killed with SIGTERM cleans up as on Ctrl-C: no results, no temporary folder."""
+    out = tmp_path / "sweep"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "jaxik", "sweep", "--no-progress", "--out", str(out)],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert wait_for(lambda: any(tmp_path.glob(".jaxik-tmp-*")), timeout=120, every=0.1)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 143, err
+    assert "terminated; no results folder was written" in err and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_animate_writes_gif_and_arrays(tmp_path):
@@ -69,6 +91,15 @@ def test_track_writes_rows_figures_and_gif(tmp_path):
     assert data["dls/error"].shape == (8, 12)
     for name in ("tracking.png", "tracking_steps.png", "tracking.gif"):
         assert (out / name).stat().st_size > 1000
+    assert results["gif"] == "tracking.gif"
+
+
+def test_track_says_when_it_writes_no_gif():
+    from jaxik._tracking import TrackConfig, _gif_note
+
+    config = TrackConfig(codes=("BHH",), paths=("eight",), steps=(1,))
+    note = _gif_note(config, [("BHH", "eight", 1)])
+    assert note.startswith("no tracking.gif") and "HHH on the eight path at k=1" in note
 
 
 def test_bench_smoke_writes_json_with_ratios_and_provenance(tmp_path):

@@ -8,7 +8,9 @@ traceback.
 import argparse
 import math
 import os
+import signal
 import sys
+import threading
 
 DEFAULT_OUT = os.path.join("results", "sweep")
 
@@ -311,12 +313,36 @@ def _track(args) -> int:
             excess = sum(r["mean_excess"] for r in rs) / len(rs)
             cells.append(f"{mean:>9.2e} ({excess:.2e})")
         print(f"{name:>8} " + " ".join(f"{c:>20}" for c in cells))
+    if results["gif"] != "tracking.gif":
+        print(results["gif"])
     print(f"results and figures in {args.out}/")
     return 0
 
 
+class _Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that a job cleans up as on Ctrl-C."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
+    try:
+        return _run(args)
+    except _Terminated:
+        what = "viewer stopped" if args.command == "view" else "no results folder was written"
+        print(f"jaxik: terminated; {what}", file=sys.stderr)
+        return 143
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _run(args) -> int:
     try:
         if args.command == "sweep":
             return _sweep(args)

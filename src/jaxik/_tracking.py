@@ -147,6 +147,7 @@ def run_tracking(config: TrackConfig, out: str, *, show_progress: bool = True) -
             "provenance": provenance(config),
             "solver_settings": {n: repr(get_solver(n)) for n in config.solvers},
             "rows": rows,
+            "gif": _gif_note(config, labels),
         }
         with open(os.path.join(tmp, "tracking.json"), "w") as f:
             json.dump(results, f, indent=1)
@@ -162,6 +163,17 @@ def run_tracking(config: TrackConfig, out: str, *, show_progress: bool = True) -
         plot_tracking(tmp)
         _tracking_gif(config, labels, motions, arms, tmp)
     return results
+
+
+def _gif_note(config, labels) -> str:
+    """tracking.gif, or why this run writes none (its lanes or solvers are not in it)."""
+    key = (config.gif_code, config.gif_path, config.gif_steps)
+    if key in labels and any(n in config.solvers for n in config.gif_solvers):
+        return "tracking.gif"
+    return (
+        f"no tracking.gif: it shows {config.gif_code} on the {config.gif_path} path at "
+        f"k={config.gif_steps} with {'/'.join(config.gif_solvers)}, which this run leaves out"
+    )
 
 
 def _tracking_gif(config, labels, motions, arms, folder) -> None:
