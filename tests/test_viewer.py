@@ -70,11 +70,15 @@ def test_gui_edits_reach_the_session_and_errors_stay_in_the_gui(viewer):
 
 def test_target_drag_solves_and_the_loop_keeps_solving(viewer):
     s = viewer.session
+    viewer.steps.value = 1  # one DLS step per frame: one frame cannot reach the goal
     arm = jk.Arm.from_code("HHH")
     goal = np.asarray(jk.end_effector(arm, jk.random_pose(key(7), arm)))
-    viewer.set_target(goal)
+    with viewer._lock:  # hold the loop back to look at the first frame alone
+        viewer.set_target(goal)
+        assert s.last_steps == 1 and s.error > 1e-3
     np.testing.assert_allclose(viewer._target.position, goal, atol=1e-6)
-    assert wait_for(lambda: s.error <= s.tol, timeout=20)  # the loop went on solving
+    assert viewer.wait_still(timeout=20)  # the loop went on solving, frame by frame
+    assert s.error <= s.tol
     np.testing.assert_allclose(viewer._links.points[-1, 1], s.effector, atol=1e-6)
 
 
@@ -99,7 +103,7 @@ def test_buttons_store_keys_and_play_the_replay(viewer):
     assert "store a start pose first" in viewer.last_error
     viewer.store_start()
     viewer.set_target(viewer.session.goal + np.array([0.4, -0.3, 0.0]))
-    assert wait_for(lambda: viewer.session.step() is False, timeout=20)
+    assert viewer.wait_still(timeout=20)
     viewer.store_end()
     viewer.play()
     assert viewer.last_error is None

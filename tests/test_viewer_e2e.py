@@ -59,7 +59,7 @@ def _changed(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _settle(viewer: Viewer) -> None:
-    assert wait_for(lambda: viewer.session.step() is False, timeout=30)
+    assert viewer.wait_still(timeout=30)
 
 
 def test_the_page_draws_the_arm_and_follows_the_server():

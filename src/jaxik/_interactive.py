@@ -122,8 +122,13 @@ def arm_from_specs(specs: Sequence[JointSpec], dtype=None) -> Arm:
 @eqx.filter_jit
 def _live_frame(solver, arm, goal, q, steps, tol):
     _solve._TRACES["live_frame"] = _solve._TRACES.get("live_frame", 0) + 1
-    q1, error, taken = _frame(solver, arm, goal, q, steps, tol)
-    return q1, error, taken, frames(arm, q1).positions
+    q1, _, taken = _frame(solver, arm, goal, q, steps, tol)
+    return q1, taken, jnp.max(jnp.abs(q1 - q)), frames(arm, q1)
+
+
+@eqx.filter_jit
+def _pose_frames(arm, q):
+    return frames(arm, q)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -162,6 +167,7 @@ class Session:
         self.motion: Motion | None = None
         self.q: Array = self.arm.default_pose()
         self.positions: np.ndarray = np.zeros((len(self.specs) + 1, 3))
+        self.rotations: np.ndarray = np.zeros((len(self.specs), 3, 3))
         self.goal: np.ndarray = np.zeros(3)
         self.last_steps = 0
         self._moved = False
@@ -175,6 +181,12 @@ class Session:
     @property
     def effector(self) -> np.ndarray:
         return self.positions[-1]
+
+    @property
+    def moving(self) -> bool:
+        """True while the next frame may still move the arm (False once a frame left
+        it in place: converged, stalled, or nothing changed)."""
+        return self._moved
 
     @property
     def error(self) -> float:
@@ -272,7 +284,7 @@ class Session:
         target. Returns whether the pose changed (False once converged or stalled)."""
         if not self._moved:  # nothing changed since a frame that did not move the arm
             return False
-        q, error, taken, positions = _live_frame(
+        q, taken, change, fr = _live_frame(
             self.solver,
             self.arm,
             jnp.asarray(self.goal, self.dtype),
@@ -280,10 +292,10 @@ class Session:
             jnp.asarray(self.steps, jnp.int32),
             jnp.asarray(self.tol, self.dtype),
         )
-        change = float(jnp.max(jnp.abs(q - self.q)))
-        self.q, self.positions = q, np.asarray(positions, np.float64)
+        self.q = q
+        self._read_frames(fr)
         self.last_steps = int(taken)
-        self._moved = change > 10 * float(jnp.finfo(self.dtype).eps)
+        self._moved = float(change) > 10 * float(jnp.finfo(self.dtype).eps)
         return self._moved
 
     def reset(self) -> None:
@@ -346,8 +358,13 @@ class Session:
 
     def _set_pose(self, q) -> None:
         self.q = q
-        self.positions = np.asarray(frames(self.arm, q).positions, np.float64)
+        self._read_frames(_pose_frames(self.arm, q))
         self.last_steps = 0
+
+    def _read_frames(self, fr) -> None:
+        """Joint positions (n+1, 3) and the rotation after each joint (n, 3, 3)."""
+        self.positions = np.asarray(fr.positions, np.float64)
+        self.rotations = np.asarray(fr.rotations, np.float64)[1:]
 
 
 def _frames(frames) -> int:

@@ -22,7 +22,6 @@ from typing import Any
 import numpy as np
 
 from ._interactive import LIVE_SOLVERS, Session
-from ._kinematics import frames
 
 #: Joint colours by type (hinge, prismatic, ball) — the legend in the GUI says the same.
 COLORS = {"H": (52, 120, 230), "P": (40, 170, 80), "B": (240, 130, 40)}
@@ -189,10 +188,9 @@ class Viewer:
                     node = self.server.scene.add_icosphere(name, 0.13, color)
                 self._joints.append(node)
             self._joint_code = s.code
-        rotations = np.asarray(_rotations(s), np.float64)
-        for i, node in enumerate(self._joints):
+        for i, node in enumerate(self._joints):  # a joint's shape turns with it
             node.position = s.positions[i]
-            node.wxyz = _wxyz(rotations[i])
+            node.wxyz = _wxyz(s.rotations[i])
 
     def redraw(self) -> None:
         """Draw the session's state: arm, effector, target, error and status."""
@@ -269,9 +267,12 @@ class Viewer:
         """Run fn under the lock; show an exception instead of raising it. A user action
         that succeeds clears the shown error; the loop's ticks (user=False) do not, and
         redraw only when fn returns something other than False."""
-        if self._syncing:
-            return
         with self._lock:
+            # Inside the lock: only this thread can be syncing (a GUI value set by the
+            # viewer itself runs its callback at once, in this thread); another thread's
+            # callback waits for the lock instead of being dropped.
+            if self._syncing:
+                return
             try:
                 changed = fn()
                 if user:
@@ -387,16 +388,22 @@ class Viewer:
             return True
         return bool(self.live.value) and s.step()
 
+    def wait_still(self, timeout: float = 30.0) -> bool:
+        """Wait until the loop has stopped moving the arm (the target reached, or the
+        solver stalled); False after ``timeout`` seconds."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            with self._lock:
+                if not (self.session.moving and self.live.value) and not self._playing:
+                    return True
+            time.sleep(2 * self._period)
+        return False
+
     def close(self) -> None:
         """Stop the solving loop and the server."""
         self._stop.set()
         self._thread.join(timeout=5.0)
         self.server.stop()
-
-
-def _rotations(session: Session) -> np.ndarray:
-    """R_i after joint i, one per joint: a joint's shape turns with it."""
-    return np.asarray(frames(session.arm, session.q).rotations)[1:]
 
 
 def serve(session: Session, host: str, port: int) -> None:
