@@ -102,6 +102,9 @@ def test_buttons_store_keys_and_play_the_replay(viewer):
     viewer.play()
     assert "store a start pose first" in viewer.last_error
     viewer.store_start()
+    ghost = viewer.keys["start"].points  # the stored pose drawn as a ghost
+    np.testing.assert_allclose(ghost[:, 0], viewer.session.start.positions[:-1], atol=1e-6)
+    np.testing.assert_allclose(ghost[-1, 1], viewer.session.effector, atol=1e-6)
     viewer.set_target(viewer.session.goal + np.array([0.4, -0.3, 0.0]))
     assert viewer.wait_still(timeout=20)
     viewer.store_end()
@@ -113,3 +116,5 @@ def test_buttons_store_keys_and_play_the_replay(viewer):
     np.testing.assert_allclose(viewer.session.q, viewer.session.end.q, atol=1e-12)
     viewer.slider.value = 2  # scrubbing shows that frame
     np.testing.assert_allclose(viewer.session.q, viewer.session.motion.q[2])
+    viewer.joint_controls[0].type.value = "P — prismatic"  # the keys no longer fit: no ghosts
+    assert viewer.keys == {}

@@ -54,6 +54,13 @@ def _pixels_near(img: np.ndarray, rgb, radius: float = 90.0) -> int:
     return int((np.linalg.norm(img - np.asarray(rgb), axis=-1) < radius).sum())
 
 
+def _ghost_pixels(img: np.ndarray) -> int:
+    """Pixels of the start key's teal ghost (KEY_COLORS["start"], drawn unlit; the page's
+    colour management lightens it to about (90, 200, 200)): low red, high green = blue."""
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(((r < 130) & (g > 150) & (b > 150) & (np.abs(g - b) < 40)).sum())
+
+
 def _changed(a: np.ndarray, b: np.ndarray) -> float:
     return float((np.abs(a - b).max(axis=-1) > 40).mean())
 
@@ -76,6 +83,7 @@ def test_the_page_draws_the_arm_and_follows_the_server():
     try:
         viewer.set_target(np.asarray(jk.end_effector(arm, q1)))
         _settle(viewer)
+        viewer.store_start()  # drawn as a ghost: it stays where the arm was
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
             page = browser.new_page(viewport={"width": WIDTH, "height": HEIGHT})
@@ -105,6 +113,9 @@ def test_the_page_draws_the_arm_and_follows_the_server():
             after = _scene(page)
             assert all(_pixels_near(after, COLORS[t]) > 50 for t in "BPH")
             page.get_by_text(f"error {viewer.session.error:.2e}").first.wait_for(timeout=10_000)
+            # the start key's ghost: drawn (over the arm) when stored, and more of it in view
+            # once the arm has left that pose
+            assert 50 < _ghost_pixels(before) < _ghost_pixels(after)
             if os.environ.get("JAXIK_SCREENSHOT"):
                 page.screenshot(path=os.environ["JAXIK_SCREENSHOT"])
             browser.close()

@@ -132,8 +132,11 @@ def _pose_frames(arm, q):
 
 
 @dataclasses.dataclass(frozen=True)
-class _Key:
+class Key:
+    """A stored key pose: padded q, its joint positions, and the joints it was stored on."""
+
     q: np.ndarray
+    positions: np.ndarray
     specs: tuple[JointSpec, ...]
 
 
@@ -162,8 +165,8 @@ class Session:
         self.solver: AbstractSolver = get_solver("jt-buss")
         self.set_solver(solver, alpha=alpha, damping=damping, steps=steps, tol=tol)
         self.frames = _frames(frames)
-        self.start: _Key | None = None
-        self.end: _Key | None = None
+        self.start: Key | None = None
+        self.end: Key | None = None
         self.motion: Motion | None = None
         self.q: Array = self.arm.default_pose()
         self.positions: np.ndarray = np.zeros((len(self.specs) + 1, 3))
@@ -309,11 +312,14 @@ class Session:
     # -- keys and replay ---------------------------------------------------------------
     def store_start(self) -> None:
         """Store the current pose as the start key."""
-        self.start = _Key(np.asarray(self.q).copy(), self.specs)
+        self.start = self._key()
 
     def store_end(self) -> None:
         """Store the current pose as the end key."""
-        self.end = _Key(np.asarray(self.q).copy(), self.specs)
+        self.end = self._key()
+
+    def _key(self) -> Key:
+        return Key(np.asarray(self.q).copy(), self.positions.copy(), self.specs)
 
     def replay(self, mode: Literal["joint", "task"] = "joint", frames: int | None = None) -> Motion:
         """The animation from the start key to the end key (`jaxik.animate` with these

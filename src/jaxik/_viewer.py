@@ -26,6 +26,7 @@ from ._interactive import LIVE_SOLVERS, Session
 #: Joint colours by type (hinge, prismatic, ball) — the legend in the GUI says the same.
 COLORS = {"H": (52, 120, 230), "P": (40, 170, 80), "B": (240, 130, 40)}
 _NAMES = {"H": "hinge", "P": "prismatic", "B": "ball"}
+KEY_COLORS = {"start": (0, 190, 190), "end": (200, 80, 200)}
 
 
 def _import_viser():
@@ -158,6 +159,8 @@ class Viewer:
         )
         self._joints: list[Any] = []
         self._joint_code = ""
+        self.keys: dict[str, Any] = {}  # ghost line segments of the stored keys
+        self._key_shown: dict[str, Any] = {}
         self._effector = scene.add_icosphere(
             "/arm/effector", radius=0.07, color=(30, 30, 30), position=self.session.effector
         )
@@ -168,9 +171,31 @@ class Viewer:
         scene.add_icosphere("/target/ball", radius=0.09, color=(220, 30, 40))
         self._target.on_update(lambda _: self._guarded(self._on_drag))
 
-    def _segments(self) -> np.ndarray:
-        p = self.session.positions.astype(np.float32)
+    def _segments(self, positions: np.ndarray | None = None) -> np.ndarray:
+        p = (self.session.positions if positions is None else positions).astype(np.float32)
         return np.stack([p[:-1], p[1:]], axis=1)
+
+    def _draw_keys(self) -> None:
+        """Thin ghosts of the stored start and end poses (while they fit the arm)."""
+        s = self.session
+        for name, key in (("start", s.start), ("end", s.end)):
+            node = self.keys.get(name)
+            shown = key is not None and key.specs == s.specs
+            if shown and self._key_shown.get(name) is not key:
+                assert key is not None
+                if node is not None:
+                    node.remove()
+                self.keys[name] = self.server.scene.add_line_segments(
+                    f"/keys/{name}",
+                    self._segments(key.positions),
+                    KEY_COLORS[name],
+                    thickness=0.025,
+                )
+                self._key_shown[name] = key
+            elif not shown and node is not None:
+                node.remove()
+                del self.keys[name]
+                self._key_shown.pop(name, None)
 
     def _draw_joints(self) -> None:
         s = self.session
@@ -197,6 +222,7 @@ class Viewer:
         s = self.session
         self._links.points = self._segments()
         self._draw_joints()
+        self._draw_keys()
         self._effector.position = s.effector
         if not np.allclose(self._target.position, s.goal):
             with self._quiet():
