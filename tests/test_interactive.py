@@ -172,7 +172,7 @@ def test_reset_returns_to_the_default_pose_and_clears_keys():
         (lambda s: s.set_joint(2, length=0.0), "link length must be a positive"),
         (lambda s: s.set_solver("newton"), "unknown live solver"),
         (lambda s: s.set_solver(alpha=-1.0), "α (alpha) must be a positive"),
-        (lambda s: s.set_solver(steps=0), "steps per frame must be 1…"),
+        (lambda s: s.set_solver(steps=0), "steps per frame must be an integer 1…10000"),
         (lambda s: s.set_solver(steps=2.5), "steps per frame must be an integer"),
         (lambda s: s.set_solver(tol=0.0), "tolerance must be a positive"),
         (lambda s: s.move_target([1.0, 2.0]), "the target must be 3 finite numbers"),

@@ -33,6 +33,7 @@ import numpy as np
 from jax.sharding import Mesh, PartitionSpec as P
 from jaxtyping import Array, Float
 
+from . import _checks as checks
 from ._arm import BALL, HINGE, PRISMATIC, Arm
 from ._solution import Result, Solution
 
@@ -362,11 +363,6 @@ class _Config(eqx.Module):
     seed: int = eqx.field(static=True)
 
 
-def _positive_int(name, value, least=1):
-    if not isinstance(value, int) or isinstance(value, bool) or value < least:
-        raise ValueError(f"{name} must be an integer ≥ {least}, got {value!r}")
-
-
 def fast_solve(
     arms: Arm,
     goals: Float[Array, "batch 3"],
@@ -407,10 +403,9 @@ def fast_solve(
         ("chunk", chunk, 1),
         ("seed", seed, 0),
     ):
-        _positive_int(name, value, least)
+        checks.integer(name, value, least)
     for name, number in (("tol", tol), ("damping", damping), ("max_step", max_step)):
-        if not (isinstance(number, int | float) and math.isfinite(number) and number > 0):
-            raise ValueError(f"{name} must be a positive finite number, got {number!r}")
+        checks.number(name, number, positive=True)
     if not 0 < budget <= 1:
         raise ValueError(f"budget must be in (0, 1], got {budget!r}")
     goals = jnp.asarray(goals)

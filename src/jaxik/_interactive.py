@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from . import _solve
+from . import _checks as checks, _solve
 from ._arm import (
     DEFAULT_BALL_LIMIT,
     DEFAULT_HINGE_LIMITS,
@@ -69,16 +69,6 @@ class JointSpec:
         return cls(joint_type, limited, lo, hi, cls.ball_limit, length)
 
 
-def _number(name: str, value, *, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    if not math.isfinite(value) or (positive and value <= 0):
-        raise ValueError(
-            f"{name} must be {'a positive' if positive else 'a'} finite number, got {value!r}"
-        )
-    return float(value)
-
-
 def arm_from_specs(specs: Sequence[JointSpec], dtype=None) -> Arm:
     """The arm the specs describe, with ``code=None``: its types are data, so arms of one
     joint count share compiled calls. Raises ValueError naming the bad joint value."""
@@ -87,14 +77,14 @@ def arm_from_specs(specs: Sequence[JointSpec], dtype=None) -> Arm:
     for i, s in enumerate(specs):
         if s.type not in JOINT_TYPES:
             raise ValueError(f"joint {i + 1}: type must be H, P or B, got {s.type!r}")
-        _number(f"joint {i + 1} link length", s.length, positive=True)
+        checks.number(f"joint {i + 1} link length", s.length, positive=True)
         if s.limited and s.type == "B":
-            limit = _number(f"joint {i + 1} ball limit", s.ball_limit, positive=True)
+            limit = checks.number(f"joint {i + 1} ball limit", s.ball_limit, positive=True)
             if limit > 180.0:
                 raise ValueError(f"joint {i + 1}: a ball limit must be ≤ 180°, got {limit}°")
         elif s.limited:
-            lo = _number(f"joint {i + 1} lower limit", s.lower)
-            hi = _number(f"joint {i + 1} upper limit", s.upper)
+            lo = checks.number(f"joint {i + 1} lower limit", s.lower)
+            hi = checks.number(f"joint {i + 1} upper limit", s.upper)
             if lo > hi:
                 raise ValueError(f"joint {i + 1}: lower limit {lo} > upper limit {hi}")
     code = "".join(s.type for s in specs)
@@ -252,17 +242,12 @@ class Session:
         name = self.solver_name if name is None else name
         if name not in LIVE_SOLVERS:
             raise ValueError(f"unknown live solver {name!r}; choose one of {LIVE_SOLVERS}")
-        alpha = self.alpha if alpha is None else _number("α (alpha)", alpha, positive=True)
-        damping = (
-            self.damping if damping is None else _number("λ (damping)", damping, positive=True)
-        )
-        tol = self.tol if tol is None else _number("tolerance", tol, positive=True)
-        if steps is None:
-            steps = self.steps
-        elif isinstance(steps, bool) or not isinstance(steps, int | np.integer):
-            raise ValueError(f"steps per frame must be an integer, got {steps!r}")
-        if not 1 <= steps <= MAX_STEPS_PER_FRAME:
-            raise ValueError(f"steps per frame must be 1…{MAX_STEPS_PER_FRAME}, got {steps}")
+        alpha = checks.number("α (alpha)", self.alpha if alpha is None else alpha, positive=True)
+        damping = self.damping if damping is None else damping
+        damping = checks.number("λ (damping)", damping, positive=True)
+        tol = checks.number("tolerance", self.tol if tol is None else tol, positive=True)
+        steps = self.steps if steps is None else steps
+        steps = checks.integer("steps per frame", steps, most=MAX_STEPS_PER_FRAME)
         if name == "jt":
             solver: AbstractSolver = JacobianTranspose(alpha=jnp.asarray(alpha, self.dtype))
         elif name == "dls":
@@ -374,6 +359,4 @@ class Session:
 
 
 def _frames(frames) -> int:
-    if isinstance(frames, bool) or not isinstance(frames, int) or not 2 <= frames <= 10_000:
-        raise ValueError(f"replay frames must be an integer 2…10000, got {frames!r}")
-    return frames
+    return checks.integer("replay frames", frames, least=2, most=10_000)

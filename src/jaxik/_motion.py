@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from . import _so3
+from . import _checks as checks, _so3
 from ._arm import BALL, Arm
 from ._kinematics import end_effector
 from ._limits import project, within_limits
@@ -86,9 +86,7 @@ def _key_pose(arm: Arm, q, name: str) -> Float[Array, "n 3"]:
 
 
 def _check_frames(frames) -> int:
-    if not isinstance(frames, int) or isinstance(frames, bool) or frames < 2:
-        raise ValueError(f"frames must be an integer ≥ 2, got {frames!r}")
-    return frames
+    return checks.integer("frames", frames, least=2)
 
 
 @eqx.filter_jit
@@ -170,8 +168,7 @@ def _check_steps(steps) -> None:
 
 
 def _check_tol(tol) -> None:
-    if not (isinstance(tol, int | float) and np.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol must be a positive finite number, got {tol!r}")
+    checks.number("tol", tol, positive=True)
 
 
 def _check_goals(goals, dtype, shape_text: str, ndim: int) -> Array:

@@ -12,7 +12,6 @@ masked), so its cost is that of the slowest member; ``loop="scan"`` always runs
 setting, whatever mix of arm codes the batch holds (the types are data).
 """
 
-import math
 from collections.abc import Callable
 from typing import Literal
 
@@ -24,6 +23,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float
 
+from . import _checks as checks
 from ._arm import Arm
 from ._implicit import implicit_solution
 from ._kinematics import end_effector
@@ -88,13 +88,10 @@ def _check_finite(name: str, x: Array) -> Array:
 def _check_settings(
     max_steps: int, tol: float, loop: str, restarts: int, patience: int, adjoint: str
 ) -> None:
-    for name, value, least in (("restarts", restarts, 0), ("patience", patience, 1)):
-        if not isinstance(value, int) or isinstance(value, bool) or value < least:
-            raise ValueError(f"{name} must be an integer ≥ {least}, got {value!r}")
-    if not isinstance(max_steps, int) or isinstance(max_steps, bool) or max_steps < 1:
-        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
-    if not (isinstance(tol, int | float) and math.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol must be a positive finite number, got {tol!r}")
+    checks.integer("restarts", restarts, least=0)
+    checks.integer("patience", patience)
+    checks.integer("max_steps", max_steps)
+    checks.number("tol", tol, positive=True)
     if loop not in ("while", "scan"):
         raise ValueError(f"loop must be 'while' or 'scan', got {loop!r}")
     if adjoint not in ("implicit", "unrolled"):

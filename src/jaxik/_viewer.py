@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _checks as checks
 from ._interactive import LIVE_SOLVERS, Session
 
 #: Joint colours by type (hinge, prismatic, ball) — the legend in the GUI says the same.
@@ -349,12 +350,10 @@ class Viewer:
         )
 
     def _on_frames(self) -> None:
-        frames = self.frames.value
-        if not float(frames).is_integer():
-            raise ValueError(f"frames must be an integer, got {frames}")
-        if not 2 <= frames <= 10_000:
-            raise ValueError(f"replay frames must be 2…10000, got {frames}")
-        self.session.frames = int(frames)
+        frames = self.frames.value  # a GUI number may arrive as a float
+        if isinstance(frames, float) and frames.is_integer():
+            frames = int(frames)
+        self.session.frames = checks.integer("replay frames", frames, least=2, most=10_000)
 
     def _on_slider(self) -> None:
         self._playing = False

@@ -1,0 +1,29 @@
+"""Argument checks shared by the public functions: one message style, ValueError early.
+
+Each returns the value as a plain Python int or float, so that callers can pass it on to
+jit as data or as a static setting without a second conversion.
+"""
+
+import math
+
+import numpy as np
+
+
+def integer(name: str, value, least: int = 1, most: int | None = None) -> int:
+    """``value`` as an int in [least, most]; bools and floats are refused."""
+    ok = isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
+    if ok and value >= least and (most is None or value <= most):
+        return int(value)
+    span = f"≥ {least}" if most is None else f"{least}…{most}"
+    raise ValueError(f"{name} must be an integer {span}, got {value!r}")
+
+
+def number(name: str, value, *, positive: bool = False) -> float:
+    """``value`` as a finite float (``positive``: also > 0); bools are refused."""
+    ok = isinstance(value, int | float | np.integer | np.floating) and not isinstance(
+        value, bool | np.bool_
+    )
+    if ok and math.isfinite(value) and (not positive or value > 0):
+        return float(value)
+    kind = "a positive finite number" if positive else "a finite number"
+    raise ValueError(f"{name} must be {kind}, got {value!r}")
