@@ -1,5 +1,6 @@
 """The shared argument checks: what they accept, what they refuse, and their messages."""
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -22,6 +23,9 @@ def test_integer_refuses_non_integers_and_out_of_range(value):
 def test_number_accepts_finite_numbers():
     assert checks.number("x", -2) == -2.0 and type(checks.number("x", np.float32(0.5))) is float
     assert checks.number("x", 1e-300, positive=True) == 1e-300
+    assert checks.number("x", jnp.asarray(0.25)) == 0.25  # a concrete 0-d JAX array
+    with pytest.raises(ValueError, match="x must be a finite number"):
+        checks.number("x", jnp.ones(2))
 
 
 @pytest.mark.parametrize("value", [float("nan"), float("inf"), True, "1", None, 0.0, -1])

@@ -6,6 +6,7 @@ jit as data or as a static setting without a second conversion.
 
 import math
 
+import jax
 import numpy as np
 
 
@@ -19,11 +20,15 @@ def integer(name: str, value, least: int = 1, most: int | None = None) -> int:
 
 
 def number(name: str, value, *, positive: bool = False) -> float:
-    """``value`` as a finite float (``positive``: also > 0); bools are refused."""
+    """``value`` as a finite float (``positive``: also > 0): a Python or NumPy number or a
+    concrete 0-d JAX array of a real dtype; bools and traced values are refused."""
+    given = value
+    if isinstance(value, jax.Array) and not isinstance(value, jax.core.Tracer):
+        value = np.asarray(value)[()] if value.shape == () else None
     ok = isinstance(value, int | float | np.integer | np.floating) and not isinstance(
         value, bool | np.bool_
     )
     if ok and math.isfinite(value) and (not positive or value > 0):
         return float(value)
     kind = "a positive finite number" if positive else "a finite number"
-    raise ValueError(f"{name} must be {kind}, got {value!r}")
+    raise ValueError(f"{name} must be {kind}, got {given!r}")

@@ -5,6 +5,7 @@ from typing import ClassVar
 import jax
 import jax.numpy as jnp
 
+from .. import _checks as checks
 from ._base import AbstractDifferentialSolver, _check_jacobian
 
 
@@ -25,8 +26,8 @@ class DampedLeastSquares(AbstractDifferentialSolver):
 
     def __check_init__(self):
         _check_jacobian(self.jacobian)
-        if not self.damping > 0:
-            raise ValueError(f"damping λ must be > 0, got {self.damping}")
+        if not isinstance(self.damping, jax.core.Tracer):
+            checks.number("damping λ", self.damping, positive=True)
 
     def direction(self, J, e):
         A = J @ J.T + (self.damping**2) * jnp.eye(3, dtype=J.dtype)

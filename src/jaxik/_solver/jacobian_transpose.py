@@ -5,17 +5,8 @@ from typing import ClassVar, Literal
 import jax
 import jax.numpy as jnp
 
+from .. import _checks as checks
 from ._base import AbstractDifferentialSolver, _check_jacobian
-
-
-def _positive_scalar(x) -> bool:
-    if isinstance(x, bool):
-        return False
-    if isinstance(x, int | float):
-        return x > 0
-    if isinstance(x, jax.Array) and x.shape == () and not isinstance(x, jax.core.Tracer):
-        return bool(jnp.isfinite(x) & (x > 0))
-    return False
 
 
 class JacobianTranspose(AbstractDifferentialSolver):
@@ -42,8 +33,8 @@ class JacobianTranspose(AbstractDifferentialSolver):
         if isinstance(self.alpha, str):
             if self.alpha != "buss":
                 raise ValueError(f"alpha must be a positive number or 'buss', got {self.alpha!r}")
-        elif not _positive_scalar(self.alpha):
-            raise ValueError(f"alpha must be a positive number or 'buss', got {self.alpha!r}")
+        elif not isinstance(self.alpha, jax.core.Tracer):
+            checks.number("alpha (a fixed step; or 'buss')", self.alpha, positive=True)
 
     def direction(self, J, e):
         g = J.T @ e
