@@ -77,7 +77,7 @@ def check_address(host: str, port: int) -> None:
 class _JointControls:
     """The GUI inputs of one joint."""
 
-    def __init__(self, gui, index: int, spec):
+    def __init__(self, gui, spec):
         self.type = gui.add_dropdown("type", JOINT_LABELS, initial_value=_label(spec.type))
         self.limited = gui.add_checkbox("limit on", spec.limited)
         self.lower = gui.add_number("lower", spec.lower, step=0.01)
@@ -248,7 +248,7 @@ class Viewer:
         self.joint_controls: list[_JointControls] = []
         for i, spec in enumerate(s.specs):
             with gui.add_folder(f"Joint {i + 1}", expand_by_default=i == 0):
-                controls = _JointControls(gui, i, spec)
+                controls = _JointControls(gui, spec)
             for field in ("type", "limited", "lower", "upper", "ball_limit", "length"):
                 getattr(controls, field).on_update(
                     lambda _, i=i: self._guarded(lambda: self._on_joint(i))
