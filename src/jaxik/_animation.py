@@ -17,7 +17,7 @@ import numpy as np
 from ._arm import Arm
 from ._kinematics import forward
 from ._motion import TIMINGS, animate
-from ._results import check_dtype, provenance, results_folder
+from ._results import check_dtype, check_out, provenance, results_folder
 from ._sample import random_pose
 from ._solve import SOLVERS
 
@@ -75,12 +75,13 @@ def _keys(config: AnimateConfig, arm: Arm):
     return start, end
 
 
-def run_animation(config: AnimateConfig, out: str) -> dict:
+def run_animation(config: AnimateConfig, out: str, *, overwrite: bool = False) -> dict:
     """Make the motions of ``config`` and write the folder ``out`` (atomically)."""
     from ._render import save_animation
 
     config.validate()
     check_dtype(config.dtype)
+    check_out(out, "animate", overwrite)  # before any work
     dtype = jnp.float64 if config.dtype == "float64" else jnp.float32
     arm = Arm.from_code(config.code, dtype=dtype)
     start, end = _keys(config, arm)
@@ -100,7 +101,7 @@ def run_animation(config: AnimateConfig, out: str) -> dict:
         )
         for mode in config.modes
     }
-    with results_folder(out) as tmp:
+    with results_folder(out, "animate", overwrite) as tmp:
         arrays: dict[str, np.ndarray] = {}
         summary: dict[str, dict] = {}
         panels: list[dict] = []

@@ -432,12 +432,12 @@ def _ratios(rows, peers) -> dict:
     return out
 
 
-def run_bench(config: BenchConfig, out: str) -> dict:
+def run_bench(config: BenchConfig, out: str, *, overwrite: bool = False) -> dict:
     """Run the children and the peers; write ``out``/bench.json and throughput.png."""
     from ._results import provenance, results_folder
 
     config.validate()
-    with results_folder(out) as tmp:
+    with results_folder(out, "bench", overwrite) as tmp:
         children = {}
         for dtype in config.dtypes:
             path = os.path.join(tmp, f"child-{dtype}.json")

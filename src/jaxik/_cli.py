@@ -50,6 +50,14 @@ def _ints(text: str) -> tuple[int, ...]:
     return tuple(_positive_int(t) for t in _csv(text))
 
 
+def _overwrite(parser) -> None:
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an earlier results folder of this job (only jaxik's own files)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="jaxik", description="Differentiable, JIT-compiled IK in JAX.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -78,6 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="step budget of every solver (default: each solver's own)",
     )
     sw.add_argument("--out", default=DEFAULT_OUT, help=f"results folder (default {DEFAULT_OUT})")
+    _overwrite(sw)
     sw.add_argument("--full", action="store_true", help="a large run: 10,000 goals per code")
     sw.add_argument("--no-progress", action="store_true")
 
@@ -98,6 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--seed", type=int, default=3)
     an.add_argument("--dtype", choices=["float32", "float64"], default="float64")
     an.add_argument("--out", default=os.path.join("results", "animate"))
+    _overwrite(an)
 
     be = sub.add_parser("bench", help="throughput, compile time, success; vs optimistix and peers")
     be.add_argument("--quick", action="store_true", help="float32, a few solvers (< 2 min)")
@@ -107,6 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--problems", type=_csv, default=None, help="HHH,mixed")
     be.add_argument("--peers", type=_csv, default=None, help="ikpy,rtb or none")
     be.add_argument("--out", default=os.path.join("results", "bench"))
+    _overwrite(be)
 
     tr = sub.add_parser("track", help="solvers tracking a moving goal, k steps per frame")
     tr.add_argument("--codes", type=_csv, default=("HHH", "BHH", "PHH"))
@@ -116,6 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--frames", type=_positive_int, default=200)
     tr.add_argument("--dtype", choices=["float32", "float64"], default="float64")
     tr.add_argument("--out", default=os.path.join("results", "track"))
+    _overwrite(tr)
     tr.add_argument("--no-progress", action="store_true")
 
     vi = sub.add_parser("view", help="the interactive viewer in a web browser (viewer extra)")
@@ -172,7 +184,9 @@ def _sweep(args) -> int:
         max_steps=args.max_steps,
         **kwargs,
     )
-    results = run_sweep(config, args.out, show_progress=not args.no_progress)
+    results = run_sweep(
+        config, args.out, show_progress=not args.no_progress, overwrite=args.overwrite
+    )
     _print_summary(results, args.out)
     return 0
 
@@ -232,7 +246,7 @@ def _animate(args) -> int:
         seed=args.seed,
         dtype=args.dtype,
     )
-    results = run_animation(config, args.out)
+    results = run_animation(config, args.out, overwrite=args.overwrite)
     for mode, s in results["summary"].items():
         print(
             f"{mode:>5}: max IK error {s['max_error']:.2e}, final {s['final_error']:.2e}, "
@@ -258,7 +272,7 @@ def _bench(args) -> int:
     if args.peers is not None:
         changes["peers"] = () if args.peers == ("none",) else args.peers
     config = dataclasses.replace(config, **changes)
-    results = run_bench(config, args.out)
+    results = run_bench(config, args.out, overwrite=args.overwrite)
     print(
         f"{'problem':>7} {'dtype':>8} {'solver':>8} {'batch':>9} {'solves/s':>11} "
         f"{'succ@1e-6':>9} {'steps':>6} {'compile s':>9} {'cpu/wall':>8} {'RSS MB':>7}"
@@ -301,7 +315,9 @@ def _track(args) -> int:
         frames=args.frames,
         dtype=args.dtype,
     )
-    results = run_tracking(config, args.out, show_progress=not args.no_progress)
+    results = run_tracking(
+        config, args.out, show_progress=not args.no_progress, overwrite=args.overwrite
+    )
     print(f"mean tracking error (mean excess over static IK), {config.frames} frames")
     rows = results["rows"]
     print(f"{'solver':>8} " + " ".join(f"{'k=' + str(k):>20}" for k in config.steps))
@@ -371,5 +387,18 @@ def _run(args) -> int:
     return 2
 
 
+def entry() -> None:
+    """The console script: `main`, then exit. After an interrupt the process ends with
+    ``os._exit``: the results folder is already cleaned up, and a normal interpreter
+    shutdown while XLA's threads are still busy can crash (SIGSEGV) instead of exiting
+    with the documented 130 / 143."""
+    code = main()
+    if code in (130, 143):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

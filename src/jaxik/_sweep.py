@@ -272,7 +272,9 @@ def summarise(name, err, steps, restarts, timing, codes, reachable, ref) -> list
     return rows
 
 
-def run_sweep(config: SweepConfig, out: str, *, show_progress: bool = True) -> dict:
+def run_sweep(
+    config: SweepConfig, out: str, *, show_progress: bool = True, overwrite: bool = False
+) -> dict:
     """Run the sweep and write the results folder ``out`` (atomically: a temporary
     folder is renamed at the end, so an interrupted run leaves nothing half-written)."""
     from tqdm.auto import tqdm
@@ -280,7 +282,7 @@ def run_sweep(config: SweepConfig, out: str, *, show_progress: bool = True) -> d
     config.validate()
     check_dtype(config.dtype)
     dtype = jnp.float64 if config.dtype == "float64" else jnp.float32
-    with results_folder(out) as tmp:
+    with results_folder(out, "sweep", overwrite) as tmp:
         arms, goals, codes, reachable = make_problems(config, dtype)
         ref = reference_distances(config, goals, codes, reachable, dtype)
         arrays: dict[str, np.ndarray] = {}

@@ -112,7 +112,9 @@ def _lanes(config: TrackConfig, dtype):
     return arms, jnp.asarray(paths[idx], dtype), ks, labels, ref_q0[idx], ref_err[idx]
 
 
-def run_tracking(config: TrackConfig, out: str, *, show_progress: bool = True) -> dict:
+def run_tracking(
+    config: TrackConfig, out: str, *, show_progress: bool = True, overwrite: bool = False
+) -> dict:
     """Run the experiment and write ``out``: tracking.json (rows + provenance),
     tracking.npz (per-lane error over time), the figures and one GIF."""
     from tqdm.auto import tqdm
@@ -120,7 +122,7 @@ def run_tracking(config: TrackConfig, out: str, *, show_progress: bool = True) -
     config.validate()
     check_dtype(config.dtype)
     dtype = jnp.float64 if config.dtype == "float64" else jnp.float32
-    with results_folder(out) as tmp:
+    with results_folder(out, "track", overwrite) as tmp:
         arms, goals, ks, labels, q0, forced = _lanes(config, dtype)
         errors, motions = {}, {}
         for name in tqdm(config.solvers, disable=not show_progress, desc="tracking"):

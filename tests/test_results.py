@@ -1,0 +1,124 @@
+"""The results-folder rule: jaxik never deletes a file it did not write, a symlinked
+--out stays a link, bad paths are refused before any work, and an interrupted swap
+keeps the old results. No JAX compilation here."""
+
+import json
+import os
+import signal
+
+import pytest
+
+from helpers import assert_cli_error
+from jaxik._results import MARKER, check_out, results_folder
+
+
+def _write(folder, job="sweep", overwrite=False, name="a.txt", text="new"):
+    with results_folder(str(folder), job, overwrite) as tmp:
+        with open(os.path.join(tmp, name), "w") as f:
+            f.write(text)
+
+
+def test_refuses_a_folder_with_files_jaxik_did_not_write(tmp_path):
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "important.txt").write_text("precious")
+    for overwrite in (False, True):
+        with pytest.raises(ValueError, match="jaxik did not write"):
+            _write(tmp_path, overwrite=overwrite)
+    assert (tmp_path / "important.txt").read_text() == "precious"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["important.txt", "sub"]
+
+
+def test_overwrite_replaces_only_an_earlier_results_folder_of_the_same_job(tmp_path):
+    out = tmp_path / "r"
+    _write(out, text="first")
+    record = json.loads((out / MARKER).read_text())
+    assert record == {"job": "sweep", "files": ["a.txt"]}
+    with pytest.raises(ValueError, match="--overwrite"):
+        _write(out, text="second")
+    assert (out / "a.txt").read_text() == "first"
+    with pytest.raises(ValueError, match="'jaxik sweep', not of 'jaxik track'"):
+        _write(out, job="track", overwrite=True)
+    _write(out, overwrite=True, text="second")
+    assert (out / "a.txt").read_text() == "second"
+    # a file the user added inside a results folder is never deleted
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="notes.txt"):
+        _write(out, overwrite=True, text="third")
+    assert (out / "notes.txt").read_text() == "mine" and (out / "a.txt").read_text() == "second"
+    assert [p.name for p in tmp_path.iterdir()] == ["r"]  # no temporary folder left
+
+
+def test_an_empty_folder_is_used(tmp_path):
+    _write(tmp_path)
+    assert (tmp_path / "a.txt").read_text() == "new"
+
+
+def test_a_symlinked_out_stays_a_link(tmp_path):
+    target = tmp_path / "target"
+    target.mkdir()
+    link = tmp_path / "link"
+    link.symlink_to(target)
+    _write(link)
+    _write(link, overwrite=True, text="again")
+    assert link.is_symlink() and os.path.realpath(link) == str(target)
+    assert (target / "a.txt").read_text() == "again"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "target"]
+
+
+@pytest.mark.parametrize(
+    "out, fragment",
+    [("", "empty path"), (".", "current folder"), ("..", "current folder")],
+)
+def test_bad_paths_are_refused(tmp_path, monkeypatch, out, fragment):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ValueError, match=fragment):
+        check_out(out, "sweep")
+
+
+def test_a_path_under_a_file_is_refused(tmp_path):
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(ValueError, match="which is a file"):
+        check_out(str(tmp_path / "afile" / "x"), "sweep")
+
+
+def test_an_error_in_the_job_leaves_the_old_results(tmp_path):
+    out = tmp_path / "r"
+    _write(out, text="first")
+    with pytest.raises(RuntimeError), results_folder(str(out), "sweep", True) as tmp:
+        open(os.path.join(tmp, "a.txt"), "w").write("half")
+        raise RuntimeError("the job failed")
+    assert (out / "a.txt").read_text() == "first"
+    assert [p.name for p in tmp_path.iterdir()] == ["r"]
+
+
+def test_a_signal_during_the_swap_waits_until_both_renames(tmp_path, monkeypatch):
+    """SIGINT sent between the two renames is held back until the new folder is in
+    place: the old results are never the only copy missing."""
+    out = tmp_path / "r"
+    _write(out, text="first")
+    real_replace = os.replace
+    seen = []
+
+    def replace(src, dst):
+        if not seen:
+            os.kill(os.getpid(), signal.SIGINT)  # arrives between the renames
+        seen.append(dst)
+        real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", replace)
+    with pytest.raises(KeyboardInterrupt):
+        _write(out, overwrite=True, text="second")
+    assert len(seen) == 2
+    assert (out / "a.txt").read_text() == "second"
+
+
+def test_the_cli_refuses_before_any_work(tmp_path):
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "important.txt").write_text("precious")
+    assert_cli_error(
+        "sweep", "--targets", "2", "--unreachable", "1", "--solvers", "dls", "--codes", "HHH",
+        "--out", str(tmp_path), fragment="jaxik did not write",
+    )  # fmt: skip
+    assert (tmp_path / "important.txt").read_text() == "precious"
+    assert_cli_error("animate", "--out", "", fragment="empty path")
+    assert_cli_error("track", "--out", str(tmp_path / "important.txt" / "x"), fragment="a file")
