@@ -201,6 +201,5 @@ def results_folder(out: str, job: str, overwrite: bool = False) -> Iterator[str]
         _finish_out(tmp, path, job)
     except OSError as exc:
         raise ValueError(
-            f"could not move the results into --out {out!r} ({exc.strerror}); "
-            f"they are in {tmp!r}"
+            f"could not move the results into --out {out!r} ({exc.strerror}); they are in {tmp!r}"
         ) from None
