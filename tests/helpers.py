@@ -72,3 +72,43 @@ def wait_for(predicate, timeout: float = 30.0, every: float = 0.05) -> bool:
             return True
         time.sleep(every)
     return bool(predicate())
+
+
+def numpy_effector(arm: jk.Arm, q) -> np.ndarray:
+    """End effectors by an FK written here in NumPy float64, independent of jaxik's
+    kernel: per joint a 4×4 homogeneous transform (hinge: Rodrigues about the unit axis;
+    prismatic: a slide along it; ball: Rodrigues of ω), then the link offset. ``arm``
+    one Arm or a stacked batch; ``q`` padded, (n, 3) or (batch, n, 3)."""
+    q = np.asarray(q, np.float64)
+    single = q.ndim == 2
+    q = q[None] if single else q
+    types = np.broadcast_to(np.asarray(arm.joint_types), q.shape[:2])
+    axes = np.broadcast_to(np.asarray(arm.axes, np.float64), q.shape)
+    links = np.broadcast_to(np.asarray(arm.links, np.float64), q.shape)
+
+    def rot(w):
+        th = np.linalg.norm(w)
+        if th < 1e-300:
+            return np.eye(3)
+        k = w / th
+        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        return np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * K @ K
+
+    out = np.zeros((q.shape[0], 3))
+    for b in range(q.shape[0]):
+        T = np.eye(4)
+        for i in range(q.shape[1]):
+            J = np.eye(4)
+            t = types[b, i]
+            if t == jk.HINGE:
+                J[:3, :3] = rot(q[b, i, 0] * axes[b, i])
+            elif t == jk.PRISMATIC:
+                J[:3, 3] = q[b, i, 0] * axes[b, i]
+            else:
+                J[:3, :3] = rot(q[b, i])
+            L = np.eye(4)
+            L[:3, 3] = links[b, i]
+            # p_i = p_{i-1} + R_i (link_i + d a_i): joint motion, then the rotated link
+            T = T @ J @ L
+        out[b] = T[:3, 3]
+    return out[0] if single else out

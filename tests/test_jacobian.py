@@ -56,12 +56,11 @@ def test_both_jacobians_match_central_differences(code):
         np.testing.assert_allclose(jk.jacobian(arm, q, "autodiff"), fd, atol=1e-8)
         # analytic = derivative along the manifold step (world-frame ball rotations)
         qp = arm.to_padded(q)
-        fr = jk.frames(arm, qp)
-        axes = _jacobian.ball_axes_for(arm, fr, "analytic", None)
+        Rs = list(jk.frames(arm, qp).rotations)
 
-        def along(step, qp=qp, fr=fr, axes=axes):
+        def along(step, qp=qp, Rs=Rs):
             full = arm.to_padded(step)
-            return jk.end_effector(arm, _jacobian.retract(arm, qp, full, fr, axes))
+            return jk.end_effector(arm, _jacobian.retract(arm, qp, full, Rs))
 
         fd_t = central_difference(along, np.zeros(arm.n_dof))
         np.testing.assert_allclose(jk.jacobian(arm, q, "analytic"), fd_t, atol=1e-8)

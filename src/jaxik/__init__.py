@@ -5,8 +5,11 @@ Typical use::
     import jaxik as jk
     arm = jk.Arm.from_code("BHH")
     sol = jk.solve(arm, goal=[1.0, 1.5, 0.5])
+
+The viewer layer (`Session`, `Viewer`) is imported on first use, not with the package.
 """
 
+import importlib
 import importlib.metadata
 
 from ._arm import (
@@ -21,8 +24,6 @@ from ._arm import (
     repeat_arms as repeat_arms,
     stack_arms as stack_arms,
 )
-from ._fast import fast_solve as fast_solve
-from ._interactive import JointSpec as JointSpec, Session as Session
 from ._jacobian import (
     ball_jacobian_map as ball_jacobian_map,
     heuristic_ball_axis as heuristic_ball_axis,
@@ -56,10 +57,8 @@ from ._solution import Result as Result, Solution as Solution
 from ._solve import (
     DEFAULT_TOL as DEFAULT_TOL,
     SOLVERS as SOLVERS,
-    compile_batch as compile_batch,
-    compile_count as compile_count,
+    Options as Options,
     get_solver as get_solver,
-    prepare_batch as prepare_batch,
     solve as solve,
     solve_batch as solve_batch,
 )
@@ -68,10 +67,70 @@ from ._solver import (
     AbstractSolver as AbstractSolver,
     DampedLeastSquares as DampedLeastSquares,
     JacobianTranspose as JacobianTranspose,
+    LevenbergMarquardt as LevenbergMarquardt,
     Optimistix as Optimistix,
     PseudoInverse as PseudoInverse,
     SelectivelyDampedLeastSquares as SelectivelyDampedLeastSquares,
 )
-from ._viewer import Viewer as Viewer
 
 __version__ = importlib.metadata.version("jaxik")
+
+_LAZY = {"JointSpec": "._interactive", "Session": "._interactive", "Viewer": "._viewer"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:  # the viewer layer, on first use
+        return getattr(importlib.import_module(_LAZY[name], __name__), name)
+    raise AttributeError(f"module 'jaxik' has no attribute {name!r}")
+
+
+__all__ = [
+    "BALL",
+    "DEFAULT_BALL_LIMIT",
+    "DEFAULT_HINGE_LIMITS",
+    "DEFAULT_PRISMATIC_LIMITS",
+    "DEFAULT_TOL",
+    "HINGE",
+    "PRISMATIC",
+    "SOLVERS",
+    "AbstractDifferentialSolver",
+    "AbstractSolver",
+    "Arm",
+    "DampedLeastSquares",
+    "Frames",
+    "JacobianTranspose",
+    "JointSpec",
+    "LevenbergMarquardt",
+    "Motion",
+    "Optimistix",
+    "Options",
+    "PseudoInverse",
+    "Result",
+    "SelectivelyDampedLeastSquares",
+    "Session",
+    "Solution",
+    "Viewer",
+    "all_codes",
+    "animate",
+    "ball_jacobian_map",
+    "end_effector",
+    "follow",
+    "follow_batch",
+    "forward",
+    "frames",
+    "from_unconstrained",
+    "get_solver",
+    "heuristic_ball_axis",
+    "interpolate",
+    "jacobian",
+    "mixed_batch",
+    "project",
+    "random_pose",
+    "reachable_goals",
+    "repeat_arms",
+    "solve",
+    "solve_batch",
+    "stack_arms",
+    "to_unconstrained",
+    "within_limits",
+]

@@ -24,7 +24,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-HINGE, PRISMATIC, BALL = 0, 1, 2
+from ._joints import BALL, HINGE, PRISMATIC
+from ._limits import project
 _LETTERS = {"H": HINGE, "P": PRISMATIC, "B": BALL}
 _DOF = {HINGE: 1, PRISMATIC: 1, BALL: 3}
 
@@ -264,8 +265,6 @@ class Arm(eqx.Module):
         Hinges at 0.4 rad, prismatic joints at +0.1, ball joints at ω = (0.3, 0.2, 0.3);
         projected onto the limits.
         """
-        from ._limits import project  # local: _limits imports Arm
-
         t = self.joint_types[..., None]
         slot0 = jnp.arange(3) == 0
         ball = jnp.asarray(_START_BALL, self.dtype)

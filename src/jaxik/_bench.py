@@ -2,8 +2,8 @@
 peer libraries and against the machine.
 
 One child process per dtype (float32 needs x64 off, float64 on; each child gets as
-many CPU devices as the machine has cores, so `fast_solve` shards over them) measures
-every solver on the same goals: FK of random in-limit poses with a fixed seed, for the
+many CPU devices as the machine has cores, so the driver shards every batch over them)
+measures every solver on the same goals: FK of random in-limit poses with a fixed seed, for the
 standard "HHH" arm alone and for a batch mixing all 27 codes. Success is scored by an
 independent float64 NumPy FK (`numpy_fk`), not by the solver's own error. The parent
 runs the peers (ikpy, roboticstoolbox-python, optional ``bench`` extra) one target at a
@@ -28,7 +28,13 @@ import numpy as np
 
 SIZES = (1, 100, 10_000, 1_000_000)
 QUICK_SIZES = (100, 10_000)
-GENERAL = ("jt", "jt-buss", "pinv", "dls", "sdls", "lm", "gn", "dogleg", "bfgs")
+# jaxik's solvers under its one driver (the names of `jaxik.SOLVERS`), and "optimistix":
+# optimistix's own least_squares with its LevenbergMarquardt, vmapped (the baseline)
+GENERAL = (
+    "lm", "jt", "jt-buss", "pinv", "dls", "sdls",
+    "optx-lm", "optx-gn", "optx-dogleg", "optx-bfgs",
+)  # fmt: skip
+BASELINE = "optimistix"
 URDF_HHH = """<?xml version="1.0"?>
 <robot name="jaxik_hhh">
   <link name="base"/><link name="link1"/><link name="link2"/><link name="link3"/>
@@ -51,7 +57,7 @@ class BenchConfig:
     quick: bool = False
     dtypes: tuple[str, ...] = ("float32", "float64")
     problems: tuple[str, ...] = ("HHH", "mixed")
-    solvers: tuple[str, ...] = ("fast", "optx-lm") + GENERAL
+    solvers: tuple[str, ...] = GENERAL + (BASELINE,)
     sizes: tuple[int, ...] = SIZES
     peers: tuple[str, ...] = ("ikpy", "rtb")
     peer_goals: int = 1000
@@ -64,7 +70,7 @@ class BenchConfig:
         return cls(
             quick=True,
             dtypes=("float32",),
-            solvers=("fast", "optx-lm"),
+            solvers=("lm", "dls", BASELINE),
             sizes=QUICK_SIZES,
             peer_goals=200,
             time_cap=8.0,
@@ -74,7 +80,7 @@ class BenchConfig:
         bad = [d for d in self.dtypes if d not in ("float32", "float64")]
         if bad or not self.dtypes:
             raise ValueError(f"--dtypes must be float32 and/or float64, got {list(self.dtypes)}")
-        known = ("fast", "optx-lm") + GENERAL
+        known = GENERAL + (BASELINE,)
         unknown = [s for s in self.solvers if s not in known]
         if unknown or not self.solvers:
             raise ValueError(f"unknown solver(s) {unknown}; choose from {list(known)}")
@@ -175,9 +181,7 @@ def _runner(solver: str):
 
     import jaxik as jk
 
-    if solver == "fast":
-        return lambda arms, goals: (lambda s: (s.q, s.steps))(jk.fast_solve(arms, goals))
-    if solver == "optx-lm":
+    if solver == BASELINE:
         return _optx_lm
 
     def general(arms, goals):
@@ -221,18 +225,23 @@ def _measure(solver, arms, goals, min_time: float):
 
 
 def _flops_per_step(dtype, problem, seed) -> float:
-    """XLA's cost analysis of one fast step per lane (it counts a loop body once, so the
-    benchmark multiplies by the steps taken)."""
+    """XLA's cost analysis of one step of the default solver ("lm") per lane, lanes-last
+    as the driver runs it (XLA counts a loop body once, so the benchmark multiplies by
+    the steps taken)."""
     import jax
     import jax.numpy as jnp
 
-    from . import _fast
+    import jaxik as jk
+    from ._kinematics import lanes
 
     arms, goals = _problem(problem, 1024, seed, dtype)
     B = goals.shape[0]
-    L = _fast._soa(arms, B)
-    q = jnp.zeros((arms.n_joints, 3, B), dtype)
-    step = lambda L, g, q: _fast._step(L, g, q, 0.1, 0.78)  # noqa: E731
+    if arms.joint_types.ndim == 1:
+        arms = jk.stack_arms([arms] * B)
+    L = lanes(arms)
+    q = jnp.moveaxis(jax.vmap(jk.Arm.default_pose)(arms), 0, -1)
+    lm = jk.get_solver("lm")
+    step = lambda L, g, q: lm.evaluate_and_step(L, g, q, lm.init(L, g, q))  # noqa: E731
     cost: Any = jax.jit(step).lower(L, goals.T, q).compile().cost_analysis()
     cost = cost[0] if isinstance(cost, list) else cost
     return float(cost["flops"]) / B
@@ -313,7 +322,7 @@ def child(config: BenchConfig, dtype_name: str) -> dict:
     flops = {p: _flops_per_step(dtype, p, config.seed) for p in config.problems}
     return {
         "rows": rows,
-        "fast_flops_per_step": flops,
+        "lm_flops_per_step": flops,
         "ceiling": _ceiling(dtype),
         "devices": [str(d) for d in jax.devices()],
     }
@@ -401,32 +410,39 @@ def _best(rows, **match):
 
 
 def _ratios(rows, peers) -> dict:
-    """Speedups of `fast` in float32, measured in this run: against optimistix LM at the
-    largest batch both measured, against the peers (one target at a time) at fast's
-    largest batch. Each ratio records the success both reached."""
+    """Speedups measured in this run, float32: every solver against the optimistix
+    baseline at the largest batch both measured (mixed codes, and HHH), and the default
+    "lm" against the peers (one target at a time) at its largest HHH batch. Each ratio
+    records the batch and the success both reached."""
     keep = ("batch", "solves_per_s", "success_1e6")
-    out = {}
+    out: dict = {}
     for problem in ("mixed", "HHH"):
         mine = dict(dtype="float32", problem=problem)
-        ours = {r["batch"] for r in rows if r["solver"] == "fast" and "solves_per_s" in r}
-        theirs = {r["batch"] for r in rows if r["solver"] == "optx-lm" and "solves_per_s" in r}
-        both = [b for b in ours & theirs if _best(rows, solver="fast", batch=b, **mine)]
-        both = [b for b in both if _best(rows, solver="optx-lm", batch=b, **mine)]
-        if both:
-            fast = _best(rows, solver="fast", batch=max(both), **mine)
-            optx_lm = _best(rows, solver="optx-lm", batch=max(both), **mine)
-            key = "speedup_vs_optimistix_lm" + ("" if problem == "mixed" else "_hhh")
-            out[key] = {
-                "ratio": fast["solves_per_s"] / optx_lm["solves_per_s"],
-                "fast": {k: fast[k] for k in keep},
-                "optimistix_lm": {k: optx_lm[k] for k in keep},
-            }
-    fast = _best(rows, solver="fast", dtype="float32", problem="HHH")
+        ratios = {}
+        for solver in dict.fromkeys(r["solver"] for r in rows):
+            if solver == BASELINE:
+                continue
+            batches = [
+                b for b in {r["batch"] for r in rows}
+                if _best(rows, solver=solver, batch=b, **mine)
+                and _best(rows, solver=BASELINE, batch=b, **mine)
+            ]  # fmt: skip
+            if batches:
+                ours = _best(rows, solver=solver, batch=max(batches), **mine)
+                theirs = _best(rows, solver=BASELINE, batch=max(batches), **mine)
+                ratios[solver] = {
+                    "ratio": ours["solves_per_s"] / theirs["solves_per_s"],
+                    solver: {k: ours[k] for k in keep},
+                    BASELINE: {k: theirs[k] for k in keep},
+                }
+        if ratios:
+            out["speedups_vs_optimistix" + ("" if problem == "mixed" else "_hhh")] = ratios
+    lm = _best(rows, solver="lm", dtype="float32", problem="HHH")
     for p in peers:
-        if fast and "solves_per_s" in p:
+        if lm and "solves_per_s" in p:
             out[f"speedup_vs_{p['peer']}"] = {
-                "ratio": fast["solves_per_s"] / p["solves_per_s"],
-                "fast": {k: fast[k] for k in keep},
+                "ratio": lm["solves_per_s"] / p["solves_per_s"],
+                "lm": {k: lm[k] for k in keep},
                 p["peer"]: {k: p[k] for k in ("solves_per_s", "success_1e6")},
             }
     return out
@@ -462,8 +478,8 @@ def run_bench(config: BenchConfig, out: str, *, overwrite: bool = False) -> dict
         rows = [r for c in children.values() for r in c["rows"]]
         against = {}
         for dtype, c in children.items():
-            for problem, per_step in c["fast_flops_per_step"].items():
-                best = _best(rows, solver="fast", dtype=dtype, problem=problem)
+            for problem, per_step in c["lm_flops_per_step"].items():
+                best = _best(rows, solver="lm", dtype=dtype, problem=problem)
                 if best is None:
                     continue
                 per_solve = per_step * best["mean_steps"]

@@ -110,9 +110,9 @@ def build_parser() -> argparse.ArgumentParser:
     _overwrite(an)
 
     be = sub.add_parser("bench", help="throughput, compile time, success; vs optimistix and peers")
-    be.add_argument("--quick", action="store_true", help="float32, a few solvers (< 2 min)")
+    be.add_argument("--quick", action="store_true", help="float32, lm, dls, optimistix (~2 min)")
     be.add_argument("--dtypes", type=_csv, default=None, help="float32,float64")
-    be.add_argument("--solvers", type=_csv, default=None, help="fast,optx-lm,dls,…")
+    be.add_argument("--solvers", type=_csv, default=None, help="lm,dls,optimistix,…")
     be.add_argument("--sizes", type=_ints, default=None, help="batch sizes, e.g. 1,100,10000")
     be.add_argument("--problems", type=_csv, default=None, help="HHH,mixed")
     be.add_argument("--peers", type=_csv, default=None, help="ikpy,rtb or none")
@@ -295,7 +295,10 @@ def _bench(args) -> int:
                 f"success@1e-6 {p['success_1e6']:.4f} ({p['goals']} HHH goals, one at a time)"
             )
     for key, v in results.items():
-        if key.startswith("speedup_vs_"):
+        if key.startswith("speedups_vs_optimistix"):
+            cells = ", ".join(f"{s} {r['ratio']:.0f}×" for s, r in v.items())
+            print(f"{key} (batch {next(iter(v.values()))['optimistix']['batch']}): {cells}")
+        elif key.startswith("speedup_vs_"):
             print(f"{key}: {v['ratio']:.1f}×")
     print(f"results in {args.out}/")
     return 0

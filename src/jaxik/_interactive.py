@@ -10,7 +10,7 @@ integer data; limits and lengths float data), the solver's α and λ are JAX sca
 the steps per frame and the tolerance are arrays. A type change, a new limit, a new α or
 a new step count reuses the compiled frame; only choosing another solver compiles, once
 per solver. A frame is the seed's "continual solving": up to ``steps`` solver steps from
-the current pose towards the target (`_motion._frame`), so the Jacobian transpose's gap
+the current pose towards the target (`_motion.frame`), so the Jacobian transpose's gap
 between target and effector shows while the target moves.
 """
 
@@ -35,7 +35,7 @@ from ._arm import (
 )
 from ._kinematics import frames
 from ._limits import project
-from ._motion import Motion, _frame, animate
+from ._motion import Motion, animate, frame
 from ._solve import DEFAULT_TOL, get_solver
 from ._solver import AbstractSolver, DampedLeastSquares, JacobianTranspose
 
@@ -112,7 +112,7 @@ def arm_from_specs(specs: Sequence[JointSpec], dtype=None) -> Arm:
 @eqx.filter_jit
 def _live_frame(solver, arm, goal, q, steps, tol):
     _solve._TRACES["live_frame"] = _solve._TRACES.get("live_frame", 0) + 1
-    q1, _, taken = _frame(solver, arm, goal, q, steps, tol)
+    q1, _, taken = frame(solver, arm, goal, q, steps, tol)
     return q1, taken, jnp.max(jnp.abs(q1 - q)), frames(arm, q1)
 
 

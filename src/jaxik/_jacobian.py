@@ -13,7 +13,10 @@ Slot columns (padded layout, a column per slot, zero for unused slots):
 columns are the analytic ones times R_{i-1}·J_l(ω) (`ball_jacobian_map`). The analytic
 columns are instead the derivative along a world-frame rotation of the child, so a step
 taken with them is applied on the manifold by `retract`:
-ω ← log(exp(R_{i-1}ᵀ δ) · exp(ω)).
+ω ← ω + J_l(ω)⁻¹ R_{i-1}ᵀ δ (log(exp(R_{i-1}ᵀ δ) · exp(ω)) to first order).
+
+`columns`, `heuristic_axes` and `retract` are kernel functions on the lanes-last layout
+of `_kinematics.chain` (no lane axes for one arm); `jacobian` is the public face.
 """
 
 from typing import Literal
@@ -24,106 +27,105 @@ from jaxtyping import Array, Float
 
 from . import _so3
 from ._arm import BALL, HINGE, PRISMATIC, Arm
-from ._kinematics import Frames, _check_q, frames
+from ._kinematics import Frames, Lanes, _check_q, chain, effector
 
 JacobianMethod = Literal["autodiff", "analytic", "heuristic", "tangent"]
 _METHODS = ("autodiff", "analytic", "heuristic", "tangent")
 
 
-def _safe_unit(v: Float[Array, "... 3"]) -> Float[Array, "... 3"]:
-    sq = jnp.sum(v * v, axis=-1, keepdims=True)
+def _safe_unit(v: Float[Array, "3 ..."]) -> Float[Array, "3 ..."]:
+    sq = _so3.dot(v, v)
     tiny = sq < jnp.finfo(v.dtype).eps ** 2
     n = jnp.sqrt(jnp.where(tiny, jnp.ones_like(sq), sq))
     return jnp.where(tiny, 0.0, v / n)
 
 
-def heuristic_ball_axis(fr: Frames, goal: Float[Array, "3"]) -> Float[Array, "n 3"]:
+def heuristic_axes(ps: list, goal: Float[Array, "3 ..."]) -> Float[Array, "n 3 ..."]:
     """The seed's ball axis per joint: A_i = unit(V_i × (G − p_{i-1})), 0 if parallel."""
-    p_joint = fr.positions[:-1]
-    V = _safe_unit(fr.positions[1:] - p_joint)
-    return _safe_unit(jnp.cross(V, goal - p_joint))
+    axes = []
+    for i in range(len(ps) - 1):
+        V = _safe_unit(ps[i + 1] - ps[i])
+        axes.append(_safe_unit(_so3.cross(V, goal - ps[i])))
+    return jnp.stack(axes)
 
 
-def slot_twists(
-    arm: Arm, fr: Frames, ball_axes: Float[Array, "n 3 3"]
-) -> tuple[Float[Array, "n 3 3"], Float[Array, "n 3 3"]]:
-    """World angular and linear unit motions per slot: ``ang[i, k]``, ``lin[i, k]``.
-
-    ``ball_axes[i]`` holds, row by row, the world rotation axes of a ball joint's slots.
-    """
-    t = arm.joint_types[:, None, None]
-    world_axis = jnp.einsum("nij,nj->ni", fr.rotations[:-1], arm.axes)
-    slot0 = (jnp.arange(3) == 0)[None, :, None]
-    axis_slot0 = jnp.where(slot0, world_axis[:, None, :], 0.0)
-    ang = jnp.where(t == HINGE, axis_slot0, jnp.where(t == BALL, ball_axes, 0.0))
-    lin = jnp.where(t == PRISMATIC, axis_slot0, 0.0)
-    return ang, lin
+def heuristic_ball_axis(fr: Frames, goal: Float[Array, "3"]) -> Float[Array, "n 3"]:
+    """`heuristic_axes` of one pose's frames (rows: joints)."""
+    return heuristic_axes(list(fr.positions), goal)
 
 
-def _columns(fr: Frames, ang, lin) -> Float[Array, "3 n*3"]:
-    lever = fr.positions[-1] - fr.positions[:-1]  # E − p_{i-1}
-    cols = jnp.cross(ang, lever[:, None, :]) + lin  # (n, 3 slots, 3)
+def columns(
+    arm: "Arm | Lanes", ps: list, Rs: list, ball_axis: Float[Array, "n 3 ..."] | None = None
+) -> Float[Array, "n 3 3 ..."]:
+    """Jacobian columns per joint and slot, (n, 3 slots, 3, *lanes). A ball joint's
+    slots rotate about the world axes, or (``ball_axis``, the heuristic) slot 0 about
+    that axis and the other two not at all."""
+    E = ps[-1]
+    cols = []
+    for i in range(len(Rs) - 1):
+        t = arm.joint_types[i]
+        lever = E - ps[i]
+        w = _so3.mv(Rs[i], arm.axes[i])
+        zero = jnp.zeros_like(lever)
+        slot0 = jnp.where(t == HINGE, _so3.cross(w, lever), jnp.where(t == PRISMATIC, w, 0.0))
+        if ball_axis is None:
+            ball = _so3.hat(lever)  # row k: e_k × lever
+        else:
+            ball = jnp.stack([_so3.cross(ball_axis[i], lever), zero, zero])
+        is_ball = t == BALL
+        cols.append(
+            jnp.stack(
+                [
+                    jnp.where(is_ball, ball[0], slot0),
+                    jnp.where(is_ball, ball[1], zero),
+                    jnp.where(is_ball, ball[2], zero),
+                ]
+            )
+        )
+    return jnp.stack(cols)
+
+
+def as_matrix(cols: Float[Array, "n 3 3"]) -> Float[Array, "3 n*3"]:
+    """One arm's columns as the (3, 3n) padded Jacobian."""
     return cols.reshape(-1, 3).T
 
 
-def ball_axes_for(
-    arm: Arm, fr: Frames, method: str, goal: Float[Array, "3"] | None
-) -> Float[Array, "n 3 3"]:
-    n = arm.n_joints
-    eye = jnp.broadcast_to(jnp.eye(3, dtype=fr.positions.dtype), (n, 3, 3))
-    if method == "heuristic":
-        if goal is None:
-            raise ValueError("method='heuristic' needs the goal (the seed's ball axis uses it)")
-        A = heuristic_ball_axis(fr, goal)
-        return jnp.where((jnp.arange(3) == 0)[None, :, None], A[:, None, :], 0.0)
-    return eye
-
-
-def analytic_jacobian(
-    arm: Arm,
-    fr: Frames,
-    method: str = "analytic",
-    goal: Float[Array, "3"] | None = None,
-) -> tuple[Float[Array, "3 n*3"], Float[Array, "n 3 3"]]:
-    """Padded cross-product Jacobian and the ball slot axes it used (for `retract`)."""
-    axes = ball_axes_for(arm, fr, method, goal)
-    ang, lin = slot_twists(arm, fr, axes)
-    return _columns(fr, ang, lin), axes
-
-
 def retract(
-    arm: Arm,
-    q: Float[Array, "n 3"],
-    step: Float[Array, "n 3"],
-    fr: Frames,
-    ball_axes: Float[Array, "n 3 3"] | None,
-) -> Float[Array, "n 3"]:
-    """Apply a slot step: additive for hinge/prismatic (and for ω when ``ball_axes`` is
-    None, the autodiff convention); on the manifold for ball joints otherwise."""
+    arm: "Arm | Lanes",
+    q: Float[Array, "n 3 ..."],
+    step: Float[Array, "n 3 ..."],
+    Rs: list,
+    ball_axis: Float[Array, "n 3 ..."] | None = None,
+    manifold: bool = True,
+) -> Float[Array, "n 3 ..."]:
+    """Apply a slot step: additive for hinge/prismatic (and for ω when not ``manifold``,
+    the autodiff convention); for a ball joint otherwise, the world rotation δ (slots
+    about the world axes, or slot 0 about ``ball_axis``) taken into ω to first order,
+    ω ← ω + J_l(ω)⁻¹ R_{i-1}ᵀ δ — the retraction whose derivative at δ = 0 is the
+    analytic columns' (log(exp(R_{i-1}ᵀ δ)·exp(ω)) to first order, without its
+    trigonometry) — wrapped back to an angle ≤ π."""
     q_add = q + step
-    if ball_axes is None:
+    if not manifold:
         return q_add
-    delta_world = jnp.einsum("nkj,nk->nj", ball_axes, step)
-    delta_local = jnp.einsum("nji,nj->ni", fr.rotations[:-1], delta_world)  # R_{i-1}ᵀ δ
-    omega = jax.vmap(_so3.compose_rotvec)(delta_local, q)
-    return jnp.where((arm.joint_types == BALL)[:, None], omega, q_add)
+    omegas = []
+    for i in range(q.shape[0]):
+        delta = step[i] if ball_axis is None else ball_axis[i] * step[i, 0]
+        local = _so3.mtv(Rs[i], delta)
+        omegas.append(_so3.wrap_rotvec(q[i] + _so3.left_jacobian_inverse_times(q[i], local)))
+    return jnp.where((arm.joint_types == BALL)[:, None], jnp.stack(omegas), q_add)
 
 
 def ball_jacobian_map(arm: Arm, q) -> Float[Array, "m m"]:
     """Block-diagonal M with J_autodiff = J_analytic · M (block R_{i-1}·J_l(ω_i) for a
     ball joint, identity otherwise); shape (n_dof, n_dof) for flat q, (3n, 3n) padded."""
     qp = _check_q(arm, q)
-    fr = frames(arm, qp)
-    Jl = jax.vmap(_so3.left_jacobian)(qp)
-    blocks = jnp.where(
-        (arm.joint_types == BALL)[:, None, None],
-        fr.rotations[:-1] @ Jl,
-        jnp.eye(3, dtype=qp.dtype),
-    )
+    _, Rs = chain(arm, qp)
     n = arm.n_joints
     M = jnp.zeros((3 * n, 3 * n), qp.dtype)
     for i in range(n):
-        M = M.at[3 * i : 3 * i + 3, 3 * i : 3 * i + 3].set(blocks[i])
+        ball = _so3.mm(Rs[i], _so3.left_jacobian(qp[i]))
+        block = jnp.where(arm.joint_types[i] == BALL, ball, jnp.eye(3, dtype=qp.dtype))
+        M = M.at[3 * i : 3 * i + 3, 3 * i : 3 * i + 3].set(block)
     if jnp.ndim(q) == 1:
         idx = arm._flat_index()
         M = M[idx][:, idx]
@@ -151,20 +153,16 @@ def jacobian(
         goal = jnp.asarray(goal, qp.dtype)
         if goal.shape != (3,):
             raise ValueError(f"goal must have shape (3,), got {goal.shape}")
+    if method == "heuristic" and goal is None:
+        raise ValueError("method='heuristic' needs the goal (the seed's ball axis uses it)")
     if method == "autodiff":
-        from ._kinematics import end_effector
-
-        J = jax.jacfwd(lambda x: end_effector(arm, x))(qp).reshape(3, -1)
+        J = jax.jacfwd(lambda x: effector(arm, x))(qp).reshape(3, -1)
     elif method == "tangent":
-        from ._kinematics import end_effector
-
-        fr = frames(arm, qp)
-        axes = ball_axes_for(arm, fr, "analytic", None)
-
-        def along(step):
-            return end_effector(arm, retract(arm, qp, step, fr, axes))
-
-        J = jax.jacfwd(along)(jnp.zeros_like(qp)).reshape(3, -1)
+        _, Rs = chain(arm, qp)
+        J = jax.jacfwd(lambda s: effector(arm, retract(arm, qp, s, Rs)))(jnp.zeros_like(qp))
+        J = J.reshape(3, -1)
     else:
-        J, _ = analytic_jacobian(arm, frames(arm, qp), method, goal)
+        ps, Rs = chain(arm, qp)
+        axis = heuristic_axes(ps, goal) if method == "heuristic" else None
+        J = as_matrix(columns(arm, ps, Rs, axis))
     return J[:, arm._flat_index()] if flat else J

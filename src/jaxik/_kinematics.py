@@ -1,4 +1,4 @@
-"""Forward kinematics as pure functions of (arm, q).
+"""Forward kinematics, written once for one arm, a vmapped batch and a lanes-last batch.
 
 One formula covers all three joint types, selected by ``arm.joint_types`` (data), so a
 vmapped call can mix codes. Per joint i, with slots s = q[i]:
@@ -7,17 +7,46 @@ vmapped call can mix codes. Per joint i, with slots s = q[i]:
     translation      t_local = d·a  (prismatic), 0 otherwise
     R_i = R_{i-1} · exp([ω_local]×),   p_i = p_{i-1} + R_i · (link_i + t_local)
 
-The loop over joints is a Python loop: n is a static shape and small, so unrolling
-lets XLA fuse the whole chain.
+The kernel (`chain`) is written components-first (see `_so3`): a pose is (n, 3, *lanes)
+and the arm's fields carry the same trailing lane axes (`Lanes`; a lane axis of size 1
+broadcasts one shared arm over every lane). With no lane axes it is the plain (n, 3)
+pose of one `Arm`, so `frames` and the solvers' batched steps run the same code. The
+loop over joints is a Python loop: n is a static shape and small, so unrolling lets XLA
+fuse the whole chain.
 """
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, Float, Int
 
 from . import _so3
 from ._arm import BALL, HINGE, PRISMATIC, Arm
+
+
+class Lanes(eqx.Module):
+    """An arm batch laid out lanes-last: the fields of `Arm` with the batch as their
+    trailing axis — ``joint_types`` (n, B), ``axes`` (n, 3, B), …; B = 1 for one arm
+    shared by every lane (it broadcasts)."""
+
+    joint_types: Int[Array, "n *lanes"]
+    axes: Float[Array, "n 3 *lanes"]
+    links: Float[Array, "n 3 *lanes"]
+    lower: Float[Array, "n 3 *lanes"]
+    upper: Float[Array, "n 3 *lanes"]
+    ball_limit: Float[Array, "n *lanes"]
+
+
+def lanes(arm: Arm) -> Lanes:
+    """``arm`` lanes-last: a stacked batch (B, n, …) becomes (n, …, B); one arm gets a
+    lane axis of size 1."""
+    batched = arm.joint_types.ndim == 2
+
+    def move(x):
+        return jnp.moveaxis(x, 0, -1) if batched else x[..., None]
+
+    fields = (arm.joint_types, arm.axes, arm.links, arm.lower, arm.upper, arm.ball_limit)
+    return Lanes(*(move(x) for x in fields))
 
 
 class Frames(eqx.Module):
@@ -37,7 +66,7 @@ def _check_q(arm: Arm, q) -> Float[Array, "n 3"]:
     return qp.astype(arm.dtype) if qp.dtype != arm.dtype else qp
 
 
-def local_motion(arm: Arm, q: Float[Array, "n 3"]):
+def local_motion(arm: "Arm | Lanes", q: Float[Array, "n 3 *lanes"]):
     """Per joint: the local rotation vector and the local translation along the axis."""
     t = arm.joint_types[:, None]
     s0 = q[:, :1]
@@ -46,18 +75,30 @@ def local_motion(arm: Arm, q: Float[Array, "n 3"]):
     return rot, trans
 
 
-def frames(arm: Arm, q) -> Frames:
-    """All joint frames for q (flat or padded)."""
-    qp = _check_q(arm, q)
-    rot, trans = local_motion(arm, qp)
-    R = jnp.eye(3, dtype=qp.dtype)
-    p = jnp.zeros(3, dtype=qp.dtype)
+def chain(arm: "Arm | Lanes", q: Float[Array, "n 3 *lanes"]):
+    """The kernel: positions p_0 … p_n (each (3, *lanes)) and rotations R_0 … R_n
+    (each (3, 3, *lanes)), as lists."""
+    rot, trans = local_motion(arm, q)
+    lanes_shape = q.shape[2:]
+    R = _so3.eye(q.dtype, lanes_shape)
+    p = jnp.zeros((3,) + lanes_shape, q.dtype)
     Rs, ps = [R], [p]
-    for i in range(arm.n_joints):
-        R = R @ _so3.exp(rot[i])
-        p = p + R @ (arm.links[i] + trans[i])
+    for i in range(q.shape[0]):
+        R = _so3.mm(R, _so3.exp(rot[i]))
+        p = p + _so3.mv(R, arm.links[i] + trans[i])
         Rs.append(R)
         ps.append(p)
+    return ps, Rs
+
+
+def effector(arm: "Arm | Lanes", q: Float[Array, "n 3 *lanes"]) -> Float[Array, "3 *lanes"]:
+    """E(q), lanes-last (the kernel's end effector)."""
+    return chain(arm, q)[0][-1]
+
+
+def frames(arm: Arm, q) -> Frames:
+    """All joint frames for q (flat or padded)."""
+    ps, Rs = chain(arm, _check_q(arm, q))
     return Frames(positions=jnp.stack(ps), rotations=jnp.stack(Rs))
 
 
@@ -68,4 +109,4 @@ def forward(arm: Arm, q) -> Float[Array, "n+1 3"]:
 
 def end_effector(arm: Arm, q) -> Float[Array, "3"]:
     """The end-effector position E(q), shape (3,)."""
-    return frames(arm, q).positions[-1]
+    return effector(arm, _check_q(arm, q))

@@ -10,15 +10,21 @@ for least squares, so its solvers run on unconstrained variables u with
 both smooth bijections onto the open limit set; a final projection removes rounding.
 """
 
+from typing import TYPE_CHECKING
+
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
-from ._arm import BALL, Arm
+from ._joints import BALL
+
+if TYPE_CHECKING:  # annotations only: the arm module uses `project`
+    from ._arm import Arm
+    from ._kinematics import Lanes
 
 
-def _ball_mask(arm: Arm) -> Bool[Array, "n 1"]:
-    return (arm.joint_types == BALL)[..., None]
+def _ball_mask(arm) -> Bool[Array, "n 1 ..."]:
+    return (arm.joint_types == BALL)[:, None]
 
 
 def _safe_norm(x: Float[Array, "... 3"]) -> tuple[Array, Array, Array]:
@@ -28,32 +34,41 @@ def _safe_norm(x: Float[Array, "... 3"]) -> tuple[Array, Array, Array]:
     return sq, tiny, n
 
 
-def project(arm: Arm, q: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
-    """The nearest point of the limit set (per joint: box clip; ball: radial scale)."""
+def slot_norm(q: Float[Array, "n 3 ..."]) -> Float[Array, "n ..."]:
+    """|q_i| per joint (a ball joint's rotation angle), as adds of the three slots."""
+    return jnp.sqrt(q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1] + q[:, 2] * q[:, 2])
+
+
+def project(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]) -> Float[Array, "n 3 ..."]:
+    """The nearest point of the limit set (per joint: box clip; ball: radial scale).
+    A kernel function: one pose (n, 3) or lanes-last poses (n, 3, *lanes)."""
     q = jnp.clip(q, arm.lower, arm.upper)
-    _, tiny, n = _safe_norm(q)
-    lim = arm.ball_limit[..., None]
+    sq = q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1] + q[:, 2] * q[:, 2]
+    tiny = sq < jnp.finfo(q.dtype).tiny * 1e4
+    n = jnp.sqrt(jnp.where(tiny, jnp.ones_like(sq), sq))
+    lim = arm.ball_limit
     # a hair inside, so that the rounded norm of the result never exceeds the limit
     inside = 1.0 - 4 * jnp.finfo(q.dtype).eps
     keep = tiny | (n <= lim) | ~jnp.isfinite(lim)
     safe_lim = jnp.where(jnp.isfinite(lim), lim, 1.0)  # no inf/n: its gradient is NaN
     scale = jnp.where(keep, 1.0, inside * safe_lim / n)
-    return jnp.where(_ball_mask(arm), q * scale, q)
+    return jnp.where(_ball_mask(arm), q * scale[:, None], q)
 
 
-def within_limits(arm: Arm, q: Float[Array, "n 3"], slack: float = 0.0) -> Bool[Array, ""]:
+def within_limits(arm: "Arm", q: Float[Array, "n 3"], slack: float = 0.0) -> Bool[Array, ""]:
     """True when q lies in the limit set (to ``slack``)."""
     box = jnp.all((q >= arm.lower - slack) & (q <= arm.upper + slack))
-    norm = jnp.linalg.norm(q, axis=-1)
-    ball = jnp.all(jnp.where(arm.joint_types == BALL, norm <= arm.ball_limit + slack, True))
+    ball = jnp.all(
+        jnp.where(arm.joint_types == BALL, slot_norm(q) <= arm.ball_limit + slack, True)
+    )
     return box & ball
 
 
-def _finite_box(arm: Arm):
+def _finite_box(arm: "Arm"):
     return jnp.isfinite(arm.lower) & jnp.isfinite(arm.upper) & (arm.upper > arm.lower)
 
 
-def from_unconstrained(arm: Arm, u: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
+def from_unconstrained(arm: "Arm", u: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
     """u ∈ ℝ^(n×3) ↦ q inside the limits (a smooth bijection onto the open set)."""
     box = _finite_box(arm)
     lo = jnp.where(box, arm.lower, 0.0)
@@ -73,7 +88,7 @@ def from_unconstrained(arm: Arm, u: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
     return jnp.where(limited, q_ball, q)
 
 
-def to_unconstrained(arm: Arm, q: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
+def to_unconstrained(arm: "Arm", q: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
     """The inverse of `from_unconstrained`, after pulling q strictly inside the limits."""
     eps = jnp.sqrt(jnp.finfo(q.dtype).eps)
     box = _finite_box(arm)

@@ -9,8 +9,9 @@
   when θmax ≤ π/2).
 - **Task space** (`follow`, used by `animate(mode="task")` and for tracking): the goal
   moves along a path, and each frame takes up to ``steps`` solver steps warm-started
-  from the previous frame's pose (the seed's "continually solving"), stopping early
-  at error ≤ tol. One ``lax.scan`` over frames; no restarts (a restart would jump).
+  from the previous frame's pose (the seed's "continually solving"): each frame is one
+  attempt of the one driver (`_driver.attempt`: its stopping rule, best iterate and
+  chunking), in one ``lax.scan`` over frames; no restarts (a restart would jump).
 """
 
 from collections.abc import Callable
@@ -24,7 +25,8 @@ from jaxtyping import Array, Float, Int
 
 from . import _checks as checks, _so3
 from ._arm import BALL, Arm
-from ._kinematics import end_effector
+from ._driver import attempt, map_lanes
+from ._kinematics import Lanes, effector, end_effector, lanes
 from ._limits import project, within_limits
 from ._solve import DEFAULT_TOL, get_solver, solve
 from ._solver import AbstractSolver
@@ -118,47 +120,47 @@ def interpolate(
     return _interpolate(arm, q0, q1, _timing(timing, frames, arm.dtype))
 
 
-def _frame(solver: AbstractSolver, arm: Arm, goal, q, steps, tol):
-    """Up to ``steps`` solver steps from q towards goal (stop at error ≤ tol)."""
-    err = lambda qq: jnp.linalg.norm(goal - end_effector(arm, qq))  # noqa: E731
-    y = solver.from_q(arm, q)
-    state, static = eqx.partition(solver.init(arm, goal, y, tol), eqx.is_array)
+def follow_lanes(solver: AbstractSolver, arm: Lanes, goals, q0, steps, tol):
+    """The kernel of tracking, lanes-last: goals (T, 3, B), q0 (n, 3, B), steps (B,).
+    Frame t is one driver `attempt` of up to ``steps`` steps from frame t−1's best
+    pose (no patience: a frame is short; no restarts: a restart would jump)."""
 
-    def body(c):
-        i, y, state, _ = c
-        y1, full = solver.step(arm, goal, y, eqx.combine(state, static))
-        return i + 1, y1, eqx.filter(full, eqx.is_array), err(solver.to_q(arm, y1))
+    def one(q, goal):
+        q1, e, taken, _, _ = attempt(solver, arm, goal, q, steps, tol, _NO_PATIENCE)
+        return q1, (q1, e, taken)
 
-    def cond(c):
-        i, _, _, e = c
-        return (i < steps) & (e > tol) & jnp.isfinite(e)
-
-    i, y, _, e = jax.lax.while_loop(cond, body, (jnp.asarray(0), y, state, err(q)))
-    q1 = solver.to_q(arm, y)
-    ok = jnp.all(jnp.isfinite(q1))  # a non-finite step keeps the previous pose
-    return jnp.where(ok, q1, q), jnp.where(ok, e, err(q)), i
+    _, out = jax.lax.scan(one, project(arm, q0), goals)
+    return out
 
 
-def _follow(solver, arm, goals, q0, steps, tol):
-    def frame(q, goal):
-        q1, e, i = _frame(solver, arm, goal, q, steps, tol)
-        return q1, (q1, e, i)
+_NO_PATIENCE = 2**30
 
-    _, (q, e, i) = jax.lax.scan(frame, project(arm, q0), goals)
-    eff = jax.vmap(end_effector, in_axes=(None, 0))(arm, q)
-    return Motion(q=q, goals=goals, effector=eff, error=e, steps=i)
+
+def frame(solver: AbstractSolver, arm: Arm, goal, q, steps, tol):
+    """One tracking frame for one arm (the viewer's): up to ``steps`` steps from q.
+    Returns the new pose, its error and the steps taken."""
+    q1, e, taken = follow_lanes(solver, lanes(arm), goal[None, :, None], q[..., None], steps[None], tol)
+    return q1[0, ..., 0], e[0, 0], taken[0, 0]
 
 
 @eqx.filter_jit
-def _follow_jit(solver, arm, goals, q0, steps, tol):
-    return _follow(solver, arm, goals, q0, steps, tol)
+def _follow_batch_jit(solver, arms, goals, q0, steps, tol, devices):
+    batched = arms.joint_types.ndim == 2
+    fields = lambda a: (a.joint_types, a.axes, a.links, a.lower, a.upper, a.ball_limit)  # noqa: E731
+    lane_args = (goals, q0, steps) + ((fields(arms),) if batched else ())
+    shared = (tol,) + (() if batched else (lanes(arms),))
+
+    def chunk_fn(args, shared):
+        arm = Lanes(*args[3]) if batched else shared[1]
+        return follow_lanes(solver, arm, args[0], args[1], args[2], shared[0])
+
+    q, e, k = map_lanes(chunk_fn, lane_args, shared, goals.shape[0], _CHUNK, devices)
+    arm_axis = 0 if batched else None
+    eff = jax.vmap(jax.vmap(effector, in_axes=(None, 0)), in_axes=(arm_axis, 0))(arms, q)
+    return Motion(q=q, goals=goals, effector=eff, error=e, steps=k)
 
 
-@eqx.filter_jit
-def _follow_batch_jit(solver, arms, goals, q0, steps, tol, arm_batched):
-    in_axes = (0 if arm_batched else None, 0, 0, 0)
-    fn = lambda a, g, q, k: _follow(solver, a, g, q, k, tol)  # noqa: E731
-    return jax.vmap(fn, in_axes=in_axes)(arms, goals, q0, steps)
+_CHUNK = 4096  # tracking runs per chunk
 
 
 def _check_steps(steps) -> None:
@@ -201,7 +203,10 @@ def follow(
     _check_tol(tol)
     goals = _check_goals(goals, arm.dtype, "(T, 3)", 2)
     qp0 = arm.default_pose() if q0 is None else _key_pose(arm, q0, "q0")
-    return _follow_jit(solver, arm, goals, qp0, jnp.asarray(steps), jnp.asarray(tol, arm.dtype))
+    k = jnp.asarray(steps, jnp.int32)[None]
+    tol_arr = jnp.asarray(tol, arm.dtype)
+    m = _follow_batch_jit(solver, arm, goals[None], qp0[None], k, tol_arr, (jax.devices()[0],))
+    return jax.tree_util.tree_map(lambda x: x[0], m)
 
 
 def follow_batch(
@@ -233,9 +238,9 @@ def follow_batch(
     q0 = jnp.asarray(q0)
     if q0.shape != (batch, arms.n_joints, 3):
         raise ValueError(f"q0 must be padded, shape {(batch, arms.n_joints, 3)}, got {q0.shape}")
-    k = jnp.broadcast_to(jnp.asarray(steps), (batch,))
+    k = jnp.broadcast_to(jnp.asarray(steps, jnp.int32), (batch,))
     tol_arr = jnp.asarray(tol, arms.dtype)
-    return _follow_batch_jit(solver, arms, goals, q0, k, tol_arr, arm_batched)
+    return _follow_batch_jit(solver, arms, goals, q0, k, tol_arr, tuple(jax.devices()))
 
 
 def animate(

@@ -12,25 +12,43 @@ import numpy as np
 from jaxtyping import Array, Float, PRNGKeyArray
 
 from ._arm import BALL, HINGE, Arm, stack_arms
-from ._kinematics import end_effector
+from ._kinematics import Lanes, end_effector
+from ._limits import slot_norm
+
+
+def pose_from_draws(
+    arm: "Arm | Lanes",
+    u: Float[Array, "n 3 ..."],
+    d: Float[Array, "n 3 ..."],
+    r: Float[Array, "n ..."],
+) -> Float[Array, "n 3 ..."]:
+    """The kernel of `random_pose`: uniform draws ``u`` ∈ [0, 1) mapped onto each slot's
+    box, a normal draw ``d`` (the direction) and a uniform ``r`` (the radius, cube-root
+    for a uniform density in the ball) onto each ball joint's |ω| ≤ θmax. One pose or
+    lanes-last (draws of shape (n, 3, 1) serve every lane)."""
+    hinge = (arm.joint_types == HINGE)[:, None]
+    off = jnp.where(hinge, jnp.pi, 0.5).astype(u.dtype)
+    lo = jnp.where(jnp.isfinite(arm.lower), arm.lower, -off)
+    hi = jnp.where(jnp.isfinite(arm.upper), arm.upper, off)
+    box = lo + u * (hi - lo)
+    direction = d / slot_norm(d)[:, None]
+    radius = jnp.minimum(arm.ball_limit, jnp.pi) * r ** (1.0 / 3.0)
+    return jnp.where((arm.joint_types == BALL)[:, None], direction * radius[:, None], box)
+
+
+def draws(key: PRNGKeyArray, n: int, dtype, lanes: tuple[int, ...] = ()):
+    """The random numbers `pose_from_draws` maps (fixed by ``key``)."""
+    k_box, k_dir, k_rad = jax.random.split(key, 3)
+    return (
+        jax.random.uniform(k_box, (n, 3) + lanes, dtype),
+        jax.random.normal(k_dir, (n, 3) + lanes, dtype),
+        jax.random.uniform(k_rad, (n,) + lanes, dtype),
+    )
 
 
 def random_pose(key: PRNGKeyArray, arm: Arm) -> Float[Array, "n 3"]:
     """A padded pose drawn uniformly from the limit box (ball: uniform in |ω| ≤ θmax)."""
-    dtype = arm.dtype
-    k_box, k_dir, k_rad = jax.random.split(key, 3)
-    hinge = (arm.joint_types == HINGE)[:, None]
-    off = jnp.where(hinge, jnp.pi, 0.5).astype(dtype)
-    lo = jnp.where(jnp.isfinite(arm.lower), arm.lower, -off)
-    hi = jnp.where(jnp.isfinite(arm.upper), arm.upper, off)
-    box = jax.random.uniform(k_box, lo.shape, dtype, 0.0, 1.0) * (hi - lo) + lo
-    n = arm.n_joints
-    direction = jax.random.normal(k_dir, (n, 3), dtype)
-    direction = direction / jnp.linalg.norm(direction, axis=-1, keepdims=True)
-    radius_max = jnp.minimum(arm.ball_limit, jnp.pi)
-    radius = radius_max * jax.random.uniform(k_rad, (n,), dtype) ** (1.0 / 3.0)
-    ball = direction * radius[:, None]
-    return jnp.where((arm.joint_types == BALL)[:, None], ball, box)
+    return pose_from_draws(arm, *draws(key, arm.n_joints, arm.dtype))
 
 
 def reachable_goals(

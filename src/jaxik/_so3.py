@@ -1,4 +1,11 @@
-"""SO(3) helpers on rotation vectors and unit quaternions, NaN-free at zero rotation.
+"""SO(3) and 3-vector algebra on rotation vectors and unit quaternions, lanes-last.
+
+Every function takes vectors of shape (3, *lanes) and matrices (3, 3, *lanes): with
+``lanes = ()`` they are the usual (3,) and (3, 3); with trailing batch axes the same
+code runs on a whole batch at once, and XLA fuses it into loops over the last axis
+(the layout jaxik's driver uses, see `_solve`). Small sums are written as adds of
+components, never as reductions over a short leading axis (XLA's CPU reductions over
+a non-minor axis of length 3 are many times slower than the same adds, fused).
 
 Ball joints are parameterised by a rotation vector ω (R = exp([ω]×)); hinges reuse the
 same map with ω = θ·a. Every function that divides by the angle θ = |ω| switches to a
@@ -7,39 +14,77 @@ unused branch is evaluated at a safe input) so that values *and* gradients stay 
 at θ = 0 (after jaxlie's `_so3.py`). Quaternions are (w, x, y, z).
 """
 
+import functools
+import operator
+
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 
-def _small_angle_threshold(dtype) -> float:
-    # Below this θ² the Taylor series is exact to machine precision.
+def small_angle_threshold(dtype) -> float:
+    """Below this θ² the Taylor series is exact to machine precision (one per dtype)."""
     return 1e-10 if jnp.finfo(dtype).bits == 64 else 1e-5
 
 
-def hat(w: Float[Array, "3"]) -> Float[Array, "3 3"]:
+# -- 3-vector and 3×3 algebra, components first --------------------------------------
+def sum_leading(x: Array) -> Array:
+    """Sum over axis 0 as adds of its slices (fused; see the module docstring)."""
+    return functools.reduce(operator.add, [x[i] for i in range(x.shape[0])])
+
+
+def dot(a: Float[Array, "3 ..."], b: Float[Array, "3 ..."]) -> Float[Array, "..."]:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def cross(a: Float[Array, "3 ..."], b: Float[Array, "3 ..."]) -> Float[Array, "3 ..."]:
+    return jnp.stack(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
+def mv(A: Float[Array, "3 3 ..."], v: Float[Array, "3 ..."]) -> Float[Array, "3 ..."]:
+    """A v."""
+    return A[:, 0] * v[0] + A[:, 1] * v[1] + A[:, 2] * v[2]
+
+
+def mtv(A: Float[Array, "3 3 ..."], v: Float[Array, "3 ..."]) -> Float[Array, "3 ..."]:
+    """Aᵀ v."""
+    return A[0] * v[0] + A[1] * v[1] + A[2] * v[2]
+
+
+def mm(A: Float[Array, "3 3 ..."], B: Float[Array, "3 3 ..."]) -> Float[Array, "3 3 ..."]:
+    """A B."""
+    return jnp.stack([mtv(B, A[i]) for i in range(3)])
+
+
+def eye(dtype, lanes: tuple[int, ...] = ()) -> Float[Array, "3 3 ..."]:
+    return jnp.broadcast_to(jnp.eye(3, dtype=dtype).reshape((3, 3) + (1,) * len(lanes)), (3, 3) + lanes)
+
+
+def hat(w: Float[Array, "3 ..."]) -> Float[Array, "3 3 ..."]:
     """The skew matrix [w]× with [w]× v = w × v."""
     x, y, z = w[0], w[1], w[2]
     o = jnp.zeros_like(x)
     return jnp.stack([jnp.stack([o, -z, y]), jnp.stack([z, o, -x]), jnp.stack([-y, x, o])])
 
 
-def _theta_sq_and_safe(w: Float[Array, "3"]):
-    theta_sq = jnp.sum(w * w)
-    small = theta_sq < _small_angle_threshold(w.dtype)
+def _theta_sq_and_safe(w: Float[Array, "3 ..."]):
+    theta_sq = dot(w, w)
+    small = theta_sq < small_angle_threshold(w.dtype)
     safe_sq = jnp.where(small, jnp.ones_like(theta_sq), theta_sq)
     return theta_sq, small, safe_sq, jnp.sqrt(safe_sq)
 
 
-def exp(w: Float[Array, "3"]) -> Float[Array, "3 3"]:
+def exp(w: Float[Array, "3 ..."]) -> Float[Array, "3 3 ..."]:
     """Rodrigues' formula R = I + (sin θ/θ)[ω]× + ((1 − cos θ)/θ²)[ω]×²."""
     theta_sq, small, safe_sq, theta = _theta_sq_and_safe(w)
     a = jnp.where(small, 1.0 - theta_sq / 6.0, jnp.sin(theta) / theta)
     b = jnp.where(small, 0.5 - theta_sq / 24.0, (1.0 - jnp.cos(theta)) / safe_sq)
     K = hat(w)
-    return jnp.eye(3, dtype=w.dtype) + a * K + b * (K @ K)
+    return eye(w.dtype, w.shape[1:]) + a * K + b * mm(K, K)
 
 
-def left_jacobian(w: Float[Array, "3"]) -> Float[Array, "3 3"]:
+def left_jacobian(w: Float[Array, "3 ..."]) -> Float[Array, "3 3 ..."]:
     """J_l(ω) = I + ((1 − cos θ)/θ²)[ω]× + ((θ − sin θ)/θ³)[ω]×².
 
     It maps a change of the rotation vector to the world-frame (left) angular
@@ -53,10 +98,33 @@ def left_jacobian(w: Float[Array, "3"]) -> Float[Array, "3 3"]:
         (theta - jnp.sin(theta)) / (safe_sq * theta),
     )
     K = hat(w)
-    return jnp.eye(3, dtype=w.dtype) + b * K + c * (K @ K)
+    return eye(w.dtype, w.shape[1:]) + b * K + c * mm(K, K)
 
 
-def quat_from_rotvec(w: Float[Array, "3"]) -> Float[Array, "4"]:
+def left_jacobian_inverse_times(
+    w: Float[Array, "3 ..."], v: Float[Array, "3 ..."]
+) -> Float[Array, "3 ..."]:
+    """J_l(ω)⁻¹ v = v − ½ ω×v + c ω×(ω×v), c = (1 − (θ/2)·cot(θ/2))/θ² (its series
+    near 0): the change of ω that rotates exp(ω) by the small world rotation v."""
+    theta_sq, _, safe_sq, theta = _theta_sq_and_safe(w)
+    small = theta_sq < (1e-5 if jnp.finfo(w.dtype).bits == 64 else 1e-2)  # series exact here
+    half = 0.5 * theta
+    c = jnp.where(
+        small,
+        1.0 / 12.0 + theta_sq / 720.0 + theta_sq * theta_sq / 30240.0,
+        (1.0 - half * jnp.cos(half) / jnp.sin(half)) / safe_sq,
+    )
+    wv = cross(w, v)
+    return v - 0.5 * wv + c * cross(w, wv)
+
+
+def wrap_rotvec(w: Float[Array, "3 ..."]) -> Float[Array, "3 ..."]:
+    """The same rotation with angle ≤ π: ω·(1 − 2π/θ) where θ = |ω| > π."""
+    theta_sq, small, _, theta = _theta_sq_and_safe(w)
+    return jnp.where(theta_sq > jnp.pi**2, w * (1.0 - 2.0 * jnp.pi / theta), w)
+
+
+def quat_from_rotvec(w: Float[Array, "3 ..."]) -> Float[Array, "4 ..."]:
     theta_sq, small, _, theta = _theta_sq_and_safe(w)
     half = 0.5 * theta
     real = jnp.where(small, 1.0 - theta_sq / 8.0, jnp.cos(half))
@@ -64,12 +132,12 @@ def quat_from_rotvec(w: Float[Array, "3"]) -> Float[Array, "4"]:
     return jnp.concatenate([real[None], s * w])
 
 
-def rotvec_from_quat(q: Float[Array, "4"]) -> Float[Array, "3"]:
+def rotvec_from_quat(q: Float[Array, "4 ..."]) -> Float[Array, "3 ..."]:
     """The rotation vector of angle in [0, π]; stable near 0 and near π (atan2)."""
     q = jnp.where(q[0] < 0, -q, q)  # pick the cover with angle ≤ π
     w, v = q[0], q[1:]
-    n_sq = jnp.sum(v * v)
-    small = n_sq < _small_angle_threshold(q.dtype)
+    n_sq = dot(v, v)
+    small = n_sq < small_angle_threshold(q.dtype)
     safe_n = jnp.sqrt(jnp.where(small, jnp.ones_like(n_sq), n_sq))
     safe_w = jnp.where(small, w, jnp.ones_like(w))
     scale = jnp.where(
@@ -80,7 +148,7 @@ def rotvec_from_quat(q: Float[Array, "4"]) -> Float[Array, "3"]:
     return scale * v
 
 
-def quat_mul(p: Float[Array, "4"], q: Float[Array, "4"]) -> Float[Array, "4"]:
+def quat_mul(p: Float[Array, "4 ..."], q: Float[Array, "4 ..."]) -> Float[Array, "4 ..."]:
     pw, px, py, pz = p[0], p[1], p[2], p[3]
     qw, qx, qy, qz = q[0], q[1], q[2], q[3]
     return jnp.stack(
@@ -93,43 +161,25 @@ def quat_mul(p: Float[Array, "4"], q: Float[Array, "4"]) -> Float[Array, "4"]:
     )
 
 
-def compose_rotvec(left: Float[Array, "3"], right: Float[Array, "3"]) -> Float[Array, "3"]:
+def compose_rotvec(left: Float[Array, "3 ..."], right: Float[Array, "3 ..."]) -> Float[Array, "3 ..."]:
     """log(exp(left) · exp(right)), the rotation vector of the product."""
     return rotvec_from_quat(quat_mul(quat_from_rotvec(left), quat_from_rotvec(right)))
 
 
-def log(R: Float[Array, "3 3"]) -> Float[Array, "3"]:
-    """The rotation vector of a rotation matrix (via a quaternion, Shepperd's method)."""
-    tr = jnp.trace(R)
-    cands = jnp.stack(
-        [
-            jnp.stack([1 + tr, R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]),
-            jnp.stack(
-                [
-                    R[2, 1] - R[1, 2],
-                    1 + 2 * R[0, 0] - tr,
-                    R[0, 1] + R[1, 0],
-                    R[0, 2] + R[2, 0],
-                ]
-            ),
-            jnp.stack(
-                [
-                    R[0, 2] - R[2, 0],
-                    R[0, 1] + R[1, 0],
-                    1 + 2 * R[1, 1] - tr,
-                    R[1, 2] + R[2, 1],
-                ]
-            ),
-            jnp.stack(
-                [
-                    R[1, 0] - R[0, 1],
-                    R[0, 2] + R[2, 0],
-                    R[1, 2] + R[2, 1],
-                    1 + 2 * R[2, 2] - tr,
-                ]
-            ),
-        ]
-    )
-    k = jnp.argmax(jnp.stack([tr, R[0, 0], R[1, 1], R[2, 2]]))
-    q = cands[k]
-    return rotvec_from_quat(q / jnp.linalg.norm(q))
+def log(R: Float[Array, "3 3 ..."]) -> Float[Array, "3 ..."]:
+    """The rotation vector of a rotation matrix (via a quaternion, Shepperd's method:
+    of the four candidate quaternions the one with the largest pivot)."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    cands = [
+        jnp.stack([1 + tr, R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]),
+        jnp.stack([R[2, 1] - R[1, 2], 1 + 2 * R[0, 0] - tr, R[0, 1] + R[1, 0], R[0, 2] + R[2, 0]]),
+        jnp.stack([R[0, 2] - R[2, 0], R[0, 1] + R[1, 0], 1 + 2 * R[1, 1] - tr, R[1, 2] + R[2, 1]]),
+        jnp.stack([R[1, 0] - R[0, 1], R[0, 2] + R[2, 0], R[1, 2] + R[2, 1], 1 + 2 * R[2, 2] - tr]),
+    ]
+    pivots = [tr, R[0, 0], R[1, 1], R[2, 2]]
+    q, best = cands[0], pivots[0]
+    for c, p in zip(cands[1:], pivots[1:], strict=True):
+        take = p > best
+        q, best = jnp.where(take, c, q), jnp.where(take, p, best)
+    norm = jnp.sqrt(q[0] * q[0] + dot(q[1:], q[1:]))
+    return rotvec_from_quat(q / norm)

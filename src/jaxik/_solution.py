@@ -10,21 +10,25 @@ class Result(enum.IntEnum):
     """Why a solve stopped (``Solution.result``)."""
 
     CONVERGED = 0  #: final error ≤ tol, checked by jaxik itself
-    MAX_STEPS = 1  #: the step budget ran out first
-    STALLED = 2  #: the iterate stopped moving (or optimistix's stall test fired) above tol
-    NONFINITE = 3  #: a step produced NaN/Inf; the last finite iterate is returned
+    MAX_STEPS = 1  #: the last attempt's step budget ran out above tol
+    STALLED = 2  #: the last attempt stopped progressing above tol (see `_driver`)
+    NONFINITE = 3  #: the last attempt's step produced NaN/Inf; the best finite q is kept
 
 
 class Solution(eqx.Module):
-    """The result of `jaxik.solve`.
+    """The result of `jaxik.solve` (batched: every field gains a leading batch axis).
+    The fields mean the same whatever the solver.
 
     - ``q``: the best joint vector seen (flat for a single arm given a flat or no ``q0``,
-      padded (n, 3) for a stacked arm batch); always within the joint limits.
-    - ``error``: ‖G − E(q)‖ at that q; the smallest entry of ``history[:steps + 1]``.
-    - ``steps``: solver steps taken.
-    - ``result``: a `Result` code; ``converged`` is ``result == CONVERGED``.
-    - ``history``: the error after each step, length ``max_steps + 1`` (entry 0 is the
-      start pose), padded with the final error after the stop.
+      padded (n, 3) otherwise); always within the joint limits.
+    - ``error``: ‖G − E(q)‖ at that q.
+    - ``converged``: ``error ≤ tol``; ``result``: a `Result` code saying why the last
+      attempt stopped (``CONVERGED`` exactly when ``converged``).
+    - ``steps``: the solver steps spent, summed over every attempt and copy.
+    - ``restarts``: the restart rounds taken (each with ``copies − 1`` random starts).
+    - ``history``: with ``history=True``, the error after each step of attempt 0
+      (length ``max_steps + 1``, entry 0 the start pose, padded after its stop);
+      else None.
     """
 
     q: Float[Array, "..."]
@@ -32,5 +36,5 @@ class Solution(eqx.Module):
     steps: Int[Array, ""]
     result: Int[Array, ""]
     converged: Bool[Array, ""]
-    history: Float[Array, " max_steps+1"]
     restarts: Int[Array, ""]
+    history: Float[Array, " max_steps+1"] | None = None

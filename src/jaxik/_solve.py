@@ -1,19 +1,12 @@
-"""`solve`: one driver loop for every solver, and its batched, compiled-once form.
+"""`solve` and `solve_batch`: the public face of the one driver (`_driver`).
 
-The loop (``lax.while_loop``, or ``lax.scan`` with masking for a fixed trip count)
-runs ``solver.step`` and after every step computes the error ‖G − E(q)‖ itself,
-records it in a fixed-length history and stops on the one rule shared by all solvers:
-error ≤ tol (converged), the step budget (max steps), ``solver.terminate`` (stalled),
-or a non-finite iterate (the last finite one is kept).
-
-Under ``vmap`` a while-loop runs until its slowest lane stops (finished lanes are
-masked), so its cost is that of the slowest member; ``loop="scan"`` always runs
-``max_steps`` steps. `solve_batch` jit-compiles one vmapped call per solver and
-setting, whatever mix of arm codes the batch holds (the types are data).
+A single `solve` is a batch of one through the same driver. `solve_batch` compiles once
+per (solver, options, batch shape), whatever mix of arm codes the batch holds (joint
+types are data); ``tol`` is data (a new tolerance does not recompile). The options are
+one `Options` object, checked once, whatever the entry point.
 """
 
-from collections.abc import Callable
-from typing import Literal
+from collections.abc import Callable, Sequence
 
 import equinox as eqx
 import jax
@@ -25,42 +18,42 @@ from jaxtyping import Array, Float
 
 from . import _checks as checks
 from ._arm import Arm
+from ._driver import Policy, map_lanes, solve_lanes
 from ._implicit import implicit_solution
-from ._kinematics import end_effector
-from ._limits import project
-from ._sample import random_pose
+from ._kinematics import Lanes, effector, lanes
 from ._solution import Result, Solution
 from ._solver import (
     AbstractSolver,
     DampedLeastSquares,
     JacobianTranspose,
+    LevenbergMarquardt,
     Optimistix,
     PseudoInverse,
     SelectivelyDampedLeastSquares,
 )
 
 DEFAULT_TOL = 1e-6
-DEFAULT_RESTARTS = 8
-_PROGRESS = 0.5  # an attempt must halve its error every `patience` steps
 _OPTX_TOL = 1e-9  # optimistix's rtol/atol: a stall test, kept well below DEFAULT_TOL
 
-#: The solvers by their short names (the CLI's names), with jaxik's defaults.
+#: The solvers by their short names (the CLI's names), with jaxik's defaults. A name
+#: says where the method comes from: ``optx-…`` are optimistix's own solvers.
 SOLVERS: dict[str, Callable[[], AbstractSolver]] = {
+    "lm": lambda: LevenbergMarquardt(),
     "jt": lambda: JacobianTranspose(alpha=0.05),
     "jt-buss": lambda: JacobianTranspose(alpha="buss"),
     "pinv": lambda: PseudoInverse(),
     "dls": lambda: DampedLeastSquares(),
     "sdls": lambda: SelectivelyDampedLeastSquares(),
-    "lm": lambda: Optimistix(optx.LevenbergMarquardt(rtol=_OPTX_TOL, atol=_OPTX_TOL)),
+    "optx-lm": lambda: Optimistix(optx.LevenbergMarquardt(rtol=_OPTX_TOL, atol=_OPTX_TOL)),
     # Gauss–Newton and Dogleg solve J δ = −r; planar or degenerate arms make J rank
     # deficient (and padded slots add zero columns), so a minimum-norm SVD solve.
-    "gn": lambda: Optimistix(
+    "optx-gn": lambda: Optimistix(
         optx.GaussNewton(rtol=_OPTX_TOL, atol=_OPTX_TOL, linear_solver=lx.SVD())
     ),
-    "dogleg": lambda: Optimistix(
+    "optx-dogleg": lambda: Optimistix(
         optx.Dogleg(rtol=_OPTX_TOL, atol=_OPTX_TOL, linear_solver=lx.SVD())
     ),
-    "bfgs": lambda: Optimistix(optx.BFGS(rtol=_OPTX_TOL, atol=_OPTX_TOL)),
+    "optx-bfgs": lambda: Optimistix(optx.BFGS(rtol=_OPTX_TOL, atol=_OPTX_TOL)),
 }
 
 
@@ -73,198 +66,236 @@ def get_solver(solver: "str | AbstractSolver") -> AbstractSolver:
     raise ValueError(f"unknown solver {solver!r}; choose one of {sorted(SOLVERS)}")
 
 
-def _is_tracer(x) -> bool:
-    return isinstance(x, jax.core.Tracer)
+class Options(eqx.Module):
+    """The settings of every solve, checked once (`solve` and `solve_batch` take them
+    as keywords).
+
+    - ``max_steps``: the steps of one attempt (default: the solver's own);
+    - ``tol``: converged means error ≤ tol (data: changing it does not recompile);
+    - ``restarts``: rounds of restarts for the lanes still above tol after attempt 0;
+      each round runs ``copies`` copies of such a lane — one continues from its best
+      pose, ``copies − 1`` start from random in-limit poses — and keeps the best;
+    - ``patience``: an attempt whose error has not halved in this many steps stops as
+      stalled (default: the solver's own);
+    - ``history``: record attempt 0's error after every step (`Solution.history`);
+    - ``chunk``: lanes per compiled chunk; ``devices``: the devices a batch is split
+      over (default: all of ``jax.devices()``); ``seed``: the random restart poses.
+    """
+
+    max_steps: int | None = None
+    tol: float = DEFAULT_TOL
+    restarts: int = 6
+    copies: int = 8
+    patience: int | None = None
+    history: bool = False
+    chunk: int = 16384
+    seed: int = 0
+    devices: Sequence | None = None
+
+    def __check_init__(self):
+        if self.max_steps is not None:
+            checks.integer("max_steps", self.max_steps)
+        checks.number("tol", self.tol, positive=True)
+        checks.integer("restarts", self.restarts, least=0)
+        checks.integer("copies", self.copies)
+        if self.patience is not None:
+            checks.integer("patience", self.patience)
+        if not isinstance(self.history, bool):
+            raise ValueError(f"history must be True or False, got {self.history!r}")
+        checks.integer("chunk", self.chunk)
+        checks.integer("seed", self.seed, least=0)
+        if self.devices is not None and len(self.devices) == 0:
+            raise ValueError("devices must name at least one device (or None for all)")
+
+    def policy(self, solver: AbstractSolver) -> Policy:
+        """The driver's static settings, the solver's defaults filled in."""
+        return Policy(
+            max_steps=checks.integer("max_steps", self.max_steps or solver.default_max_steps),
+            restarts=int(self.restarts),
+            copies=int(self.copies),
+            patience=int(self.patience or solver.default_patience),
+            history=self.history,
+            seed=int(self.seed),
+        )
+
+    def device_tuple(self) -> tuple:
+        return tuple(jax.devices() if self.devices is None else self.devices)
 
 
-def _check_finite(name: str, x: Array) -> Array:
-    if not _is_tracer(x):
-        if not bool(jnp.all(jnp.isfinite(x))):
-            raise ValueError(f"{name} must be finite, got {x}")
-        return x
-    return eqx.error_if(x, ~jnp.all(jnp.isfinite(x)), f"{name} must be finite")
-
-
-def _check_settings(
-    max_steps: int, tol: float, loop: str, restarts: int, patience: int, adjoint: str
-) -> None:
-    checks.integer("restarts", restarts, least=0)
-    checks.integer("patience", patience)
-    checks.integer("max_steps", max_steps)
-    checks.number("tol", tol, positive=True)
-    if loop not in ("while", "scan"):
-        raise ValueError(f"loop must be 'while' or 'scan', got {loop!r}")
-    if adjoint not in ("implicit", "unrolled"):
-        raise ValueError(f"adjoint must be 'implicit' or 'unrolled', got {adjoint!r}")
-    if adjoint == "unrolled" and loop != "scan":
+def options(**kwargs) -> Options:
+    """`Options` from keywords, with a clear error for an unknown one."""
+    unknown = sorted(set(kwargs) - set(Options.__dataclass_fields__))
+    if unknown:
         raise ValueError(
-            "adjoint='unrolled' differentiates through the loop: it needs loop='scan' "
-            "(a while-loop cannot be reverse-differentiated)"
+            f"unknown option(s) {unknown}; choose from {sorted(Options.__dataclass_fields__)}"
         )
+    return Options(**kwargs)
 
 
-def _settings(
-    solver, max_steps, tol, loop, restarts, patience, adjoint="implicit"
-) -> tuple[AbstractSolver, dict]:
-    """The solver object and checked settings, the solver's defaults filled in."""
-    solver = get_solver(solver)
-    max_steps = solver.default_max_steps if max_steps is None else max_steps
-    patience = solver.default_patience if patience is None else patience
-    _check_settings(max_steps, tol, loop, restarts, patience, adjoint)
-    return solver, dict(
-        max_steps=max_steps,
-        tol=tol,
-        loop=loop,
-        restarts=restarts,
-        patience=patience,
-        adjoint=adjoint,
-    )
-
-
-def _error(arm: Arm, goal: Array, q: Array) -> Array:
-    return jnp.linalg.norm(goal - end_effector(arm, q))
-
-
-def start_pose(arm: Arm, q0: Float[Array, "n 3"], attempt) -> Float[Array, "n 3"]:
-    """The start of attempt k: q0, then its mirror −q0, then random in-limit poses
-    (fixed keys, so a solve is deterministic)."""
-    rand = random_pose(jax.random.fold_in(jax.random.key(0), attempt), arm)
-    q = jnp.where(attempt == 0, q0, jnp.where(attempt == 1, -q0, rand))
-    return project(arm, q)
-
-
-def _run(
-    solver: AbstractSolver,
-    arm: Arm,
-    goal: Float[Array, "3"],
-    q0: Float[Array, "n 3"],
-    max_steps: int,
-    tol: float,
-    loop: str,
-    restarts: int,
-    patience: int,
-):
-    """The driver on padded q. Returns (best q, its error, steps, result, history,
-    attempts used)."""
-    q0 = project(arm, q0)
-
-    def begin(attempt, best_q):
-        # the last attempt polishes the best point found so far
-        polish = (attempt == restarts) & (attempt > 0)
-        pose = jnp.where(polish, best_q, start_pose(arm, q0, attempt))
-        y = solver.from_q(arm, pose)
-        q = solver.to_q(arm, y)
-        # Solver states may hold static parts (optimistix keeps jaxprs there): only
-        # the arrays travel through the loop, the rest stays at its first value.
-        state, static = eqx.partition(solver.init(arm, goal, y, tol), eqx.is_array)
-        return y, q, _error(arm, goal, q), state, static
-
-    y0, q_start, err0, state0, static_state = begin(jnp.asarray(0), q0)
-    history0 = jnp.full((max_steps + 1,), err0)
-    done0 = err0 <= tol
-    result0 = jnp.where(done0, Result.CONVERGED, Result.MAX_STEPS).astype(jnp.int32)
-    zero = jnp.asarray(0)
-    carry0 = dict(
-        k=zero,
-        y=y0,
-        state=state0,
-        done=done0,
-        result=result0,
-        history=history0,
-        best_q=q_start,
-        best_err=err0,
-        attempt_best=err0,
-        attempt_ref=err0,
-        since=zero,
-        attempt=zero,
-    )
-
-    def body(c):
-        y1, full_state1 = solver.step(arm, goal, c["y"], eqx.combine(c["state"], static_state))
-        state1, _ = eqx.partition(full_state1, eqx.is_array)
-        q1 = solver.to_q(arm, y1)
-        err1 = _error(arm, goal, q1)
-        finite = jnp.isfinite(err1) & jnp.all(jnp.isfinite(q1))
-        err1 = jnp.where(finite, err1, c["attempt_best"])
-        k1 = c["k"] + 1
-        converged = finite & (err1 <= tol)
-        improved = finite & (err1 < c["attempt_ref"] * _PROGRESS)
-        attempt_ref = jnp.where(improved, err1, c["attempt_ref"])
-        since = jnp.where(improved, 0, c["since"] + 1)
-        impatient = (since >= patience) & (c["attempt"] < restarts)
-        stalled = solver.terminate(arm, goal, y1, full_state1) | impatient
-        stuck = (~finite | stalled) & ~converged
-        better = finite & (err1 < c["best_err"])
-        best_q = jnp.where(better, q1, c["best_q"])
-        best_err = jnp.where(better, err1, c["best_err"])
-        restart = stuck & (c["attempt"] < restarts) & (k1 < max_steps)
-        attempt = c["attempt"] + restart.astype(c["attempt"].dtype)
-        y_r, _, err_r, state_r, _ = begin(attempt, best_q)
-        pick = lambda a, b: jax.tree_util.tree_map(  # noqa: E731
-            lambda u, v: jnp.where(restart, u, v), a, b
-        )
-        y_next, state_next = pick((y_r, state_r), (y1, state1))
-        attempt_best = jnp.where(restart, err_r, jnp.minimum(err1, c["attempt_best"]))
-        attempt_ref = jnp.where(restart, err_r, attempt_ref)
-        since = jnp.where(restart, 0, since)
-        done = converged | (k1 >= max_steps) | (stuck & ~restart)
-        result = jnp.where(
-            converged,
-            Result.CONVERGED,
-            jnp.where(
-                stuck & ~restart,
-                jnp.where(finite, Result.STALLED, Result.NONFINITE),
-                Result.MAX_STEPS,
-            ),
-        ).astype(jnp.int32)
-        return dict(
-            k=k1,
-            y=y_next,
-            state=state_next,
-            done=done,
-            result=result,
-            history=c["history"].at[k1].set(err1),
-            best_q=best_q,
-            best_err=best_err,
-            attempt_best=attempt_best,
-            attempt_ref=attempt_ref,
-            since=since,
-            attempt=attempt,
-        )
-
-    if loop == "while":
-        c = jax.lax.while_loop(lambda c: ~c["done"], body, carry0)
+def _float_input(name: str, x, dtype, shape_text: str, ndim: int) -> Array:
+    """A real float array of ``ndim`` dims in ``dtype``; concrete values are checked
+    now (a bad row is named), traced ones at run time."""
+    if isinstance(x, str) or (isinstance(x, list | tuple) and any(isinstance(v, str) for v in x)):
+        raise ValueError(f"{name} must be numbers, got {x!r}")
+    if isinstance(x, jax.core.Tracer):
+        arr = x
     else:
+        try:
+            arr = np.asarray(x)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a numeric array, got {x!r}") from None
+        if arr.dtype.kind == "c":
+            raise ValueError(f"{name} must be real, got complex values")
+        if arr.dtype.kind not in "biuf":
+            raise ValueError(f"{name} must be numbers, got dtype {arr.dtype}")
+    if arr.ndim != ndim:
+        raise ValueError(f"{name} must have shape {shape_text}, got {tuple(arr.shape)}")
+    if jnp.issubdtype(arr.dtype, jnp.floating) and arr.dtype != dtype and not isinstance(
+        x, list | tuple | float | int
+    ):
+        raise ValueError(f"{name} dtype {arr.dtype} does not match the arm's {jnp.dtype(dtype)}")
+    if isinstance(arr, jax.core.Tracer):
+        arr = arr.astype(dtype)
+        return eqx.error_if(arr, ~jnp.all(jnp.isfinite(arr)), f"{name} must be finite")
+    rows = arr.reshape(len(arr), int(np.prod(arr.shape[1:]))) if ndim > 1 else arr[None]
+    bad = ~np.isfinite(rows).all(axis=-1)
+    if bad.any():
+        if ndim > 1:
+            rows = np.nonzero(bad)[0]
+            more = f" (and {len(rows) - 5} more)" if len(rows) > 5 else ""
+            raise ValueError(f"{name} must be finite: row(s) {rows[:5].tolist()}{more} are not")
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    return jnp.asarray(arr, dtype)
 
-        def scan_body(c, _):
-            new = body(c)
-            return jax.tree_util.tree_map(lambda a, b: jnp.where(c["done"], a, b), c, new), None
 
-        c, _ = jax.lax.scan(scan_body, carry0, None, length=max_steps)
-    k = c["k"]
-    history = jnp.where(jnp.arange(max_steps + 1) > k, c["history"][k], c["history"])
-    return c["best_q"], c["best_err"], k, c["result"], history, c["attempt"]
+def _check_arm(arm) -> None:
+    if not isinstance(arm, Arm):
+        raise ValueError(f"arm must be a jaxik.Arm, got {type(arm).__name__}")
 
 
 def _prepare(arm: Arm, goal, q0):
-    if not isinstance(arm, Arm):
-        raise ValueError(f"arm must be a jaxik.Arm, got {type(arm).__name__}")
-    goal = jnp.asarray(goal)
+    _check_arm(arm)
+    if arm.joint_types.ndim != 1:
+        raise ValueError("solve takes one arm; use solve_batch for a stacked arm batch")
+    goal = _float_input("goal", goal, arm.dtype, "(3,)", 1)
     if goal.shape != (3,):
         raise ValueError(f"goal must have shape (3,), got {goal.shape}")
-    if not jnp.issubdtype(goal.dtype, jnp.floating):
-        goal = goal.astype(arm.dtype)
-    if goal.dtype != arm.dtype:
-        raise ValueError(f"goal dtype {goal.dtype} does not match the arm's {arm.dtype}")
-    goal = _check_finite("goal", goal)
     if q0 is None:
         return goal, arm.default_pose(), arm.code is not None
-    q0 = jnp.asarray(q0)
-    if jnp.issubdtype(q0.dtype, jnp.floating) and q0.dtype != arm.dtype:
-        raise ValueError(f"q0 dtype {q0.dtype} does not match the arm's {arm.dtype}")
-    flat = q0.ndim == 1
-    qp = arm.to_padded(q0)
-    return goal, _check_finite("q0", qp), flat
+    flat = jnp.ndim(q0) == 1
+    q0 = _float_input("q0", q0, arm.dtype, "(n_dof,) or (n, 3)", jnp.ndim(q0))
+    return goal, arm.to_padded(q0), flat
+
+
+def _empty(arms: Arm, opts: Options, solver: AbstractSolver) -> Solution:
+    n, dtype = arms.n_joints, arms.dtype
+    ints = jnp.zeros((0,), jnp.int32)
+    hist = jnp.zeros((0, opts.policy(solver).max_steps + 1), dtype) if opts.history else None
+    return Solution(
+        q=jnp.zeros((0, n, 3), dtype),
+        error=jnp.zeros((0,), dtype),
+        steps=ints,
+        result=ints,
+        converged=jnp.zeros((0,), bool),
+        restarts=ints,
+        history=hist,
+    )
+
+
+def prepare_batch(arms: Arm, goals, q0=None, *, solver="lm", **kwargs) -> tuple:
+    """Check a batch and fill in its defaults: the arguments of the compiled call
+    (`compile_batch`), or None for an empty batch."""
+    solver = get_solver(solver)
+    opts = options(**kwargs)
+    _check_arm(arms)
+    goals = _float_input("goals", goals, arms.dtype, "(batch, 3)", 2)
+    if goals.shape[1] != 3:
+        raise ValueError(f"goals must have shape (batch, 3), got {goals.shape}")
+    batch = goals.shape[0]
+    arm_batched = arms.joint_types.ndim == 2
+    if arm_batched and arms.joint_types.shape[0] != batch:
+        raise ValueError(
+            f"{arms.joint_types.shape[0]} arms for {batch} goals: give one arm or one per goal"
+        )
+    n = arms.n_joints
+    if q0 is None:
+        if arm_batched:
+            q0 = jax.vmap(Arm.default_pose)(arms)
+        else:
+            q0 = jnp.broadcast_to(arms.default_pose(), (batch, n, 3))
+    else:
+        q0 = _float_input("q0", q0, arms.dtype, "(batch, n, 3) or (batch, n_dof)", jnp.ndim(q0))
+        if q0.shape[0] != batch:
+            raise ValueError(f"q0 has {q0.shape[0]} rows for {batch} goals")
+        if q0.shape[1:] != (n, 3):
+            if arm_batched or arms.code is None or q0.shape[1:] != (arms.n_dof,):
+                flat = "" if arm_batched else f" or (batch, {arms.n_dof})"
+                raise ValueError(f"q0 must have shape (batch, {n}, 3){flat}, got {q0.shape}")
+            q0 = jax.vmap(arms.to_padded)(q0)
+    if batch == 0:
+        return (_empty(arms, opts, solver),)
+    tol = jnp.asarray(opts.tol, arms.dtype)
+    return solver, arms, goals, q0, tol, opts.policy(solver), opts.chunk, opts.device_tuple()
+
+
+_TRACES: dict[str, int] = {}
+
+
+def compile_count(name: str = "solve_batch") -> int:
+    """How often the batch driver has been traced (compiled) in this process."""
+    return _TRACES.get(name, 0)
+
+
+def _solutions(solver, arms, goals, q0, tol, policy, chunk, devices) -> Solution:
+    """The driver over a batch (batch first), then the implicit derivative per lane."""
+    batched = arms.joint_types.ndim == 2
+    sg = jax.lax.stop_gradient
+    fields = lambda a: (a.joint_types, a.axes, a.links, a.lower, a.upper, a.ball_limit)  # noqa: E731
+    lane_args = (sg(goals), sg(q0)) + ((sg(fields(arms)),) if batched else ())
+    shared = (tol,) + (() if batched else (sg(lanes(arms)),))
+
+    def chunk_fn(args, shared):
+        arm = Lanes(*args[2]) if batched else shared[1]
+        g, q = args[0], args[1]
+        # goals (3, size) and poses (n, 3, size) arrive lanes-last already
+        return solve_lanes(solver, arm, g, q, shared[0], policy)
+
+    batch = goals.shape[0]
+    q, err, steps, result, rounds, hist = map_lanes(
+        chunk_fn, lane_args, shared, batch, chunk, devices
+    )
+    # the derivative: implicit function theorem at the solution (`_implicit`), with a
+    # relative pseudo-inverse cutoff √eps, above the noise of H in this dtype
+    rcond = float(np.sqrt(np.finfo(q.dtype).eps))
+    arm_axis = 0 if batched else None
+    q = jax.vmap(implicit_solution, in_axes=(0, arm_axis, 0, None))(q, arms, goals, rcond)
+    r = goals - jax.vmap(effector, in_axes=(arm_axis, 0))(arms, q)
+    sq = jnp.sum(r * r, axis=-1)
+    e = jnp.where(sq > 0, jnp.sqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)  # finite at 0
+    err = sg(err) + (e - sg(e))  # the driver's value, the solution's derivative
+    return Solution(
+        q=q,
+        error=err,
+        steps=steps,
+        result=result,
+        converged=result == Result.CONVERGED,
+        restarts=rounds,
+        history=hist,
+    )
+
+
+@eqx.filter_jit
+def _solve_batch_jit(solver, arms, goals, q0, tol, policy, chunk, devices) -> Solution:
+    _TRACES["solve_batch"] = _TRACES.get("solve_batch", 0) + 1
+    return _solutions(solver, arms, goals, q0, tol, policy, chunk, devices)
+
+
+@eqx.filter_jit
+def _solve_jit(solver, arm, goal, q0, tol, policy, device, flat) -> Solution:
+    _TRACES["solve"] = _TRACES.get("solve", 0) + 1
+    sol = _solutions(solver, arm, goal[None], q0[None], tol, policy, 1, (device,))
+    sol = jax.tree_util.tree_map(lambda x: x[0], sol)
+    return eqx.tree_at(lambda s: s.q, sol, arm.to_flat(sol.q)) if flat else sol
 
 
 def solve(
@@ -273,136 +304,45 @@ def solve(
     q0: Float[Array, "..."] | None = None,
     *,
     solver: "str | AbstractSolver" = "lm",
-    max_steps: int | None = None,
-    tol: float = DEFAULT_TOL,
-    loop: Literal["while", "scan"] = "while",
-    restarts: int = DEFAULT_RESTARTS,
-    patience: int | None = None,
-    adjoint: Literal["implicit", "unrolled"] = "implicit",
+    **kwargs,
 ) -> Solution:
     """Position IK: q within the joint limits minimising ‖G − E(q)‖.
 
-    ``q0`` defaults to `Arm.default_pose` (a bent, non-singular pose) and is projected
-    onto the limits. ``solver`` is a solver object or a short name (`SOLVERS`);
-    ``max_steps`` (the total budget, restarts included) defaults to the solver's own.
+    ``q0`` (flat or padded) defaults to `Arm.default_pose` (a bent, non-singular pose);
+    a ``q0`` outside the limits is projected onto them. ``solver`` is a solver object
+    or a short name (`SOLVERS`; default ``"lm"``, jaxik's Levenberg–Marquardt). The
+    keywords are `Options`: ``max_steps``, ``tol``, ``restarts``, ``copies``,
+    ``patience``, ``history``, ``seed``.
 
-    An attempt that stalls — ``solver.terminate`` fires, or the error has not halved
-    within ``patience`` steps (default: the solver's own; a local minimum, often against
-    a joint limit) — restarts, up to ``restarts`` times: from −q0 (the other elbow),
-    then from random in-limit poses with fixed keys; the last restart instead polishes
-    the best point found, with no patience limit (an unreachable goal's error plateaus
-    at its distance, and the approach to the closest point can be slow). The returned
-    q is the best iterate seen. Compiled once per (solver, settings, arm code); works
-    under jit and vmap.
+    The driver (`_driver`) runs attempt 0 from q0 and, while the error is above tol,
+    up to ``restarts`` rounds of restarts; the returned q is the best iterate seen and
+    always within the limits. Works under jit and vmap.
 
     Differentiable: ``q`` and ``error`` carry derivatives with respect to the goal and
-    the arm's float parameters (links, axes, limits). ``adjoint="implicit"`` (default)
-    uses the implicit function theorem at the solution (`_implicit`: the minimum-norm
-    derivative for redundant arms, zero along a clamped limit direction);
-    ``adjoint="unrolled"`` differentiates through every iteration (needs
-    ``loop="scan"``).
+    the arm's float parameters (links, axes, limits), by the implicit function theorem
+    at the solution (`_implicit`: the minimum-norm derivative for redundant arms, zero
+    along a clamped limit direction).
     """
-    solver, settings = _settings(solver, max_steps, tol, loop, restarts, patience, adjoint)
+    solver = get_solver(solver)
+    opts = options(**kwargs)
     goal, qp0, flat = _prepare(arm, goal, q0)
-    return _solve_jit(solver, arm, goal, qp0, tuple(settings.values()), flat)
-
-
-@eqx.filter_jit
-def _solve_jit(solver, arm, goal, qp0, settings, flat) -> Solution:
-    *loop_settings, adjoint = settings
-    if adjoint == "implicit":
-        no_grad = jax.lax.stop_gradient
-        q, err, k, result, history, attempts = _run(
-            solver, no_grad(arm), no_grad(goal), no_grad(qp0), *loop_settings
-        )
-        # the pseudo-inverse cutoff (relative): √eps, above the noise of H in this dtype
-        q = implicit_solution(q, arm, goal, float(np.sqrt(np.finfo(q.dtype).eps)))
-        r = goal - end_effector(arm, q)
-        sq = jnp.sum(r * r)
-        e = jnp.where(sq > 0, jnp.sqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)  # finite at 0
-        err = no_grad(err) + (e - no_grad(e))  # the loop's value, the solution's derivative
-    else:
-        q, err, k, result, history, attempts = _run(solver, arm, goal, qp0, *loop_settings)
-    q_out = arm.to_flat(q) if flat else q
-    return Solution(
-        q=q_out,
-        error=err,
-        steps=k,
-        result=result,
-        converged=result == Result.CONVERGED,
-        history=history,
-        restarts=attempts,
-    )
-
-
-_TRACES: dict[str, int] = {}
-
-
-def compile_count(name: str = "solve_batch") -> int:
-    """How often `solve_batch` has been traced (compiled) in this process."""
-    return _TRACES.get(name, 0)
-
-
-@eqx.filter_jit
-def _solve_batch_jit(solver, arm, goals, q0, settings, arm_batched):
-    _TRACES["solve_batch"] = _TRACES.get("solve_batch", 0) + 1
-
-    def one(a, g, q):
-        return solve(a, g, q, solver=solver, **settings)
-
-    in_axes = (0 if arm_batched else None, 0, 0)
-    return jax.vmap(one, in_axes=in_axes)(arm, goals, q0)
-
-
-def prepare_batch(
-    arms: Arm,
-    goals: Float[Array, "batch 3"],
-    q0: Float[Array, "batch ..."] | None = None,
-    *,
-    solver: "str | AbstractSolver" = "lm",
-    max_steps: int | None = None,
-    tol: float = DEFAULT_TOL,
-    loop: Literal["while", "scan"] = "while",
-    restarts: int = DEFAULT_RESTARTS,
-    patience: int | None = None,
-    adjoint: Literal["implicit", "unrolled"] = "implicit",
-) -> tuple:
-    """Check a batch and fill in its defaults: the arguments of the compiled call."""
-    solver, settings = _settings(solver, max_steps, tol, loop, restarts, patience, adjoint)
-    goals = jnp.asarray(goals)
-    if goals.ndim != 2 or goals.shape[1] != 3:
-        raise ValueError(f"goals must have shape (batch, 3), got {goals.shape}")
-    batch = goals.shape[0]
-    arm_batched = arms.joint_types.ndim == 2
-    if arm_batched and arms.joint_types.shape[0] != batch:
-        raise ValueError(
-            f"{arms.joint_types.shape[0]} arms for {batch} goals: give one arm or one per goal"
-        )
-    if q0 is None:
-        if arm_batched:
-            q0 = jax.vmap(Arm.default_pose)(arms)
-        else:
-            q0 = jnp.broadcast_to(arms.default_pose(), (batch, arms.n_joints, 3))
-            if arms.code is not None:
-                q0 = jax.vmap(arms.to_flat)(q0)
-    q0 = jnp.asarray(q0)
-    if q0.shape[0] != batch:
-        raise ValueError(f"q0 has {q0.shape[0]} rows for {batch} goals")
-    return solver, arms, goals, q0, settings, arm_batched
+    tol = jnp.asarray(opts.tol, arm.dtype)
+    device = opts.device_tuple()[0]
+    return _solve_jit(solver, arm, goal, qp0, tol, opts.policy(solver), device, flat)
 
 
 def solve_batch(arms: Arm, goals: Float[Array, "batch 3"], q0=None, **kwargs) -> Solution:
     """Solve a batch in one compiled call: ``arms`` is one Arm (shared) or a stacked
-    batch from `stack_arms` (any code mix; padded q). Keywords as in `solve`. Returns a
-    batched `Solution`.
-
-    Compiles once per (solver, settings, batch shape); arm codes never recompile.
-    """
-    return _solve_batch_jit(*prepare_batch(arms, goals, q0, **kwargs))
+    batch from `stack_arms` (any code mix; padded q). ``q0`` (batch, n, 3), or flat
+    (batch, n_dof) for one arm with a code. Keywords: ``solver`` and the `Options`, as
+    in `solve`. Returns a batched `Solution` (q padded). Compiles once per (solver,
+    options, batch shape); arm codes and ``tol`` never recompile."""
+    args = prepare_batch(arms, goals, q0, **kwargs)
+    return args[0] if len(args) == 1 else _solve_batch_jit(*args)
 
 
 def compile_batch(arms: Arm, goals: Float[Array, "batch 3"], q0=None, **kwargs):
-    """Compile `solve_batch` ahead of time for this batch's shapes and settings; call
+    """Compile `solve_batch` ahead of time for this batch's shapes and options; call
     the result on `prepare_batch`'s output: ``compiled(*prepare_batch(...))``."""
     lowered = _solve_batch_jit.lower(*prepare_batch(arms, goals, q0, **kwargs))  # type: ignore[attr-defined]
     return lowered.compile()

@@ -206,7 +206,7 @@ def run_solver(name, config, arms, goals, progress=None):
     before = compile_count()
     t0 = time.perf_counter()
     first = jax.tree_util.tree_map(lambda x: x[:size], arms)
-    settings = dict(solver=solver, max_steps=config.max_steps)
+    settings = dict(solver=solver, max_steps=config.max_steps, history=True)
     compiled = compile_batch(first, goals[:size], **settings)
     compile_s = time.perf_counter() - t0
     if progress is not None:

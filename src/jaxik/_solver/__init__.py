@@ -4,6 +4,7 @@ from ._base import (
 )
 from .dls import DampedLeastSquares as DampedLeastSquares
 from .jacobian_transpose import JacobianTranspose as JacobianTranspose
+from .lm import LevenbergMarquardt as LevenbergMarquardt
 from .optimistix import Optimistix as Optimistix
 from .pseudo_inverse import PseudoInverse as PseudoInverse
 from .sdls import SelectivelyDampedLeastSquares as SelectivelyDampedLeastSquares

@@ -1,12 +1,19 @@
-"""The solver contract: a step over a pytree state, driven by one loop in `_solve.py`.
+"""The solver contract: a step rule over a pytree state, driven by one loop (`_driver`).
 
 A solver works on its own iterate ``y`` (jaxik's solvers: the padded joint vector q;
-optimistix: unconstrained variables, see `_limits`), and maps it to and from q. It
-never runs its own loop: `jaxik.solve` counts steps, records the error history and
-applies the one stopping rule (error ≤ tol, max steps, stalled, non-finite).
+optimistix: unconstrained variables, see `_limits`) and maps it to and from q. It never
+runs a loop: the driver counts steps, keeps the best iterate, applies the one stopping
+rule (error ≤ tol, the step budget, stalled, non-finite) and restarts.
+
+Everything is **lanes-last**: the arm is a `Lanes` view, the goal (3, B), q (n, 3, B),
+and every array leaf of ``y`` and of the state ends in the lane axis B. jaxik's own
+solvers are written on that layout directly (the kernel's `chain`, `columns`, …), so a
+step is fused loops over the batch; a method without a lanes-last form (an SVD, an
+optimistix solver) runs per lane under `per_lane`.
 """
 
 import abc
+import functools
 from typing import Any, ClassVar
 
 import equinox as eqx
@@ -14,39 +21,67 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
-from .._arm import Arm
-from .._jacobian import analytic_jacobian, retract
-from .._kinematics import end_effector, frames
+from .._jacobian import columns, heuristic_axes, retract
+from .._kinematics import Lanes, chain, effector
 from .._limits import project
 
 _JACOBIANS = ("analytic", "autodiff", "heuristic")
+_barrier = jax.lax.optimization_barrier
+_LAST = eqx.if_array(-1)  # arrays along their last axis; other leaves (jaxprs) as they are
+
+
+def per_lane(fn, *args, arm: Lanes | None = None):
+    """``fn(*args)`` (or ``fn(arm, *args)``) applied lane by lane: every array leaf of
+    ``args`` has the lane axis last; an arm leaf with a lane axis of size 1 (one shared
+    arm) is given to every lane. Outputs come back lanes-last."""
+    B = jax.tree_util.tree_leaves(args)[0].shape[-1]
+    if arm is not None:
+        shared = jax.tree_util.tree_map(lambda x: x.shape[-1] == 1 and B != 1, arm)
+        arm_one = jax.tree_util.tree_map(lambda x, s: x[..., 0] if s else x, arm, shared)
+        arm_axes = jax.tree_util.tree_map(lambda s: None if s else -1, shared)
+        in_axes = (arm_axes,) + (_LAST,) * len(args)
+        return eqx.filter_vmap(fn, in_axes=in_axes, out_axes=_LAST)(arm_one, *args)
+    return eqx.filter_vmap(fn, in_axes=_LAST, out_axes=_LAST)(*args)
+
+
+def max_leading(x: Float[Array, "n 3 ..."]) -> Float[Array, "..."]:
+    """The largest entry over the two leading axes, as maxima of slices (fused)."""
+    flat = x.reshape((-1,) + x.shape[2:])
+    return functools.reduce(jnp.maximum, [flat[i] for i in range(flat.shape[0])])
 
 
 class AbstractSolver(eqx.Module):
     """A position-IK method: ``init``/``step``/``terminate`` over its own state."""
 
-    #: The step budget `jaxik.solve` uses when ``max_steps`` is not given.
-    default_max_steps: ClassVar[int] = 400
-    #: Steps an attempt may take without halving its error before it restarts.
+    #: The steps of one attempt when ``max_steps`` is not given.
+    default_max_steps: ClassVar[int] = 50
+    #: Steps an attempt may take without halving its error before it counts as stalled.
     default_patience: ClassVar[int] = 20
 
-    def from_q(self, arm: Arm, q: Float[Array, "n 3"]) -> Any:
+    def from_q(self, arm: Lanes, q: Float[Array, "n 3 B"]) -> Any:
         return q
 
-    def to_q(self, arm: Arm, y: Any) -> Float[Array, "n 3"]:
+    def to_q(self, arm: Lanes, y: Any) -> Float[Array, "n 3 B"]:
         return y
 
     @abc.abstractmethod
-    def init(self, arm: Arm, goal: Float[Array, "3"], y: Any, tol: float) -> Any:
+    def init(self, arm: Lanes, goal: Float[Array, "3 B"], y: Any) -> Any:
         """The initial solver state at iterate y."""
 
     @abc.abstractmethod
-    def step(self, arm: Arm, goal: Float[Array, "3"], y: Any, state: Any) -> tuple[Any, Any]:
+    def step(self, arm: Lanes, goal: Float[Array, "3 B"], y: Any, state: Any) -> tuple[Any, Any]:
         """One iteration: the next iterate and state."""
 
     @abc.abstractmethod
-    def terminate(self, arm: Arm, goal: Float[Array, "3"], y: Any, state: Any) -> Bool[Array, ""]:
-        """True when the method has stalled (no further progress possible)."""
+    def terminate(self, arm: Lanes, goal: Float[Array, "3 B"], y: Any, state: Any) -> Bool[Array, " B"]:
+        """True per lane when the method has stalled (no further progress possible)."""
+
+    def evaluate_and_step(self, arm: Lanes, goal: Float[Array, "3 B"], y: Any, state: Any):
+        """(‖G − E(q(y))‖, next y, next state): what the driver calls each iteration. A
+        solver whose step computes E(q) anyway overrides this to reuse it."""
+        e = goal - effector(arm, self.to_q(arm, y))
+        y1, state1 = self.step(arm, goal, y, state)
+        return jnp.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]), y1, state1
 
 
 def _check_jacobian(method: str) -> None:
@@ -54,16 +89,27 @@ def _check_jacobian(method: str) -> None:
         raise ValueError(f"unknown jacobian {method!r}; choose one of {_JACOBIANS}")
 
 
+def transpose_times(C: Float[Array, "n 3 3 ..."], v: Float[Array, "3 ..."]) -> Float[Array, "n 3 ..."]:
+    """Jᵀ v, with J given by its columns C (n, 3 slots, 3, …)."""
+    return C[:, :, 0] * v[0] + C[:, :, 1] * v[1] + C[:, :, 2] * v[2]
+
+
+def times(C: Float[Array, "n 3 3 ..."], x: Float[Array, "n 3 ..."]) -> Float[Array, "3 ..."]:
+    """J x."""
+    prod = (C * x[:, :, None]).reshape((-1,) + C.shape[2:])
+    return functools.reduce(jnp.add, [prod[i] for i in range(prod.shape[0])])
+
+
 class AbstractDifferentialSolver(AbstractSolver):
     """Solvers of the form Δq = D(J, e) with e = G − E(q), then q ← project(q ⊕ Δq).
 
     ``⊕`` is `retract`: additive for hinge and prismatic joints, a rotation composed
-    on the manifold for ball joints (additive in ω with ``jacobian="autodiff"``).
+    exactly on the manifold for ball joints (additive in ω with ``jacobian="autodiff"``).
     ``max_step`` caps the largest joint change of one step (the whole step is scaled,
     as in Buss's reference code); ``clamp`` caps ‖e‖ (Buss & Kim's target clamping).
     A joint held at a box limit by the step is frozen for that step (one active-set
-    pass). The state is the size of the last step: the solve has stalled when it no longer
-    moves q in floating point.
+    pass). The state is the size of the last step: the solve has stalled when it no
+    longer moves q in floating point.
     """
 
     jacobian: eqx.AbstractVar[str]
@@ -71,36 +117,48 @@ class AbstractDifferentialSolver(AbstractSolver):
     clamp: eqx.AbstractVar[float | None]
 
     @abc.abstractmethod
-    def direction(self, J: Float[Array, "3 m"], e: Float[Array, "3"]) -> Float[Array, " m"]:
-        """The joint step Δq for Jacobian J and (clamped) error e."""
+    def direction(
+        self, C: Float[Array, "n 3 3 B"], e: Float[Array, "3 B"]
+    ) -> Float[Array, "n 3 B"]:
+        """The joint step Δq for the Jacobian's columns C and the (clamped) error e."""
 
-    def init(self, arm, goal, y, tol):
-        return jnp.asarray(jnp.inf, y.dtype)
+    def init(self, arm, goal, y):
+        return jnp.full(goal.shape[1:], jnp.inf, y.dtype)
 
     def step(self, arm, goal, y, state):
-        fr = frames(arm, y)
-        e = goal - fr.positions[-1]
+        return self.evaluate_and_step(arm, goal, y, state)[1:]
+
+    def evaluate_and_step(self, arm, goal, y, state):
+        # The barriers keep XLA from fusing (and so recomputing) the chain's
+        # trigonometry into each of its many consumers.
+        ps, Rs = _barrier(chain(arm, y))
+        e = goal - ps[-1]
+        err = jnp.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
         if self.clamp is not None:
-            norm = jnp.linalg.norm(e)
-            e = e * jnp.minimum(1.0, self.clamp / jnp.where(norm > 0, norm, 1.0))
+            e = e * jnp.minimum(1.0, self.clamp / jnp.where(err > 0, err, 1.0))
+        axis = None
         if self.jacobian == "autodiff":
-            J = jax.jacfwd(lambda x: end_effector(arm, x))(y).reshape(3, -1)
-            axes = None
+
+            def one(a, q):  # ∂E/∂q of one lane, as columns (n, 3 slots, 3)
+                return jnp.moveaxis(jax.jacfwd(lambda x: effector(a, x))(q), 0, -1)
+
+            C = per_lane(one, y, arm=arm)
         else:
-            J, axes = analytic_jacobian(arm, fr, self.jacobian, goal)
-        dq = self.direction(J, e).reshape(y.shape)
+            axis = heuristic_axes(ps, goal) if self.jacobian == "heuristic" else None
+            C = _barrier(columns(arm, ps, Rs, axis))
+        dq = self.direction(C, e)
         # Active set, one pass: a joint at a box limit that the step pushes outward is
         # frozen (its column removed) and the step recomputed, so the other joints take
         # up its share instead of losing it to the projection.
         blocked = ((y <= arm.lower) & (dq < 0)) | ((y >= arm.upper) & (dq > 0))
-        free = (~blocked).reshape(-1)
-        dq = jnp.where(blocked, 0.0, self.direction(J * free[None, :], e).reshape(y.shape))
+        dq = jnp.where(blocked, 0.0, self.direction(jnp.where(blocked[:, :, None], 0.0, C), e))
         if self.max_step is not None:
-            biggest = jnp.max(jnp.abs(dq))
+            biggest = max_leading(jnp.abs(dq))
             dq = dq * jnp.minimum(1.0, self.max_step / jnp.where(biggest > 0, biggest, 1.0))
-        y_new = project(arm, retract(arm, y, dq, fr, axes))
-        return y_new, jnp.max(jnp.abs(y_new - y))
+        manifold = self.jacobian != "autodiff"
+        y_new = project(arm, retract(arm, y, dq, Rs, axis, manifold))
+        return err, y_new, max_leading(jnp.abs(y_new - y))
 
     def terminate(self, arm, goal, y, state):
         eps = jnp.finfo(y.dtype).eps
-        return state <= 4 * eps * (1.0 + jnp.max(jnp.abs(y)))
+        return state <= 4 * eps * (1.0 + max_leading(jnp.abs(y)))

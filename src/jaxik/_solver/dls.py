@@ -4,13 +4,45 @@ from typing import ClassVar
 
 import jax
 import jax.numpy as jnp
+from jaxtyping import Array, Float
 
 from .. import _checks as checks
-from ._base import AbstractDifferentialSolver, _check_jacobian
+from ._base import AbstractDifferentialSolver, _check_jacobian, transpose_times
+
+
+def damped_step(
+    C: Float[Array, "n 3 3 ..."], e: Float[Array, "3 ..."], lam2: Float[Array, "..."]
+) -> Float[Array, "n 3 ..."]:
+    """Δq = Jᵀ (JJᵀ + λ²I)⁻¹ e, lanes-last. The 3×3 system is symmetric positive definite
+    for λ² > 0 and solved in closed form (the adjugate); a lane whose determinant
+    underflows takes no step."""
+    cols = C.reshape((-1,) + C.shape[2:])  # (m, 3, …)
+
+    # JJᵀ's entries as reductions: XLA keeps a reduction a fusion of its own, while a
+    # chain of adds is fused into (and recomputed in) each of its many uses below —
+    # measured 3.5× slower per step once λ² depends on e (LM)
+    def entry(r, s):
+        return jnp.sum(cols[:, r] * cols[:, s], axis=0)
+
+    a, b, c = entry(0, 0) + lam2, entry(0, 1), entry(0, 2)
+    d, f, g = entry(1, 1) + lam2, entry(1, 2), entry(2, 2) + lam2
+    c00, c01, c02 = d * g - f * f, c * f - b * g, b * f - c * d
+    c11, c12, c22 = a * g - c * c, b * c - a * f, a * d - b * b
+    det = a * c00 + b * c01 + c * c02
+    ok = det > 0
+    x = jnp.stack(
+        [
+            c00 * e[0] + c01 * e[1] + c02 * e[2],
+            c01 * e[0] + c11 * e[1] + c12 * e[2],
+            c02 * e[0] + c12 * e[1] + c22 * e[2],
+        ]
+    )
+    x = jnp.where(ok, x / jnp.where(ok, det, 1.0), 0.0)
+    return transpose_times(C, x)
 
 
 class DampedLeastSquares(AbstractDifferentialSolver):
-    """Δq = Jᵀ (JJᵀ + λ² I)⁻¹ e.
+    """Δq = Jᵀ (JJᵀ + λ² I)⁻¹ e with a fixed λ (``damping``).
 
     A 3×3 symmetric positive-definite solve per step, well defined at singular poses.
     Larger λ is smoother and slower near the goal; Buss uses λ = 0.6 for his chains.
@@ -22,13 +54,15 @@ class DampedLeastSquares(AbstractDifferentialSolver):
     max_step: float | None = 0.7853981633974483  # 45°, Buss's MaxAngleDLS
     clamp: float | None = None
 
-    default_max_steps: ClassVar[int] = 400
+    default_max_steps: ClassVar[int] = 50
 
     def __check_init__(self):
         _check_jacobian(self.jacobian)
         if not isinstance(self.damping, jax.core.Tracer):
             checks.number("damping λ", self.damping, positive=True)
 
-    def direction(self, J, e):
-        A = J @ J.T + (self.damping**2) * jnp.eye(3, dtype=J.dtype)
-        return J.T @ jnp.linalg.solve(A, e)
+    def direction(self, C, e):
+        return damped_step(C, e, jnp.asarray(self.damping, e.dtype) ** 2)
+
+
+

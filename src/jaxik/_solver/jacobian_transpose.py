@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 
 from .. import _checks as checks
-from ._base import AbstractDifferentialSolver, _check_jacobian
+from ._base import AbstractDifferentialSolver, _check_jacobian, times, transpose_times
 
 
 class JacobianTranspose(AbstractDifferentialSolver):
@@ -36,11 +36,12 @@ class JacobianTranspose(AbstractDifferentialSolver):
         elif not isinstance(self.alpha, jax.core.Tracer):
             checks.number("alpha (a fixed step; or 'buss')", self.alpha, positive=True)
 
-    def direction(self, J, e):
-        g = J.T @ e
+    def direction(self, C, e):
+        g = transpose_times(C, e)
         if not isinstance(self.alpha, str):
-            return self.alpha * g
-        Jg = J @ g
-        denom = jnp.dot(Jg, Jg)
-        alpha = jnp.dot(e, Jg) / jnp.where(denom > 0, denom, 1.0)
+            return jnp.asarray(self.alpha, e.dtype) * g
+        Jg = times(C, g)
+        denom = Jg[0] * Jg[0] + Jg[1] * Jg[1] + Jg[2] * Jg[2]
+        num = e[0] * Jg[0] + e[1] * Jg[1] + e[2] * Jg[2]
+        alpha = num / jnp.where(denom > 0, denom, 1.0)
         return jnp.where(denom > 0, alpha, 0.0) * g

@@ -18,15 +18,14 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
-from .._arm import Arm
-from .._kinematics import end_effector
+from .._kinematics import effector
 from .._limits import from_unconstrained, project, to_unconstrained
-from ._base import AbstractSolver
+from ._base import AbstractSolver, per_lane
 
 
 def _residual(u, args):
     arm, goal = args
-    return goal - end_effector(arm, from_unconstrained(arm, u)), None
+    return goal - effector(arm, from_unconstrained(arm, u)), None
 
 
 def _half_squared(u, args):
@@ -40,7 +39,7 @@ class Optimistix(AbstractSolver):
 
     solver: optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser
 
-    default_max_steps: ClassVar[int] = 400
+    default_max_steps: ClassVar[int] = 50
 
     def __check_init__(self):
         if not isinstance(self.solver, optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser):
@@ -55,21 +54,30 @@ class Optimistix(AbstractSolver):
             return _half_squared
         return _residual
 
-    def from_q(self, arm: Arm, q):
-        return to_unconstrained(arm, q)
+    def from_q(self, arm, q):
+        return per_lane(to_unconstrained, q, arm=arm)
 
-    def to_q(self, arm: Arm, y):
-        return project(arm, from_unconstrained(arm, y))
+    def to_q(self, arm, y):
+        return per_lane(lambda a, u: project(a, from_unconstrained(a, u)), y, arm=arm)
 
-    def init(self, arm, goal, y, tol) -> Any:
-        args = (arm, goal)
-        f_struct, aux_struct = jax.eval_shape(self._fn, y, args)
-        return self.solver.init(self._fn, y, args, {}, f_struct, aux_struct, frozenset())
+    # optimistix's init / step / terminate, lane by lane (its state is per problem)
+    def init(self, arm, goal, y) -> Any:
+        def one(a, g, u):
+            args = (a, g)
+            f_struct, aux_struct = jax.eval_shape(self._fn, u, args)
+            return self.solver.init(self._fn, u, args, {}, f_struct, aux_struct, frozenset())
+
+        return per_lane(one, goal, y, arm=arm)
 
     def step(self, arm, goal, y, state):
-        y, state, _ = self.solver.step(self._fn, y, (arm, goal), {}, state, frozenset())
-        return y, state
+        def one(a, g, u, s):
+            u, s, _ = self.solver.step(self._fn, u, (a, g), {}, s, frozenset())
+            return u, s
+
+        return per_lane(one, goal, y, state, arm=arm)
 
     def terminate(self, arm, goal, y, state):
-        done, _ = self.solver.terminate(self._fn, y, (arm, goal), {}, state, frozenset())
-        return done
+        def one(a, g, u, s):
+            return self.solver.terminate(self._fn, u, (a, g), {}, s, frozenset())[0]
+
+        return per_lane(one, goal, y, state, arm=arm)
