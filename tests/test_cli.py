@@ -43,7 +43,7 @@ def test_sweep_writes_parseable_results(sweep_dir):
         (c, s) for c in ("HHH", "BPB") for s in ("dls", "jt-buss")
     }
     for r in rows:
-        assert 0.0 <= float(r["success_1e-6"]) <= 1.0
+        assert float(r["success_1e-6"]) == 1.0  # both reach every reachable goal here
         assert int(r["n_reachable"]) == 3 and int(r["n_unreachable"]) == 1
         assert int(r["compilations"]) == 1  # one compiled call for both codes
         assert float(r["unreachable_median_error"]) > 0.5  # goals lie beyond reach

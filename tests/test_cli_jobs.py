@@ -104,15 +104,19 @@ def test_track_says_when_it_writes_no_gif():
 
 def test_bench_smoke_writes_json_with_ratios_and_provenance(tmp_path):
     out = tmp_path / "bench"
-    argv = ["bench", "--solvers", "fast", "--sizes", "3,5", "--dtypes", "float32"]
+    argv = ["bench", "--solvers", "lm,optimistix", "--sizes", "3,5", "--dtypes", "float32"]
     argv += ["--problems", "HHH", "--peers", "none", "--out", str(out)]
     assert main(argv) == 0
     results = json.loads((out / "bench.json").read_text())
-    rows = results["rows"]
-    assert {(r["solver"], r["batch"]) for r in rows} == {("fast", 3), ("fast", 5)}
-    for r in rows:
-        assert r["dtype"] == "float32" and r["solves_per_s"] > 0 and 0 <= r["success_1e6"] <= 1
-        assert r["compile_s"] >= 0 and r["peak_rss_mb"] > 0
+    rows = {(r["solver"], r["batch"]): r for r in results["rows"]}
+    assert set(rows) == {(s, b) for s in ("lm", "optimistix") for b in (3, 5)}
+    for r in rows.values():
+        assert r["dtype"] == "float32" and r["success_1e6"] == 1.0  # 5 reachable HHH goals
+    # the ratio against optimistix is taken at the largest batch both ran, in this run
+    ratio = results["speedups_vs_optimistix_hhh"]["lm"]
+    assert ratio["optimistix"]["batch"] == 5
+    expect = rows["lm", 5]["solves_per_s"] / rows["optimistix", 5]["solves_per_s"]
+    assert ratio["ratio"] == pytest.approx(expect)
     assert results["provenance"]["child_devices"]["float32"]  # the child's device list
     machine = results["against_machine"]["HHH/float32"]
     assert machine["flops_per_step"] > 100 and 0 < machine["fraction_of_matmul"] < 1

@@ -70,9 +70,7 @@ def test_an_attempt_that_does_not_halve_its_error_stalls():
 
 
 def test_a_nan_step_keeps_the_best_finite_pose():
-    sol = jk.solve_batch(
-        ARM, goals(0.5), solver=Scripted(0.5, nan_at=3), max_steps=50, restarts=0
-    )
+    sol = jk.solve_batch(ARM, goals(0.5), solver=Scripted(0.5, nan_at=3), max_steps=50, restarts=0)
     assert int(sol.result[0]) == jk.Result.NONFINITE
     assert bool(jnp.all(jnp.isfinite(sol.q)))
     np.testing.assert_allclose(sol.error[0], 0.5 * 0.5**2, rtol=1e-9)  # the pose after 2

@@ -1,5 +1,6 @@
 """float32 with x64 *off* (the JAX default), in a subprocess so that this process keeps
-x64 on: every solver runs, stays float32 and converges on reachable goals."""
+x64 on: jaxik's solvers but jt (whose step shares dls's code path) and two of the four
+optimistix solvers (one adapter serves all four) run, stay float32 and converge."""
 
 import json
 import subprocess
@@ -16,7 +17,7 @@ SCRIPT = textwrap.dedent(
     out = {}
     arms, goals, labels = jk.mixed_batch(jax.random.key(3), ["HHH", "BHH", "PHB", "BBP"], 8)
     for name in NAMES:
-        sol = jk.solve_batch(arms, goals, solver=name, max_steps=150)
+        sol = jk.solve_batch(arms, goals, solver=name, max_steps=150, history=True)
         out[name] = {
             "dtypes": [str(sol.q.dtype), str(sol.error.dtype), str(sol.history.dtype)],
             "success_1e-4": float(np.mean(np.asarray(sol.error) < 1e-4)),
@@ -35,13 +36,13 @@ SCRIPT = textwrap.dedent(
     """
 )
 
-# Success at 1e-4 on the 32 goals above within 150 steps must reach these (measured in
-# float32: lm, bfgs, dls, pinv, sdls ≥ 0.9; jt-buss 0.81 — linear convergence; jt, gn and
-# dogleg are only required to stay finite and within limits).
-LEAST = {"lm": 0.9, "bfgs": 0.9, "dls": 0.9, "pinv": 0.9, "sdls": 0.9, "jt-buss": 0.75}
+# Success at 1e-4 on the 32 goals above with 150-step attempts (and restarts) must reach
+# these: measured in float32, every solver listed here 1.0.
+LEAST = {"lm": 0.95, "jt-buss": 0.95, "dls": 0.95, "sdls": 0.95, "pinv": 0.95,
+         "optx-lm": 0.95, "optx-bfgs": 0.95}  # fmt: skip
 GROUPS = {
-    "own": ["jt-buss", "dls", "sdls"],  # jt and pinv share this code path (CI minutes)
-    "optimistix": ["lm", "bfgs"],  # gn and dogleg: the same adapter
+    "own": ["lm", "jt-buss", "dls", "sdls", "pinv"],  # jt: dls's code path, another step
+    "optimistix": ["optx-lm", "optx-bfgs"],  # optx-gn, optx-dogleg: the same adapter
 }
 
 

@@ -1,7 +1,8 @@
 """Derivatives of IK solutions: implicit (default) against central differences of the
-full solve and against unrolled differentiation; the minimum-norm derivative of a
-redundant arm; finite derivatives at singular and limit-active solutions; grad, jacfwd,
-jacrev and vmap; float32."""
+full solve and against analytic derivatives (J⁻¹ of a square arm, the stretched arm of
+an unreachable goal); the minimum-norm derivative of a redundant arm; finite
+derivatives at singular and limit-active solutions; grad, jacfwd, jacrev and vmap;
+float32."""
 
 import equinox as eqx
 import jax
@@ -61,15 +62,14 @@ def test_link_derivative_matches_central_differences_of_the_solve():
         assert float(jnp.abs(grad).max()) > 1e-2  # not vacuous
 
 
-def test_implicit_matches_unrolled_where_the_solution_is_unique():
+def test_square_arm_derivative_is_the_inverse_jacobian():
+    """SPATIAL has 3 DoF for a 3-D goal: at a bent, interior solution dq*/dG = J⁻¹."""
     poses = jnp.array([[-0.7, -0.5, 1.2]])  # bent
     for g in jax.vmap(lambda q: jk.end_effector(SPATIAL, q))(poses):
-        q_imp = _solve_q(SPATIAL, g)
-        q_unr = _solve_q(SPATIAL, g, adjoint="unrolled", loop="scan", max_steps=100)
-        np.testing.assert_allclose(q_imp, q_unr, atol=1e-10)  # the same solution
-        D_imp = jax.jacfwd(lambda g: _solve_q(SPATIAL, g))(g)
-        unrolled = lambda g: _solve_q(SPATIAL, g, adjoint="unrolled", loop="scan", max_steps=100)  # noqa: E731
-        np.testing.assert_allclose(jax.jacrev(unrolled)(g), D_imp, atol=1e-8)
+        q = _solve_q(SPATIAL, g)
+        D = np.asarray(jax.jacfwd(lambda g: _solve_q(SPATIAL, g))(g))
+        J = np.asarray(jk.jacobian(SPATIAL, q, "autodiff"))
+        np.testing.assert_allclose(D, np.linalg.inv(J), atol=1e-8)
 
 
 @pytest.mark.parametrize("code", ["BHH", "HHH"])
@@ -118,18 +118,19 @@ def test_vmap_of_grad_and_float32():
     np.testing.assert_allclose(grads[2], one, rtol=1e-4, atol=1e-5)
 
 
-def test_error_is_differentiable_and_unreachable_gradient_is_the_envelope():
-    """At an unreachable goal d‖G − E(q*)‖/dG = the unit residual (envelope theorem)."""
+def test_unreachable_goal_derivatives_are_the_analytic_ones():
+    """HHH and a goal G in its plane beyond its reach 3: the closest point is the
+    stretched arm along G, E* = 3 G/|G|, so error = |G| − 3 with d error/dG = G/|G|
+    (the envelope theorem), and only the base hinge moves with G: θ₁ = atan2(−G_x,
+    G_y), dθ₁/dG = (−G_y, G_x, 0)/(G_x² + G_y²), the other joints stay at 0."""
     arm = jk.Arm.from_code("HHH")
     g = jnp.array([0.6, 4.0, 0.0])
-    sol = jk.solve(arm, g, tol=1e-12)  # LM: DLS's damped approach stops short of the
-    r = g - jk.end_effector(arm, sol.q)  # stationary point the envelope theorem needs
-    grad = jax.grad(lambda g: jk.solve(arm, g, tol=1e-12).error)(g)
-    np.testing.assert_allclose(grad, r / jnp.linalg.norm(r), atol=1e-6)
-
-
-def test_unrolled_needs_scan():
-    with pytest.raises(ValueError, match="loop='scan'"):
-        jk.solve(SPATIAL, jnp.ones(3), adjoint="unrolled")
-    with pytest.raises(ValueError, match="adjoint"):
-        jk.solve(SPATIAL, jnp.ones(3), adjoint="magic")  # type: ignore[arg-type]
+    solve = lambda g: jk.solve(arm, g, tol=1e-12, solver="sdls")  # noqa: E731
+    sol = solve(g)
+    np.testing.assert_allclose(sol.error, jnp.linalg.norm(g) - 3.0, atol=1e-9)
+    grad = jax.grad(lambda g: solve(g).error)(g)
+    np.testing.assert_allclose(grad, g / jnp.linalg.norm(g), atol=1e-6)
+    D = np.asarray(jax.jacfwd(lambda g: solve(g).q)(g))  # (3 hinges, 3)
+    gx, gy = float(g[0]), float(g[1])
+    np.testing.assert_allclose(D[0], np.array([-gy, gx, 0.0]) / (gx**2 + gy**2), atol=1e-5)
+    np.testing.assert_allclose(D[1:], 0.0, atol=1e-5)

@@ -9,8 +9,9 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import jaxik as jk
-from helpers import key
+from helpers import key, numpy_effector
 from jaxik._interactive import JointSpec, Session, arm_from_specs
+from jaxik._solve import compile_count
 
 pytestmark = pytest.mark.xdist_group("viewer")  # one worker: compiled frames are shared
 
@@ -45,11 +46,12 @@ def test_target_moves_the_arm_and_edits_do_not_recompile():
         if not s.step():
             break
     assert s.error <= s.tol
-    # what the viewer draws is the forward kinematics of the held pose (independent FK)
+    # what the viewer draws is the forward kinematics of the held pose (an FK the
+    # session did not compute: NumPy, on an arm built apart from the session's)
     ref = jk.Arm.from_code("HHH")
-    np.testing.assert_allclose(s.positions, jk.forward(ref, s.q), atol=1e-12)
+    np.testing.assert_allclose(s.positions[-1], numpy_effector(ref, s.q), atol=1e-12)
     np.testing.assert_allclose(s.effector, goal, atol=2 * s.tol)
-    traces = jk.compile_count("live_frame")
+    traces = compile_count("live_frame")
     s.set_joint(1, type="B")
     s.set_joint(2, type="p")  # letters in either case
     s.set_joint(0, lower=-90.0, upper=90.0, length=1.3)
@@ -60,7 +62,7 @@ def test_target_moves_the_arm_and_edits_do_not_recompile():
     for _ in range(200):
         if not s.step():
             break
-    assert jk.compile_count("live_frame") == traces  # types, limits, λ, steps are data
+    assert compile_count("live_frame") == traces  # types, limits, λ, steps are data
     assert bool(jk.within_limits(s.arm, s.q))
     assert abs(float(s.q[0, 0])) <= math.pi / 2 + 1e-12
     assert s.error < 0.1  # λ = 0.3 and the new link: near, not necessarily exact

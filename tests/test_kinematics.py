@@ -42,8 +42,11 @@ codes = st.text(alphabet="HPB", min_size=1, max_size=8)
 
 
 @st.composite
-def arm_and_pose(draw):
+def arm_and_pose(draw, with_prismatic=False):
     code = draw(codes)
+    if with_prismatic:  # put a P at a drawn position: every example has one
+        i = draw(st.integers(0, len(code) - 1))
+        code = code[:i] + "P" + code[i + 1 :]
     n = len(code)
     lengths = draw(st.lists(st.floats(0.2, 2.0), min_size=n, max_size=n))
     seed = draw(st.integers(0, 2**31 - 1))
@@ -65,13 +68,12 @@ def test_rotations_are_orthonormal(ap):
 
 
 @settings(max_examples=40, deadline=None)
-@given(arm_and_pose(), st.floats(-0.4, 0.4))
+@given(arm_and_pose(with_prismatic=True), st.floats(-0.4, 0.4))
 def test_prismatic_extension_adds_exactly_its_length(ap, delta):
     arm, q = ap
     code = arm.code
-    for i, c in enumerate(code):
-        if c != "P":
-            continue
+    assert "P" in code
+    for i in [i for i, c in enumerate(code) if c == "P"]:
         q2 = q.at[i, 0].add(delta)
         P1, P2 = jk.forward(arm, q), jk.forward(arm, q2)
         R = jk.frames(arm, q).rotations[i + 1]

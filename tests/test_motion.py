@@ -10,6 +10,7 @@ from hypothesis import given, settings, strategies as st
 import jaxik as jk
 from helpers import poses
 from jaxik import _so3
+from jaxik._kinematics import lanes
 from jaxik._motion import follow, follow_batch, interpolate, slerp_rotvec
 from jaxik._render import save_animation
 
@@ -32,19 +33,22 @@ def test_joint_frames_hit_the_keys_and_stay_in_limits(seed, timing):
 
 
 def test_ball_slerp_is_the_geodesic():
-    """Constant angular velocity in the body frame, and log(R0ᵀ R_k) = (k/(T−1))·ξ."""
+    """Constant angular velocity in the body frame, and log(R0ᵀ R_k) = (k/(T−1))·δ for
+    keys R1 = R0·exp(δ). With |ω0| ≤ 1 and |δ| = 1 both keys' quaternions have w > 0
+    and a positive dot product, so the arc is the short one, of angle |δ|."""
     arm = jk.Arm.from_code("BBB")
-    q0, q1 = poses(arm, 2, seed=3)
+    w = poses(arm, 2, seed=3)
+    q0 = w[0] / jnp.maximum(1.0, jnp.linalg.norm(w[0], axis=1, keepdims=True))
+    delta = w[1] / jnp.linalg.norm(w[1], axis=1, keepdims=True)
+    q1 = jax.vmap(_so3.compose_rotvec)(q0, delta)  # exp(q1) = exp(q0)·exp(δ)
     T = 17
     q = interpolate(arm, q0, q1, T, timing="linear")
     for j in range(3):
         R = jax.vmap(_so3.exp)(q[:, j])
         inc = jax.vmap(lambda a, b: _so3.log(a.T @ b))(R[:-1], R[1:])
         np.testing.assert_allclose(inc, np.broadcast_to(inc[0], inc.shape), atol=1e-10)
-        xi = _so3.log(R[0].T @ R[-1])
-        if float(jnp.linalg.norm(xi)) < 3.0:  # the relative rotation is the short way
-            rel = jax.vmap(lambda a, b: _so3.log(a.T @ b), in_axes=(None, 0))(R[0], R)
-            np.testing.assert_allclose(rel, np.linspace(0, 1, T)[:, None] * xi, atol=1e-10)
+        rel = jax.vmap(lambda a, b: _so3.log(a.T @ b), in_axes=(None, 0))(R[0], R)
+        np.testing.assert_allclose(rel, np.linspace(0, 1, T)[:, None] * delta[j], atol=1e-10)
 
 
 def test_ball_slerp_stays_inside_a_wide_limit():
@@ -97,19 +101,24 @@ def test_goal_keys_are_solved_first():
 
 
 def _reference_follow(solver, arm, goals, q, steps, tol):
-    """The same tracking, step by step in Python."""
+    """The same tracking, step by step in Python (the solver's step on one lane): each
+    frame stops at error ≤ tol or after ``steps`` steps and keeps its best pose."""
+    L = lanes(arm)
     errs = []
     for g in goals:
-        y = solver.from_q(arm, q)
-        state = solver.init(arm, g, y, tol)
-        e = float(jnp.linalg.norm(g - jk.end_effector(arm, q)))
+        y = solver.from_q(L, q[..., None])
+        state = solver.init(L, g[:, None], y)
+        best_q, best_e = q, float(jnp.linalg.norm(g - jk.end_effector(arm, q)))
         for _ in range(steps):
-            if e <= tol:
+            if best_e <= tol:
                 break
-            y, state = solver.step(arm, g, y, state)
-            e = float(jnp.linalg.norm(g - jk.end_effector(arm, solver.to_q(arm, y))))
-        q = solver.to_q(arm, y)
-        errs.append(e)
+            y, state = solver.step(L, g[:, None], y, state)
+            qk = solver.to_q(L, y)[..., 0]
+            e = float(jnp.linalg.norm(g - jk.end_effector(arm, qk)))
+            if e < best_e:
+                best_q, best_e = qk, e
+        q = best_q
+        errs.append(best_e)
     return q, np.asarray(errs)
 
 

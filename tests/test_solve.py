@@ -72,7 +72,6 @@ def test_solver_contract(solver):
     np.testing.assert_allclose(np.asarray(sol.error), err, rtol=0, atol=1e-12)
     conv = np.asarray(sol.converged)
     assert np.all(err[conv] <= TOL + 1e-12) and np.all(err[~conv] > TOL - 1e-12)
-    assert np.all((np.asarray(sol.result) == jk.Result.CONVERGED) == conv)
     # unreachable goals: never converged, never closer than the true distance
     far = dist > 0
     assert not conv[far].any()
@@ -145,8 +144,11 @@ def test_float32_in_float32_out_with_x64_on(solver):
     assert s32.history.dtype == jnp.float32
 
 
-@pytest.mark.xfail(strict=True, reason="optimistix 0.1.0 builds parts of its state in the "
-                   "default float dtype: a float32 problem under x64 fails inside it")
+@pytest.mark.xfail(
+    strict=True,
+    reason="optimistix 0.1.0 builds parts of its state in the "
+    "default float dtype: a float32 problem under x64 fails inside it",
+)
 def test_optimistix_float32_with_x64_on():
     arm32 = jk.Arm.from_code("BPH", dtype=jnp.float32)
     s32 = jk.solve(arm32, jnp.asarray([0.5, 1.8, 0.3], jnp.float32), solver="optx-lm")

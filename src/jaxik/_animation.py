@@ -7,6 +7,7 @@ error and steps) and ``animation.json`` (provenance and a per-mode summary).
 
 import json
 import os
+import warnings
 from dataclasses import dataclass
 from typing import Literal
 
@@ -43,6 +44,8 @@ class AnimateConfig:
 
     def validate(self) -> None:
         Arm.from_code(self.code)
+        if self.seed < 0:
+            raise ValueError(f"--seed must be ≥ 0, got {self.seed}")
         if self.frames < 2:
             raise ValueError(f"--frames must be ≥ 2, got {self.frames}")
         if not self.modes or any(m not in MODES for m in self.modes):
@@ -75,18 +78,8 @@ def _keys(config: AnimateConfig, arm: Arm):
     return start, end
 
 
-def run_animation(config: AnimateConfig, out: str, *, overwrite: bool = False) -> dict:
-    """Make the motions of ``config`` and write the folder ``out`` (atomically)."""
-    from ._render import save_animation
-
-    config.validate()
-    check_dtype(config.dtype)
-    check_out(out, "animate", overwrite)  # before any work
-    dtype = jnp.float64 if config.dtype == "float64" else jnp.float32
-    arm = Arm.from_code(config.code, dtype=dtype)
-    start, end = _keys(config, arm)
-    keys: Literal["pose", "goal"] = "goal" if config.start_goal is not None else "pose"
-    motions = {
+def _motions(config: AnimateConfig, arm: Arm, start, end, keys) -> dict:
+    return {
         mode: animate(
             arm,
             start,
@@ -101,13 +94,33 @@ def run_animation(config: AnimateConfig, out: str, *, overwrite: bool = False) -
         )
         for mode in config.modes
     }
+
+
+def run_animation(config: AnimateConfig, out: str, *, overwrite: bool = False) -> dict:
+    """Make the motions of ``config`` and write the folder ``out`` (atomically)."""
+    from ._render import save_animation
+
+    config.validate()
+    check_dtype(config.dtype)
+    check_out(out, "animate", overwrite)  # before any work
+    dtype = jnp.float64 if config.dtype == "float64" else jnp.float32
+    arm = Arm.from_code(config.code, dtype=dtype)
+    start, end = _keys(config, arm)
+    keys: Literal["pose", "goal"] = "goal" if config.start_goal is not None else "pose"
+    with warnings.catch_warnings():  # unreached keys are reported in the summary instead
+        warnings.simplefilter("ignore")
+        motions = _motions(config, arm, start, end, keys)
     with results_folder(out, "animate", overwrite) as tmp:
         arrays: dict[str, np.ndarray] = {}
         summary: dict[str, dict] = {}
         panels: list[dict] = []
         for mode, m in motions.items():
             arrays.update(
-                {f"{mode}/{k}": np.asarray(getattr(m, k)) for k in m.__dataclass_fields__}
+                {
+                    f"{mode}/{k}": np.asarray(getattr(m, k))
+                    for k in m.__dataclass_fields__
+                    if getattr(m, k) is not None
+                }
             )
             moves = np.abs(np.diff(np.asarray(m.q), axis=0)).max(axis=(1, 2))
             summary[mode] = {
@@ -117,6 +130,8 @@ def run_animation(config: AnimateConfig, out: str, *, overwrite: bool = False) -
                 "total_steps": int(np.sum(np.asarray(m.steps))),
                 "start_q": np.asarray(arm.to_flat(m.q[0])).tolist(),
                 "end_q": np.asarray(arm.to_flat(m.q[-1])).tolist(),
+                "key_error": np.asarray(m.key_error).tolist(),
+                "key_converged": np.asarray(m.key_converged).tolist(),
             }
             title = f"{config.code}, {mode} space"
             if mode == "task":

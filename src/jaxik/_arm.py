@@ -26,6 +26,7 @@ from jaxtyping import Array, Float, Int
 
 from ._joints import BALL, HINGE, PRISMATIC
 from ._limits import project
+
 _LETTERS = {"H": HINGE, "P": PRISMATIC, "B": BALL}
 _DOF = {HINGE: 1, PRISMATIC: 1, BALL: 3}
 
@@ -167,9 +168,14 @@ class Arm(eqx.Module):
         types = _check_code(code)
         n = len(types)
         dtype = default_float() if dtype is None else dtype
+        if jnp.dtype(dtype) not in (jnp.dtype(jnp.float32), jnp.dtype(jnp.float64)):
+            raise ValueError(f"dtype must be float32 or float64, got {jnp.dtype(dtype)}")
         lengths_arr = _per_joint(lengths, n, "lengths")
-        if not np.isfinite(lengths_arr).all():
-            raise ValueError(f"link lengths must be finite, got {lengths_arr.tolist()}")
+        if not np.isfinite(lengths_arr).all() or (lengths_arr <= 0).any():
+            raise ValueError(f"link lengths must be finite and > 0, got {lengths_arr.tolist()}")
+        for name, box in (("hinge_limits", hinge_limits), ("prismatic_limits", prismatic_limits)):
+            if box is not None and np.shape(box) != (2,):
+                raise ValueError(f"{name} must be a pair (lower, upper) or None, got {box!r}")
         links = np.zeros((n, 3))
         links[:, 1] = lengths_arr
         default_axes = np.array([[0, 0, 1] if t == HINGE else [0, 1, 0] for t in types], float)

@@ -80,6 +80,11 @@ class BenchConfig:
         bad = [d for d in self.dtypes if d not in ("float32", "float64")]
         if bad or not self.dtypes:
             raise ValueError(f"--dtypes must be float32 and/or float64, got {list(self.dtypes)}")
+        from . import _checks as checks
+
+        for name, values in [("--dtypes", self.dtypes), ("--solvers", self.solvers),
+                             ("--sizes", self.sizes), ("--problems", self.problems)]:  # fmt: skip
+            checks.distinct(name, values)
         known = GENERAL + (BASELINE,)
         unknown = [s for s in self.solvers if s not in known]
         if unknown or not self.solvers:
@@ -232,6 +237,7 @@ def _flops_per_step(dtype, problem, seed) -> float:
     import jax.numpy as jnp
 
     import jaxik as jk
+
     from ._kinematics import lanes
 
     arms, goals = _problem(problem, 1024, seed, dtype)

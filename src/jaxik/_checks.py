@@ -32,3 +32,11 @@ def number(name: str, value, *, positive: bool = False) -> float:
         return float(value)
     kind = "a positive finite number" if positive else "a finite number"
     raise ValueError(f"{name} must be {kind}, got {given!r}")
+
+
+def distinct(name: str, values) -> None:
+    """A list option must not name an entry twice (it would double the work silently)."""
+    values = list(values)
+    twice = sorted({v for v in values if values.count(v) > 1})
+    if twice:
+        raise ValueError(f"{name} names {twice} more than once")

@@ -210,7 +210,7 @@ def _print_summary(results, out) -> None:
         worst = min(rs, key=lambda r: r["success_1e-6"])
         t = results["timings"][s]
         med = sorted(r["median_steps"] for r in rs)[len(rs) // 2]
-        worst_text = f"{worst['code']} {worst['success_1e-6']:.2f}"
+        worst_text = "—" if s6 == 1.0 else f"{worst['code']} {worst['success_1e-6']:.2f}"
         print(
             f"{s:>8} {s6:>10.4f} {s3:>10.4f} {worst_text:>16} "
             f"{med:>9.0f} {t['solves_per_s']:>10.0f} {t['compile_s']:>9.1f} {t['compilations']:>8}"
@@ -252,6 +252,15 @@ def _animate(args) -> int:
             f"{mode:>5}: max IK error {s['max_error']:.2e}, final {s['final_error']:.2e}, "
             f"largest joint move per frame {s['max_joint_move_per_frame']:.3f}"
         )
+    keys = next(iter(results["summary"].values()))
+    if args.start_goal is not None:
+        e0, e1 = keys["key_error"]
+        print(f" keys: start goal error {e0:.2e}, end goal error {e1:.2e}")
+    if not all(keys["key_converged"]):
+        from ._motion import unreached_keys
+
+        note = unreached_keys(keys["key_error"], keys["key_converged"])
+        print(f"jaxik: warning: {note}", file=sys.stderr)
     print("\n".join(results["files"] + [os.path.join(args.out, "motion.npz")]))
     return 0
 

@@ -129,7 +129,9 @@ def attempt(
         reason = jnp.where(
             converged,
             Result.CONVERGED,
-            jnp.where(~finite, Result.NONFINITE, jnp.where(stalled, Result.STALLED, Result.MAX_STEPS)),
+            jnp.where(
+                ~finite, Result.NONFINITE, jnp.where(stalled, Result.STALLED, Result.MAX_STEPS)
+            ),
         )
         take = live & ~stop
         hist = c.history
@@ -214,7 +216,9 @@ def solve_lanes(
         fresh = pose_from_draws(arm_p, tile(u), tile(d), tile(rr))
         start = jnp.where(copy == 0, jnp.take(q, lane, axis=-1), fresh)
         budget = jnp.where(valid, policy.max_steps, -1).astype(jnp.int32)  # -1: idle slot
-        qp, ep, sp, resp, hp = attempt(solver, arm_p, goal_p, start, budget, tol, policy.patience, H)
+        qp, ep, sp, resp, hp = attempt(
+            solver, arm_p, goal_p, start, budget, tol, policy.patience, H
+        )
         # the best copy of each lane, if better than what the lane has
         ep_valid = jnp.where(valid, ep, jnp.inf)
         # the winning slot of each lane: the smallest error, scattered per lane
@@ -292,8 +296,6 @@ def map_lanes(fn, lane_args, shared, batch: int, chunk: int, devices: tuple):
     out_specs = jax.tree_util.tree_map(lane_spec, out_struct)
     # check_vma=False: loop carries start from constants (zeros, budgets) that do not
     # vary along the mesh, while their updates do; every lane is independent anyway
-    sharded = jax.shard_map(
-        fn, mesh=mesh, in_specs=in_specs, out_specs=out_specs, check_vma=False
-    )
+    sharded = jax.shard_map(fn, mesh=mesh, in_specs=in_specs, out_specs=out_specs, check_vma=False)
     out = jax.lax.map(lambda c: sharded(c, shared), chunks)
     return jax.tree_util.tree_map(batch_first, out)

@@ -163,6 +163,6 @@ def jacobian(
         J = J.reshape(3, -1)
     else:
         ps, Rs = chain(arm, qp)
-        axis = heuristic_axes(ps, goal) if method == "heuristic" else None
+        axis = None if goal is None or method != "heuristic" else heuristic_axes(ps, goal)
         J = as_matrix(columns(arm, ps, Rs, axis))
     return J[:, arm._flat_index()] if flat else J

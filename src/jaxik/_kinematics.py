@@ -29,12 +29,12 @@ class Lanes(eqx.Module):
     trailing axis — ``joint_types`` (n, B), ``axes`` (n, 3, B), …; B = 1 for one arm
     shared by every lane (it broadcasts)."""
 
-    joint_types: Int[Array, "n *lanes"]
-    axes: Float[Array, "n 3 *lanes"]
-    links: Float[Array, "n 3 *lanes"]
-    lower: Float[Array, "n 3 *lanes"]
-    upper: Float[Array, "n 3 *lanes"]
-    ball_limit: Float[Array, "n *lanes"]
+    joint_types: Int[Array, "n ..."]
+    axes: Float[Array, "n 3 ..."]
+    links: Float[Array, "n 3 ..."]
+    lower: Float[Array, "n 3 ..."]
+    upper: Float[Array, "n 3 ..."]
+    ball_limit: Float[Array, "n ..."]
 
 
 def lanes(arm: Arm) -> Lanes:
@@ -66,7 +66,7 @@ def _check_q(arm: Arm, q) -> Float[Array, "n 3"]:
     return qp.astype(arm.dtype) if qp.dtype != arm.dtype else qp
 
 
-def local_motion(arm: "Arm | Lanes", q: Float[Array, "n 3 *lanes"]):
+def local_motion(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]):
     """Per joint: the local rotation vector and the local translation along the axis."""
     t = arm.joint_types[:, None]
     s0 = q[:, :1]
@@ -75,7 +75,7 @@ def local_motion(arm: "Arm | Lanes", q: Float[Array, "n 3 *lanes"]):
     return rot, trans
 
 
-def chain(arm: "Arm | Lanes", q: Float[Array, "n 3 *lanes"]):
+def chain(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]):
     """The kernel: positions p_0 … p_n (each (3, *lanes)) and rotations R_0 … R_n
     (each (3, 3, *lanes)), as lists."""
     rot, trans = local_motion(arm, q)
@@ -91,7 +91,7 @@ def chain(arm: "Arm | Lanes", q: Float[Array, "n 3 *lanes"]):
     return ps, Rs
 
 
-def effector(arm: "Arm | Lanes", q: Float[Array, "n 3 *lanes"]) -> Float[Array, "3 *lanes"]:
+def effector(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]) -> Float[Array, "3 *lanes"]:
     """E(q), lanes-last (the kernel's end effector)."""
     return chain(arm, q)[0][-1]
 

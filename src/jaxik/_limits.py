@@ -58,9 +58,7 @@ def project(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]) -> Float[Array, "n 3
 def within_limits(arm: "Arm", q: Float[Array, "n 3"], slack: float = 0.0) -> Bool[Array, ""]:
     """True when q lies in the limit set (to ``slack``)."""
     box = jnp.all((q >= arm.lower - slack) & (q <= arm.upper + slack))
-    ball = jnp.all(
-        jnp.where(arm.joint_types == BALL, slot_norm(q) <= arm.ball_limit + slack, True)
-    )
+    ball = jnp.all(jnp.where(arm.joint_types == BALL, slot_norm(q) <= arm.ball_limit + slack, True))
     return box & ball
 
 

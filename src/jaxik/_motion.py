@@ -14,6 +14,7 @@
   chunking), in one ``lax.scan`` over frames; no restarts (a restart would jump).
 """
 
+import warnings
 from collections.abc import Callable
 from typing import Literal
 
@@ -21,7 +22,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, Bool, Float, Int
 
 from . import _checks as checks, _so3
 from ._arm import BALL, Arm
@@ -41,13 +42,16 @@ TIMINGS: dict[str, Callable] = {
 class Motion(eqx.Module):
     """Frames of a motion: padded poses ``q`` (T, n, 3) (`Arm.to_flat` for the flat
     layout), the goal of each frame, the end effector reached, their distance, and
-    the solver steps each frame took (0 in joint space)."""
+    the solver steps each frame took (0 in joint space). From `animate`: each key's IK
+    error and whether it converged (key poses: 0 and True; goal keys: their solves)."""
 
     q: Float[Array, "*batch T n 3"]
     goals: Float[Array, "*batch T 3"]
     effector: Float[Array, "*batch T 3"]
     error: Float[Array, "*batch T"]
     steps: Int[Array, "*batch T"]
+    key_error: Float[Array, "2"] | None = None
+    key_converged: Bool[Array, "2"] | None = None
 
 
 def _timing(timing: str, frames: int, dtype) -> Float[Array, " T"]:
@@ -139,7 +143,9 @@ _NO_PATIENCE = 2**30
 def frame(solver: AbstractSolver, arm: Arm, goal, q, steps, tol):
     """One tracking frame for one arm (the viewer's): up to ``steps`` steps from q.
     Returns the new pose, its error and the steps taken."""
-    q1, e, taken = follow_lanes(solver, lanes(arm), goal[None, :, None], q[..., None], steps[None], tol)
+    q1, e, taken = follow_lanes(
+        solver, lanes(arm), goal[None, :, None], q[..., None], steps[None], tol
+    )
     return q1[0, ..., 0], e[0, 0], taken[0, 0]
 
 
@@ -271,10 +277,16 @@ def animate(
     if keys == "goal":
         g0 = _check_goals(jnp.asarray(start)[None], arm.dtype, "(3,)", 2)[0]
         g1 = _check_goals(jnp.asarray(end)[None], arm.dtype, "(3,)", 2)[0]
-        q_start = solve(arm, g0, arm.default_pose(), tol=tol).q
-        q_end = solve(arm, g1, q_start, tol=tol).q
+        s0 = solve(arm, g0, arm.default_pose(), tol=tol)
+        s1 = solve(arm, g1, s0.q, tol=tol)
+        q_start, q_end = arm.to_padded(s0.q), arm.to_padded(s1.q)
+        key_error = jnp.stack([s0.error, s1.error])
+        key_converged = jnp.stack([s0.converged, s1.converged])
+        if not bool(jnp.all(key_converged)):
+            warnings.warn(unreached_keys(key_error, key_converged), stacklevel=2)
     elif keys == "pose":
         q_start, q_end = _key_pose(arm, start, "start"), _key_pose(arm, end, "end")
+        key_error, key_converged = jnp.zeros(2, arm.dtype), jnp.ones(2, bool)
     else:
         raise ValueError(f"keys must be 'pose' or 'goal', got {keys!r}")
     s = _timing(timing, frames, arm.dtype)
@@ -282,7 +294,24 @@ def animate(
         q = _interpolate(arm, q_start, q_end, s)
         eff = jax.vmap(end_effector, in_axes=(None, 0))(arm, q)
         zeros = jnp.zeros(frames, jnp.int32)
-        return Motion(q=q, goals=eff, effector=eff, error=jnp.zeros(frames, arm.dtype), steps=zeros)
-    e0, e1 = end_effector(arm, q_start), end_effector(arm, q_end)
-    goals = e0 + s[:, None] * (e1 - e0)
-    return follow(arm, goals, q_start, solver=solver, steps=steps, tol=tol)
+        m = Motion(q=q, goals=eff, effector=eff, error=jnp.zeros(frames, arm.dtype), steps=zeros)
+    else:
+        e0, e1 = end_effector(arm, q_start), end_effector(arm, q_end)
+        goals = e0 + s[:, None] * (e1 - e0)
+        m = follow(arm, goals, q_start, solver=solver, steps=steps, tol=tol)
+    return eqx.tree_at(
+        lambda m: (m.key_error, m.key_converged),
+        m,
+        (key_error, key_converged),
+        is_leaf=lambda x: x is None,
+    )
+
+
+def unreached_keys(key_error, key_converged) -> str:
+    """The warning for key goals the IK did not reach."""
+    missed = [
+        f"{name} key goal missed by {float(e):.3g}"
+        for name, e, ok in zip(("start", "end"), key_error, key_converged, strict=True)
+        if not bool(ok)
+    ]
+    return "; ".join(missed) + " (unreachable? the motion runs between the closest poses found)"

@@ -58,7 +58,9 @@ def mm(A: Float[Array, "3 3 ..."], B: Float[Array, "3 3 ..."]) -> Float[Array, "
 
 
 def eye(dtype, lanes: tuple[int, ...] = ()) -> Float[Array, "3 3 ..."]:
-    return jnp.broadcast_to(jnp.eye(3, dtype=dtype).reshape((3, 3) + (1,) * len(lanes)), (3, 3) + lanes)
+    return jnp.broadcast_to(
+        jnp.eye(3, dtype=dtype).reshape((3, 3) + (1,) * len(lanes)), (3, 3) + lanes
+    )
 
 
 def hat(w: Float[Array, "3 ..."]) -> Float[Array, "3 3 ..."]:
@@ -161,7 +163,9 @@ def quat_mul(p: Float[Array, "4 ..."], q: Float[Array, "4 ..."]) -> Float[Array,
     )
 
 
-def compose_rotvec(left: Float[Array, "3 ..."], right: Float[Array, "3 ..."]) -> Float[Array, "3 ..."]:
+def compose_rotvec(
+    left: Float[Array, "3 ..."], right: Float[Array, "3 ..."]
+) -> Float[Array, "3 ..."]:
     """log(exp(left) · exp(right)), the rotation vector of the product."""
     return rotvec_from_quat(quat_mul(quat_from_rotvec(left), quat_from_rotvec(right)))
 

@@ -7,6 +7,7 @@ one `Options` object, checked once, whatever the entry point.
 """
 
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import equinox as eqx
 import jax
@@ -137,6 +138,7 @@ def _float_input(name: str, x, dtype, shape_text: str, ndim: int) -> Array:
     now (a bad row is named), traced ones at run time."""
     if isinstance(x, str) or (isinstance(x, list | tuple) and any(isinstance(v, str) for v in x)):
         raise ValueError(f"{name} must be numbers, got {x!r}")
+    arr: Any
     if isinstance(x, jax.core.Tracer):
         arr = x
     else:
@@ -150,8 +152,10 @@ def _float_input(name: str, x, dtype, shape_text: str, ndim: int) -> Array:
             raise ValueError(f"{name} must be numbers, got dtype {arr.dtype}")
     if arr.ndim != ndim:
         raise ValueError(f"{name} must have shape {shape_text}, got {tuple(arr.shape)}")
-    if jnp.issubdtype(arr.dtype, jnp.floating) and arr.dtype != dtype and not isinstance(
-        x, list | tuple | float | int
+    if (
+        jnp.issubdtype(arr.dtype, jnp.floating)
+        and arr.dtype != dtype
+        and not isinstance(x, list | tuple | float | int)
     ):
         raise ValueError(f"{name} dtype {arr.dtype} does not match the arm's {jnp.dtype(dtype)}")
     if isinstance(arr, jax.core.Tracer):

@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _checks as checks
 from ._arm import Arm, all_codes, repeat_arms, stack_arms
 from ._jacobian import ball_jacobian_map, jacobian
 from ._kinematics import end_effector, forward
@@ -70,6 +71,10 @@ class SweepConfig:
             raise ValueError(f"unknown solver(s) {unknown}; choose from {sorted(SOLVERS)}")
         if not self.codes:
             raise ValueError("--codes must name at least one arm code")
+        checks.distinct("--solvers", self.solvers)
+        checks.distinct("--codes", self.codes)
+        if self.seed < 0:
+            raise ValueError(f"--seed must be ≥ 0, got {self.seed}")
         lengths = {len(c) for c in self.codes}
         if len(lengths) != 1:
             raise ValueError(f"--codes must all have one length, got {sorted(self.codes)}")

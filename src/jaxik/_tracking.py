@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _checks as checks
 from ._arm import Arm, repeat_arms
 from ._kinematics import forward
 from ._motion import follow_batch
@@ -69,6 +70,10 @@ class TrackConfig:
         for name, values in (("codes", self.codes), ("paths", self.paths)):
             if not values:
                 raise ValueError(f"--{name} must name at least one")
+        checks.distinct("--codes", self.codes)
+        checks.distinct("--paths", self.paths)
+        checks.distinct("--solvers", self.solvers)
+        checks.distinct("--steps", self.steps)
         if len({len(c) for c in self.codes}) != 1:
             raise ValueError(f"--codes must all have one length, got {list(self.codes)}")
         for c in self.codes:

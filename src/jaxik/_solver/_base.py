@@ -73,7 +73,9 @@ class AbstractSolver(eqx.Module):
         """One iteration: the next iterate and state."""
 
     @abc.abstractmethod
-    def terminate(self, arm: Lanes, goal: Float[Array, "3 B"], y: Any, state: Any) -> Bool[Array, " B"]:
+    def terminate(
+        self, arm: Lanes, goal: Float[Array, "3 B"], y: Any, state: Any
+    ) -> Bool[Array, " B"]:
         """True per lane when the method has stalled (no further progress possible)."""
 
     def evaluate_and_step(self, arm: Lanes, goal: Float[Array, "3 B"], y: Any, state: Any):
@@ -89,7 +91,9 @@ def _check_jacobian(method: str) -> None:
         raise ValueError(f"unknown jacobian {method!r}; choose one of {_JACOBIANS}")
 
 
-def transpose_times(C: Float[Array, "n 3 3 ..."], v: Float[Array, "3 ..."]) -> Float[Array, "n 3 ..."]:
+def transpose_times(
+    C: Float[Array, "n 3 3 ..."], v: Float[Array, "3 ..."]
+) -> Float[Array, "n 3 ..."]:
     """Jᵀ v, with J given by its columns C (n, 3 slots, 3, …)."""
     return C[:, :, 0] * v[0] + C[:, :, 1] * v[1] + C[:, :, 2] * v[2]
 

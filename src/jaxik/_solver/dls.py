@@ -63,6 +63,3 @@ class DampedLeastSquares(AbstractDifferentialSolver):
 
     def direction(self, C, e):
         return damped_step(C, e, jnp.asarray(self.damping, e.dtype) ** 2)
-
-
-

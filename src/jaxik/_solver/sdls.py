@@ -32,6 +32,8 @@ class SelectivelyDampedLeastSquares(AbstractDifferentialSolver):
 
     def _one(self, J, e):
         gamma_max = self.max_step
+        if gamma_max is None:  # excluded by __check_init__; narrows the type
+            raise ValueError("SDLS needs a positive max_step (its γ_max)")
         U, s, Vt = jnp.linalg.svd(J, full_matrices=False)  # U (3,3), s (3,), Vt (3, m)
         col_norms = jnp.linalg.norm(J, axis=0)  # ‖J_j‖
         keep = s > self.rcond * s[0]
