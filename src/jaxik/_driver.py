@@ -38,7 +38,8 @@ import numpy as np
 from jax.sharding import Mesh, PartitionSpec as P
 from jaxtyping import Array, Bool, Float, Int
 
-from ._kinematics import Lanes, effector
+from ._arm import Arm
+from ._kinematics import Lanes, effector, lanes
 from ._limits import project
 from ._sample import draws, pose_from_draws
 from ._solution import Result
@@ -261,6 +262,22 @@ def solve_lanes(
     hist0 = None if H is None else jnp.zeros((H + 1, B), q0.dtype)
     init = (q0, inf, zeros, jnp.full((B,), Result.MAX_STEPS, jnp.int32), zeros, hist0)
     return jax.lax.fori_loop(0, policy.restarts + 1, one_round, init)
+
+
+def map_arms(fn, arms: Arm, lane_args, shared, chunk: int, devices: tuple):
+    """`map_lanes` with an arm: ``fn(arm, lane_chunk, shared)`` gets the arm as `Lanes`
+    — a stacked batch (B, n, …) travels with its lanes, one arm is shared by all."""
+    batched = arms.joint_types.ndim == 2
+    fields = (arms.joint_types, arms.axes, arms.links, arms.lower, arms.upper, arms.ball_limit)
+    args = (lane_args, fields if batched else None)
+    common = (shared, None if batched else lanes(arms))
+
+    def chunk_fn(args, common):
+        arm = Lanes(*args[1]) if batched else common[1]
+        return fn(arm, args[0], common[0])
+
+    batch = jax.tree_util.tree_leaves(lane_args)[0].shape[0]
+    return map_lanes(chunk_fn, args, common, batch, chunk, devices)
 
 
 def map_lanes(fn, lane_args, shared, batch: int, chunk: int, devices: tuple):

@@ -26,7 +26,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from . import _checks as checks, _so3
 from ._arm import BALL, Arm
-from ._driver import attempt, map_lanes
+from ._driver import attempt, map_arms
 from ._kinematics import Lanes, effector, end_effector, lanes
 from ._limits import project, within_limits
 from ._solve import DEFAULT_TOL, get_solver, solve
@@ -151,17 +151,12 @@ def frame(solver: AbstractSolver, arm: Arm, goal, q, steps, tol):
 
 @eqx.filter_jit
 def _follow_batch_jit(solver, arms, goals, q0, steps, tol, devices):
-    batched = arms.joint_types.ndim == 2
-    fields = lambda a: (a.joint_types, a.axes, a.links, a.lower, a.upper, a.ball_limit)  # noqa: E731
-    lane_args = (goals, q0, steps) + ((fields(arms),) if batched else ())
-    shared = (tol,) + (() if batched else (lanes(arms),))
+    def chunk_fn(arm, args, tol):
+        goals, q0, steps = args
+        return follow_lanes(solver, arm, goals, q0, steps, tol)
 
-    def chunk_fn(args, shared):
-        arm = Lanes(*args[3]) if batched else shared[1]
-        return follow_lanes(solver, arm, args[0], args[1], args[2], shared[0])
-
-    q, e, k = map_lanes(chunk_fn, lane_args, shared, goals.shape[0], _CHUNK, devices)
-    arm_axis = 0 if batched else None
+    q, e, k = map_arms(chunk_fn, arms, (goals, q0, steps), tol, _CHUNK, devices)
+    arm_axis = 0 if arms.joint_types.ndim == 2 else None
     eff = jax.vmap(jax.vmap(effector, in_axes=(None, 0)), in_axes=(arm_axis, 0))(arms, q)
     return Motion(q=q, goals=goals, effector=eff, error=e, steps=k)
 
@@ -246,7 +241,8 @@ def follow_batch(
         raise ValueError(f"q0 must be padded, shape {(batch, arms.n_joints, 3)}, got {q0.shape}")
     k = jnp.broadcast_to(jnp.asarray(steps, jnp.int32), (batch,))
     tol_arr = jnp.asarray(tol, arms.dtype)
-    return _follow_batch_jit(solver, arms, goals, q0, k, tol_arr, tuple(jax.devices()))
+    devices = tuple(jax.devices()) if solver.shardable else (jax.devices()[0],)
+    return _follow_batch_jit(solver, arms, goals, q0, k, tol_arr, devices)
 
 
 def animate(

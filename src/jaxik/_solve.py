@@ -19,9 +19,9 @@ from jaxtyping import Array, Float
 
 from . import _checks as checks
 from ._arm import Arm
-from ._driver import Policy, map_lanes, solve_lanes
+from ._driver import Policy, map_arms, solve_lanes
 from ._implicit import implicit_solution
-from ._kinematics import Lanes, effector, lanes
+from ._kinematics import effector
 from ._solution import Result, Solution
 from ._solver import (
     AbstractSolver,
@@ -119,8 +119,10 @@ class Options(eqx.Module):
             seed=int(self.seed),
         )
 
-    def device_tuple(self) -> tuple:
-        return tuple(jax.devices() if self.devices is None else self.devices)
+    def device_tuple(self, solver: AbstractSolver) -> tuple:
+        """The devices a batch is split over (one for a solver that cannot be split)."""
+        devices = tuple(jax.devices() if self.devices is None else self.devices)
+        return devices if solver.shardable else devices[:1]
 
 
 def options(**kwargs) -> Options:
@@ -239,7 +241,7 @@ def prepare_batch(arms: Arm, goals, q0=None, *, solver="lm", **kwargs) -> tuple:
     if batch == 0:
         return (_empty(arms, opts, solver),)
     tol = jnp.asarray(opts.tol, arms.dtype)
-    return solver, arms, goals, q0, tol, opts.policy(solver), opts.chunk, opts.device_tuple()
+    return solver, arms, goals, q0, tol, opts.policy(solver), opts.chunk, opts.device_tuple(solver)
 
 
 _TRACES: dict[str, int] = {}
@@ -254,20 +256,12 @@ def _solutions(solver, arms, goals, q0, tol, policy, chunk, devices) -> Solution
     """The driver over a batch (batch first), then the implicit derivative per lane."""
     batched = arms.joint_types.ndim == 2
     sg = jax.lax.stop_gradient
-    fields = lambda a: (a.joint_types, a.axes, a.links, a.lower, a.upper, a.ball_limit)  # noqa: E731
-    lane_args = (sg(goals), sg(q0)) + ((sg(fields(arms)),) if batched else ())
-    shared = (tol,) + (() if batched else (sg(lanes(arms)),))
 
-    def chunk_fn(args, shared):
-        arm = Lanes(*args[2]) if batched else shared[1]
-        g, q = args[0], args[1]
-        # goals (3, size) and poses (n, 3, size) arrive lanes-last already
-        return solve_lanes(solver, arm, g, q, shared[0], policy)
+    def chunk_fn(arm, args, tol):  # goals (3, size), poses (n, 3, size): lanes-last
+        return solve_lanes(solver, arm, args[0], args[1], tol, policy)
 
-    batch = goals.shape[0]
-    q, err, steps, result, rounds, hist = map_lanes(
-        chunk_fn, lane_args, shared, batch, chunk, devices
-    )
+    out = map_arms(chunk_fn, sg(arms), (sg(goals), sg(q0)), tol, chunk, devices)
+    q, err, steps, result, rounds, hist = out
     # the derivative: implicit function theorem at the solution (`_implicit`), with a
     # relative pseudo-inverse cutoff √eps, above the noise of H in this dtype
     rcond = float(np.sqrt(np.finfo(q.dtype).eps))
@@ -331,7 +325,7 @@ def solve(
     opts = options(**kwargs)
     goal, qp0, flat = _prepare(arm, goal, q0)
     tol = jnp.asarray(opts.tol, arm.dtype)
-    device = opts.device_tuple()[0]
+    device = opts.device_tuple(solver)[0]
     return _solve_jit(solver, arm, goal, qp0, tol, opts.policy(solver), device, flat)
 
 

@@ -57,6 +57,8 @@ class AbstractSolver(eqx.Module):
     default_max_steps: ClassVar[int] = 50
     #: Steps an attempt may take without halving its error before it counts as stalled.
     default_patience: ClassVar[int] = 20
+    #: Whether the driver may split a batch over several devices (`shard_map`).
+    shardable: ClassVar[bool] = True
 
     def from_q(self, arm: Lanes, q: Float[Array, "n 3 B"]) -> Any:
         return q

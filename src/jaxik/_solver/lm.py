@@ -25,7 +25,7 @@ class LevenbergMarquardt(AbstractDifferentialSolver):
     max_step: float | None = 0.7853981633974483  # 45°
     clamp: float | None = None
 
-    default_max_steps: ClassVar[int] = 20
+    default_max_steps: ClassVar[int] = 10
 
     def __check_init__(self):
         _check_jacobian(self.jacobian)

@@ -40,6 +40,9 @@ class Optimistix(AbstractSolver):
     solver: optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser
 
     default_max_steps: ClassVar[int] = 50
+    # lineax (inside optimistix) compares its operator's and vector's structures, and
+    # under shard_map the vector's carries the mesh (JAX 0.10, lineax 0.1.1): one device
+    shardable: ClassVar[bool] = False
 
     def __check_init__(self):
         if not isinstance(self.solver, optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser):

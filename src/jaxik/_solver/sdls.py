@@ -24,6 +24,9 @@ class SelectivelyDampedLeastSquares(AbstractDifferentialSolver):
     rcond: float = 1e-6
 
     default_max_steps: ClassVar[int] = 50
+    # a batched per-lane SVD (LAPACK) split over two CPU devices ran > 100 s where one
+    # device takes 8 s (10,000 lanes, JAX 0.10): these solvers stay on one device
+    shardable: ClassVar[bool] = False
 
     def __check_init__(self):
         _check_jacobian(self.jacobian)
