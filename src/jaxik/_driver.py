@@ -244,7 +244,7 @@ def solve_lanes(
         return (
             q.at[..., into].set(qp, mode="drop"),
             new_err,
-            steps + jnp.where(total > 0, total, 0),
+            steps + total,
             result,
             rounds.at[at].add((r > 0).astype(jnp.int32), mode="drop"),
             hist,

@@ -186,8 +186,8 @@ def _prepare(arm: Arm, goal, q0):
     goal = _float_input("goal", goal, arm.dtype, "(3,)", 1)
     if goal.shape != (3,):
         raise ValueError(f"goal must have shape (3,), got {goal.shape}")
-    if q0 is None:
-        return goal, arm.default_pose(), arm.code is not None
+    if q0 is None:  # the default pose is made inside the compiled call
+        return goal, None, arm.code is not None
     flat = jnp.ndim(q0) == 1
     q0 = _float_input("q0", q0, arm.dtype, "(n_dof,) or (n, 3)", jnp.ndim(q0))
     return goal, arm.to_padded(q0), flat
@@ -291,6 +291,7 @@ def _solve_batch_jit(solver, arms, goals, q0, tol, policy, chunk, devices) -> So
 @eqx.filter_jit
 def _solve_jit(solver, arm, goal, q0, tol, policy, device, flat) -> Solution:
     _TRACES["solve"] = _TRACES.get("solve", 0) + 1
+    q0 = arm.default_pose() if q0 is None else q0
     sol = _solutions(solver, arm, goal[None], q0[None], tol, policy, 1, (device,))
     sol = jax.tree_util.tree_map(lambda x: x[0], sol)
     return eqx.tree_at(lambda s: s.q, sol, arm.to_flat(sol.q)) if flat else sol
