@@ -39,7 +39,7 @@ from jax.sharding import Mesh, PartitionSpec as P
 from jaxtyping import Array, Bool, Float, Int
 
 from ._arm import Arm
-from ._kinematics import Lanes, effector, lanes
+from ._kinematics import Lanes, lanes
 from ._limits import project
 from ._sample import draws, pose_from_draws
 from ._solution import Result
@@ -48,12 +48,6 @@ from ._solver._base import max_leading
 
 _PROGRESS = 0.5  # an attempt must halve its error every `patience` steps
 _PAGE = 32  # a restart page holds at most ⌈B / _PAGE⌉ lanes
-
-
-def error(arm: Lanes, goal: Float[Array, "3 B"], q: Float[Array, "n 3 B"]) -> Float[Array, " B"]:
-    """‖G − E(q)‖ per lane."""
-    e = goal - effector(arm, q)
-    return jnp.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
 
 
 def _select(mask: Bool[Array, " B"], new, old):
