@@ -29,7 +29,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxik as jk  # noqa: E402
-from jaxik._results import provenance, results_folder  # noqa: E402
+from jaxik._jobs.results import provenance, results_folder  # noqa: E402
 
 
 def goal_cloud(seed: int, count: int) -> np.ndarray:

@@ -9,7 +9,7 @@ import pytest
 
 from helpers import assert_cli_error
 from jaxik._cli import main
-from jaxik._plots import FIGURES, plot_results
+from jaxik._jobs.plots import FIGURES, plot_results
 
 TINY = [
     "--codes",
@@ -69,6 +69,29 @@ def test_plot_remakes_figures_from_files(sweep_dir):
     assert all(os.path.getsize(p) > 1000 for p in paths)
 
 
+@pytest.mark.parametrize("damage", ["empty", "no_column"])
+def test_plot_on_malformed_results_is_one_line_and_keeps_old_figures(
+    sweep_dir, tmp_path, capsys, damage
+):
+    import shutil
+
+    folder = tmp_path / "copy"
+    shutil.copytree(sweep_dir, folder)
+    results = json.loads((folder / "results.json").read_text())
+    if damage == "empty":
+        results = {}
+    else:
+        for r in results["rows"]:
+            del r["success_1e-6"]
+    (folder / "results.json").write_text(json.dumps(results))
+    before = {n: (folder / f"{n}.png").read_bytes() for n in FIGURES}
+    assert main(["plot", str(folder)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "do not have a sweep's shape" in err[0], err
+    assert {n: (folder / f"{n}.png").read_bytes() for n in FIGURES} == before
+    assert not [p for p in os.listdir(folder) if p.startswith(".jaxik-plots")]
+
+
 def test_same_seed_same_results(sweep_dir, tmp_path):
     out = tmp_path / "again"
     assert main(["sweep", *TINY, "--out", str(out)]) == 0
@@ -99,7 +122,7 @@ def test_cli_errors_are_one_line_with_nonzero_exit(args, fragment):
 
 
 def test_failed_run_leaves_no_results_folder(tmp_path, monkeypatch):
-    import jaxik._sweep as sweep
+    import jaxik._jobs.sweep as sweep
 
     def boom(*a, **k):
         raise KeyboardInterrupt

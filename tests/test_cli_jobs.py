@@ -55,6 +55,52 @@ def test_sigterm_leaves_no_half_written_folder(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def _interrupt(folder, signum, delay):
+    """Start the quick sweep, send ``signum`` after ``delay`` seconds; (rc, stderr)."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "jaxik", "sweep", "--no-progress", "--out", str(folder / "r")],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        try:
+            proc.wait(timeout=delay)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signum)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    return proc.returncode, err
+
+
+def test_every_interrupt_exits_with_its_code(tmp_path):
+    """Repeated trials, SIGINT and SIGTERM alternately, at delays from the first import to
+    the compiled solves: each exits 130 / 143 with its one-line message (a shutdown while
+    XLA is busy once crashed with SIGSEGV in about a third of such trials)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    trials = [(signal.SIGINT if i % 2 == 0 else signal.SIGTERM, 0.1 + 0.6 * i) for i in range(16)]
+    folders = [tmp_path / str(i) for i in range(len(trials))]
+    for f in folders:
+        f.mkdir()
+    with ThreadPoolExecutor(2) as pool:
+        outcomes = list(
+            pool.map(
+                lambda a: _interrupt(*a),
+                [(f, s, d) for f, (s, d) in zip(folders, trials, strict=True)],
+            )
+        )
+    for (signum, delay), folder, (rc, err) in zip(trials, folders, outcomes, strict=True):
+        expected = 130 if signum == signal.SIGINT else 143
+        word = "interrupted" if signum == signal.SIGINT else "terminated"
+        assert rc == expected, (signum, delay, rc, err[-2000:])
+        assert err.strip().splitlines() == [f"jaxik: {word}; no results folder was written"], (
+            delay,
+            err,
+        )
+        assert list(folder.iterdir()) == [], delay
+
+
 def test_animate_writes_gif_and_arrays(tmp_path):
     from PIL import Image
 
@@ -95,7 +141,7 @@ def test_track_writes_rows_figures_and_gif(tmp_path):
 
 
 def test_track_says_when_it_writes_no_gif():
-    from jaxik._tracking import TrackConfig, _gif_note
+    from jaxik._jobs.tracking import TrackConfig, _gif_note
 
     config = TrackConfig(codes=("BHH",), paths=("eight",), steps=(1,))
     note = _gif_note(config, [("BHH", "eight", 1)])

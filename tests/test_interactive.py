@@ -10,8 +10,8 @@ from hypothesis import given, settings, strategies as st
 
 import jaxik as jk
 from helpers import key, numpy_effector
-from jaxik._interactive import JointSpec, Session, arm_from_specs
 from jaxik._solve import compile_count
+from jaxik._viewer.session import JointSpec, Session, arm_from_specs
 
 pytestmark = pytest.mark.xdist_group("viewer")  # one worker: compiled frames are shared
 

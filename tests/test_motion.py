@@ -10,9 +10,9 @@ from hypothesis import given, settings, strategies as st
 import jaxik as jk
 from helpers import poses
 from jaxik import _so3
+from jaxik._jobs.render import save_animation
 from jaxik._kinematics import lanes
 from jaxik._motion import follow, follow_batch, interpolate, slerp_rotvec
-from jaxik._render import save_animation
 
 ARM_BHP = jk.Arm.from_code("BHP")
 

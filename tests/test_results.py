@@ -9,7 +9,7 @@ import signal
 import pytest
 
 from helpers import assert_cli_error
-from jaxik._results import MARKER, check_out, results_folder
+from jaxik._jobs.results import MARKER, check_out, results_folder
 
 
 def _write(folder, job="sweep", overwrite=False, name="a.txt", text="new"):

@@ -295,3 +295,19 @@ def test_bad_batch_input_names_the_problem():
 def test_an_empty_batch_gives_empty_results():
     sol = jk.solve_batch(jk.Arm.from_code("HHH"), np.zeros((0, 3)), history=True)
     assert sol.q.shape == (0, 3, 3) and sol.error.shape == (0,) and sol.history.shape[0] == 0
+
+
+def test_a_far_goal_reports_its_true_distance():
+    """|G| past 1e154 squares to inf in float64: the error is still the distance (from an
+    independent FK), or inf where the distance itself overflows — never NaN."""
+    arm = jk.Arm.from_code("HHH")
+    goals = np.array([[1e155, 1.0, 0.0], [1e300, -1e300, 1e300], [1.7e308, 1.7e308, 0.0]])
+    sol = jk.solve_batch(arm, goals)
+    tip = numpy_effector(arm, np.asarray(sol.q))
+    for i in range(2):
+        scale = np.abs(goals[i]).max()
+        assert float(sol.error[i]) == pytest.approx(
+            scale * np.linalg.norm((goals[i] - tip[i]) / scale), rel=1e-12
+        )
+    assert np.isposinf(sol.error[2])
+    assert not np.any(sol.converged)

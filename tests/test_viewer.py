@@ -7,9 +7,9 @@ import pytest
 
 import jaxik as jk
 from helpers import free_port, key, wait_for
-from jaxik._interactive import Session
 from jaxik._so3 import exp
-from jaxik._viewer import Viewer, _wxyz
+from jaxik._viewer.server import Viewer, _wxyz
+from jaxik._viewer.session import Session
 
 pytestmark = pytest.mark.xdist_group("viewer")
 

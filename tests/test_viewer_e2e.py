@@ -18,8 +18,8 @@ from PIL import Image
 
 import jaxik as jk
 from helpers import free_port, wait_for
-from jaxik._interactive import Session
-from jaxik._viewer import COLORS, Viewer
+from jaxik._viewer.server import COLORS, Viewer
+from jaxik._viewer.session import Session
 
 pytestmark = pytest.mark.xdist_group("viewer")
 

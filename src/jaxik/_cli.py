@@ -8,9 +8,7 @@ traceback.
 import argparse
 import math
 import os
-import signal
 import sys
-import threading
 
 DEFAULT_OUT = os.path.join("results", "sweep")
 
@@ -147,8 +145,8 @@ def _view(args) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", args.dtype == "float64")
-    from ._interactive import Session
-    from ._viewer import check_address, serve
+    from ._viewer.server import check_address, serve
+    from ._viewer.session import Session
 
     check_address(args.host, args.port)
     session = Session(
@@ -167,7 +165,7 @@ def _sweep(args) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", args.dtype == "float64")
-    from ._sweep import SweepConfig, run_sweep
+    from ._jobs.sweep import SweepConfig, run_sweep
 
     targets = args.targets or (10_000 if args.full else 20)
     unreachable = args.unreachable if args.unreachable is not None else (1000 if args.full else 5)
@@ -219,7 +217,7 @@ def _print_summary(results, out) -> None:
 
 
 def _plot(args) -> int:
-    from ._plots import plot_results
+    from ._jobs.plots import plot_results
 
     paths = plot_results(args.folder)
     print("\n".join(paths))
@@ -230,7 +228,7 @@ def _animate(args) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", args.dtype == "float64")
-    from ._animation import MODES, AnimateConfig, run_animation
+    from ._jobs.animation import MODES, AnimateConfig, run_animation
 
     config = AnimateConfig(
         code=args.code.upper(),
@@ -268,7 +266,7 @@ def _animate(args) -> int:
 def _bench(args) -> int:
     import dataclasses
 
-    from ._bench import BenchConfig, run_bench
+    from ._jobs.bench import BenchConfig, run_bench
 
     config = BenchConfig.quick_config() if args.quick else BenchConfig()
     changes = {
@@ -317,7 +315,7 @@ def _track(args) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", args.dtype == "float64")
-    from ._tracking import TrackConfig, run_tracking
+    from ._jobs.tracking import TrackConfig, run_tracking
 
     config = TrackConfig(
         codes=tuple(c.upper() for c in args.codes),
@@ -347,27 +345,38 @@ def _track(args) -> int:
     return 0
 
 
-class _Terminated(BaseException):
-    """SIGTERM, raised in the main thread so that a job cleans up as on Ctrl-C."""
+def _preload(command: str) -> None:
+    """Import what ``command`` needs (JAX, optimistix, matplotlib, viser)."""
+    import importlib
 
-
-def _on_sigterm(signum, frame):
-    raise _Terminated
+    needs = {"view": ["._viewer.server", "._viewer.session"], "plot": ["._jobs.plots"]}
+    for name in needs.get(command, ["._solve", "._motion", "._jobs.plots"]):
+        importlib.import_module(name, __package__)
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    in_main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
-    try:
-        return _run(args)
-    except _Terminated:
-        what = "viewer stopped" if args.command == "view" else "no results folder was written"
-        print(f"jaxik: terminated; {what}", file=sys.stderr)
-        return 143
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+    import signal
+
+    from ._jobs.interrupts import catching, held
+
+    command = None
+    with catching() as delivery:
+        try:
+            args = build_parser().parse_args(argv)
+            command = args.command
+            with held():  # a signal inside a library's import can crash it, or be printed
+                _preload(command)
+            return _run(args)
+        except BaseException as exc:
+            # once a signal came, whatever ends the command is that signal (raised inside
+            # an extension module's import, it surfaces as an ImportError)
+            if delivery.signum is None and not isinstance(exc, KeyboardInterrupt):
+                raise
+            delivery.stop()
+            term = delivery.signum == signal.SIGTERM
+            what = "viewer stopped" if command == "view" else "no results folder was written"
+            print(f"jaxik: {'terminated' if term else 'interrupted'}; {what}", file=sys.stderr)
+            return 143 if term else 130
 
 
 def _run(args) -> int:
@@ -390,21 +399,21 @@ def _run(args) -> int:
     except RuntimeError as exc:  # a failed benchmark child: its last error line
         print(f"jaxik: error: {exc}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        if args.command == "view":
-            print("jaxik: viewer stopped", file=sys.stderr)
-        else:
-            print("jaxik: interrupted; no results folder was written", file=sys.stderr)
-        return 130
     return 2
 
 
 def entry() -> None:
-    """The console script: `main`, then exit. After an interrupt the process ends with
-    ``os._exit``: the results folder is already cleaned up, and a normal interpreter
-    shutdown while XLA's threads are still busy can crash (SIGSEGV) instead of exiting
-    with the documented 130 / 143."""
-    code = main()
+    """The console script: `main`, then exit. ``import jaxik`` does not import JAX, so an
+    interrupt even in a command's first second reaches `main`'s handlers (one line, 130 /
+    143). After an interrupt the process ends with ``os._exit``: the results folder is
+    already cleaned up, and a normal interpreter shutdown while XLA's threads are still
+    busy can crash (SIGSEGV) instead of exiting with the documented code."""
+    from ._jobs.interrupts import Terminated
+
+    try:
+        code = main()
+    except (KeyboardInterrupt, Terminated) as exc:  # a second one, while the first was told
+        code = 130 if isinstance(exc, KeyboardInterrupt) else 143
     if code in (130, 143):
         sys.stdout.flush()
         sys.stderr.flush()

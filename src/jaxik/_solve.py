@@ -270,7 +270,13 @@ def _solutions(solver, arms, goals, q0, tol, policy, chunk, devices) -> Solution
     r = goals - jax.vmap(effector, in_axes=(arm_axis, 0))(arms, q)
     sq = jnp.sum(r * r, axis=-1)
     e = jnp.where(sq > 0, jnp.sqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)  # finite at 0
-    err = sg(err) + (e - sg(e))  # the driver's value, the solution's derivative
+    # the driver's value with the solution's derivative; where the squared error
+    # overflowed (|r| ≳ 1e154 in float64), the true distance by an exact power-of-two
+    # scaling (or inf)
+    s = 2.0 ** -(3 * jnp.finfo(r.dtype).maxexp // 4)
+    r_far = jnp.where(jnp.isfinite(err)[:, None], 1.0 / s, r)  # (no NaN derivative)
+    far = jnp.sqrt(jnp.sum((r_far * s) ** 2, axis=-1)) / s
+    err = jnp.where(jnp.isfinite(err), sg(err) + (e - sg(e)), far)
     return Solution(
         q=q,
         error=err,

@@ -1,7 +1,7 @@
 """The interactive session behind `jaxik view`: an arm whose joint types, limits and
 lengths the user edits, a target it follows, and a replay between two stored poses.
 
-A `Session` is plain Python and JAX, no GUI: the viewer (`_viewer.py`) draws what a
+A `Session` is plain Python and JAX, no GUI: the viewer (`server.py`) draws what a
 session holds and forwards the user's edits to it, so all of the behaviour is tested
 without a browser.
 
@@ -24,8 +24,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from . import _checks as checks, _solve
-from ._arm import (
+from .. import _checks as checks, _solve
+from .._arm import (
     DEFAULT_BALL_LIMIT,
     DEFAULT_HINGE_LIMITS,
     DEFAULT_PRISMATIC_LIMITS,
@@ -33,11 +33,11 @@ from ._arm import (
     _check_code,
     default_float,
 )
-from ._kinematics import frames
-from ._limits import project
-from ._motion import Motion, animate, frame
-from ._solve import DEFAULT_TOL, get_solver
-from ._solver import AbstractSolver, DampedLeastSquares, JacobianTranspose
+from .._kinematics import frames
+from .._limits import project
+from .._motion import Motion, animate, frame
+from .._solve import DEFAULT_TOL, get_solver
+from .._solver import AbstractSolver, DampedLeastSquares, JacobianTranspose
 
 JOINT_TYPES = ("H", "P", "B")
 #: The solvers the viewer offers (short names of `jaxik.SOLVERS`).

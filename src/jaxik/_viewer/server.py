@@ -1,6 +1,6 @@
 """`jaxik view`: the seed's interactive arm in a web browser, drawn with viser.
 
-The viewer owns no IK logic: it draws a `Session` (`_interactive.py`) and forwards the
+The viewer owns no IK logic: it draws a `Session` (`session.py`) and forwards the
 user's edits to it. The target is a drag gizmo; each move solves one frame from the
 current pose, and a background loop keeps solving (30 frames a second) while the arm is
 still moving, so a Jacobian-transpose arm closes its gap once the target stops.
@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from . import _checks as checks
-from ._interactive import LIVE_SOLVERS, Session
+from .. import _checks as checks
+from .session import LIVE_SOLVERS, Session
 
 #: Joint colours by type (hinge, prismatic, ball) — the legend in the GUI says the same.
 COLORS = {"H": (52, 120, 230), "P": (40, 170, 80), "B": (240, 130, 40)}

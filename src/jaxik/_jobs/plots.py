@@ -1,7 +1,9 @@
-"""Figures of a sweep, made only from its results folder (no solving here)."""
+"""Figures of a sweep (made only from its results folder, no solving here) and of a bench."""
 
 import json
 import os
+import shutil
+import tempfile
 
 import matplotlib
 
@@ -9,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ._render import draw_arm, set_equal_box  # noqa: E402
+from .render import draw_arm, set_equal_box  # noqa: E402
 
 COLORS = [f"C{i}" for i in range(10)]
 FIGURES = [
@@ -215,12 +217,57 @@ def seed_figures(poses, folder):
 
 
 def plot_results(folder: str) -> list[str]:
-    """Make every figure from a results folder; returns the PNG paths."""
+    """Make every figure from a results folder; returns the PNG paths. The figures are
+    made in a temporary folder beside them and moved in only when all are made, so files
+    of the wrong shape leave the old figures as they were (and a one-line ValueError)."""
     results, hist, poses = load(folder)
-    convergence(results, hist, folder)
-    convergence_grid(results, hist, folder)
-    success_heatmap(results, folder)
-    error_cdf(results, hist, folder)
-    jacobian_check(results, folder)
-    seed_figures(poses, folder)
+    tmp = tempfile.mkdtemp(prefix=".jaxik-plots-", dir=folder)
+    try:
+        try:
+            convergence(results, hist, tmp)
+            convergence_grid(results, hist, tmp)
+            success_heatmap(results, tmp)
+            error_cdf(results, hist, tmp)
+            jacobian_check(results, tmp)
+            seed_figures(poses, tmp)
+        except (KeyError, IndexError, TypeError, AttributeError, ValueError) as exc:
+            what = f"{type(exc).__name__}: {exc}"
+            raise ValueError(
+                f"{folder!r}: the results files do not have a sweep's shape ({what})"
+            ) from None
+        for name in sorted(os.listdir(tmp)):
+            os.replace(os.path.join(tmp, name), os.path.join(folder, name))
+    finally:
+        plt.close("all")
+        shutil.rmtree(tmp, ignore_errors=True)
     return [os.path.join(folder, f"{n}.png") for n in FIGURES]
+
+
+def plot_bench(results: dict, folder: str) -> str:
+    """Solves/s against batch size, a panel per problem and dtype (peers as lines)."""
+    rows = [r for r in results["rows"] if "solves_per_s" in r]
+    panels = sorted({(r["problem"], r["dtype"]) for r in rows})
+    fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 4), squeeze=False)
+    solvers = list(dict.fromkeys(r["solver"] for r in rows))
+    for ax, (problem, dtype) in zip(axes[0], panels, strict=True):
+        for c, s in enumerate(solvers):
+            mine = (
+                r for r in rows if (r["solver"], r["problem"], r["dtype"]) == (s, problem, dtype)
+            )
+            rs = sorted(mine, key=lambda r: r["batch"])
+            if rs:
+                ax.loglog([r["batch"] for r in rs], [r["solves_per_s"] for r in rs], "o-",
+                          color=f"C{c % 10}", label=s)  # fmt: skip
+        for p in results["peers"]:
+            if "solves_per_s" in p and problem == "HHH":
+                ax.axhline(p["solves_per_s"], ls=":", color="k", lw=1)
+                ax.text(1, p["solves_per_s"] * 1.1, p["peer"], fontsize=7)
+        ax.set_title(f"{problem}, {dtype}", fontsize=10)
+        ax.set_xlabel("batch size")
+        ax.set_ylabel("solves / s")
+    axes[0][0].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    path = os.path.join(folder, "throughput.png")
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -15,12 +15,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._arm import Arm
-from ._kinematics import forward
-from ._motion import TIMINGS, animate
-from ._results import check_dtype, check_out, provenance, results_folder
-from ._sample import random_pose
-from ._solve import SOLVERS
+from .._arm import Arm
+from .._kinematics import forward
+from .._motion import TIMINGS, animate
+from .._sample import random_pose
+from .._solve import SOLVERS
+from .results import check_dtype, check_out, provenance, results_folder
 
 MODES = ("joint", "task")
 
@@ -98,7 +98,7 @@ def _motions(config: AnimateConfig, arm: Arm, start, end, keys) -> dict:
 
 def run_animation(config: AnimateConfig, out: str, *, overwrite: bool = False) -> dict:
     """Make the motions of ``config`` and write the folder ``out`` (atomically)."""
-    from ._render import save_animation
+    from .render import save_animation
 
     config.validate()
     check_dtype(config.dtype)

@@ -24,12 +24,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _checks as checks
-from ._arm import Arm, repeat_arms
-from ._kinematics import forward
-from ._motion import follow_batch
-from ._results import check_dtype, provenance, results_folder
-from ._solve import SOLVERS, get_solver, solve_batch
+from .. import _checks as checks
+from .._arm import Arm, repeat_arms
+from .._kinematics import forward
+from .._motion import follow_batch
+from .._solve import SOLVERS, get_solver, solve_batch
+from .results import check_dtype, provenance, results_folder
 
 PATHS = ("circle", "eight", "outside")
 FIGURES = ("tracking", "tracking_steps")
@@ -184,7 +184,7 @@ def _gif_note(config, labels) -> str:
 
 
 def _tracking_gif(config, labels, motions, arms, folder) -> None:
-    from ._render import save_animation
+    from .render import save_animation
 
     key = (config.gif_code, config.gif_path, config.gif_steps)
     if key not in labels:

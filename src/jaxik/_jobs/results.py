@@ -7,13 +7,13 @@ import json
 import os
 import platform
 import shutil
-import signal
 import tempfile
-import threading
 from collections.abc import Iterator
 
 import jax
 import numpy as np
+
+from .interrupts import held
 
 
 def _cpu_model() -> str:
@@ -156,16 +156,11 @@ def _finish_out(tmp: str, path: str, job: str) -> None:
     """Write the record, then put ``tmp`` in place of ``path``. SIGINT and SIGTERM that
     arrive during the swap are held until it is done (the old folder moved aside, the
     new one in place, the old one removed): an interrupt never falls between the
-    renames. (A signal mask would not do: the kernel hands a signal to any thread.)"""
+    renames."""
     files = sorted(_listing(tmp))
     with open(os.path.join(tmp, MARKER), "w") as f:
         json.dump({"job": job, "files": files}, f, indent=1)
-    pending: list[int] = []
-    held = {}
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            held[sig] = signal.signal(sig, lambda signum, _: pending.append(signum))
-    try:
+    with held():
         old = None
         if os.path.isdir(path):
             old = tmp + "-old"
@@ -178,11 +173,6 @@ def _finish_out(tmp: str, path: str, job: str) -> None:
             raise
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
-    finally:
-        for sig, handler in held.items():
-            signal.signal(sig, handler)
-        if pending:
-            signal.raise_signal(pending[0])
 
 
 @contextlib.contextmanager
@@ -195,7 +185,8 @@ def results_folder(out: str, job: str, overwrite: bool = False) -> Iterator[str]
     try:
         yield tmp
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        with held():  # a second interrupt does not leave the folder half-removed
+            shutil.rmtree(tmp, ignore_errors=True)
         raise
     try:
         _finish_out(tmp, path, job)

@@ -1,7 +1,7 @@
 """The 27-configuration sweep: every solver on reachable and unreachable goals of every
 code, one compiled call per solver; results with provenance, then figures.
 
-Compute and save here; `_plots` only reads the files this writes:
+Compute and save here; `plots` only reads the files this writes:
 
 - ``results.csv`` / ``results.json``: a row per (code, solver), plus provenance;
 - ``histories.npz``: per solver, the error-history quantiles per code and overall, and
@@ -21,13 +21,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _checks as checks
-from ._arm import Arm, all_codes, repeat_arms, stack_arms
-from ._jacobian import ball_jacobian_map, jacobian
-from ._kinematics import end_effector, forward
-from ._results import check_dtype, provenance, results_folder
-from ._sample import random_pose
-from ._solve import SOLVERS, compile_batch, compile_count, get_solver, prepare_batch, solve_batch
+from .. import _checks as checks
+from .._arm import Arm, all_codes, repeat_arms, stack_arms
+from .._jacobian import ball_jacobian_map, jacobian
+from .._kinematics import end_effector, forward
+from .._sample import random_pose
+from .._solve import SOLVERS, compile_batch, compile_count, get_solver, prepare_batch, solve_batch
+from .results import check_dtype, provenance, results_folder
 
 COLUMNS = [
     "code",
@@ -323,7 +323,7 @@ def run_sweep(
         np.savez_compressed(os.path.join(tmp, "histories.npz"), **arrays)  # type: ignore[arg-type]
         with open(os.path.join(tmp, "poses.json"), "w") as f:
             json.dump(seed_poses(dtype), f, indent=1)
-        from ._plots import plot_results
+        from .plots import plot_results
 
         plot_results(tmp)
     return results

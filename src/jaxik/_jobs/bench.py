@@ -1,0 +1,189 @@
+"""``jaxik bench``: throughput, compile time and success, against optimistix, against
+peer libraries and against the machine.
+
+One child process per dtype (float32 needs x64 off, float64 on; each child gets as
+many CPU devices as the machine has cores, so the driver shards every batch over them)
+measures every solver on the same goals: FK of random in-limit poses with a fixed seed, for the
+standard "HHH" arm alone and for a batch mixing all 27 codes. Success is scored by an
+independent float64 NumPy FK (`numpy_fk`), not by the solver's own error. The parent
+runs the peers (ikpy, roboticstoolbox-python, optional ``bench`` extra) one target at a
+time on the same HHH goals, reading a URDF written for the arm, and merges everything
+into ``bench.json`` and ``throughput.png``.
+
+Timing: ``first`` is the first call (compilation + run), ``steady`` the best of the
+repeated calls after it; compile_s = first − steady. solves/s = batch / steady.
+"""
+
+import json
+import os
+import subprocess
+import sys
+from dataclasses import asdict, dataclass
+
+SIZES = (1, 100, 10_000, 1_000_000)
+QUICK_SIZES = (100, 10_000)
+# jaxik's solvers under its one driver (the names of `jaxik.SOLVERS`), and "optimistix":
+# optimistix's own least_squares with its LevenbergMarquardt, vmapped (the baseline)
+GENERAL = (
+    "lm", "jt", "jt-buss", "pinv", "dls", "sdls",
+    "optx-lm", "optx-gn", "optx-dogleg", "optx-bfgs",
+)  # fmt: skip
+BASELINE = "optimistix"
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    quick: bool = False
+    dtypes: tuple[str, ...] = ("float32", "float64")
+    problems: tuple[str, ...] = ("HHH", "mixed")
+    solvers: tuple[str, ...] = GENERAL + (BASELINE,)
+    sizes: tuple[int, ...] = SIZES
+    peers: tuple[str, ...] = ("ikpy", "rtb")
+    peer_goals: int = 1000
+    seed: int = 0
+    time_cap: float = 30.0  # skip a solver's larger batches once a call takes longer
+    devices: int = 0  # CPU devices per child; 0: one per core
+
+    @classmethod
+    def quick_config(cls) -> "BenchConfig":
+        return cls(
+            quick=True,
+            dtypes=("float32",),
+            solvers=("lm", "dls", BASELINE),
+            sizes=QUICK_SIZES,
+            peer_goals=200,
+            time_cap=8.0,
+        )
+
+    def validate(self) -> None:
+        bad = [d for d in self.dtypes if d not in ("float32", "float64")]
+        if bad or not self.dtypes:
+            raise ValueError(f"--dtypes must be float32 and/or float64, got {list(self.dtypes)}")
+        from .. import _checks as checks
+
+        for name, values in [("--dtypes", self.dtypes), ("--solvers", self.solvers),
+                             ("--sizes", self.sizes), ("--problems", self.problems)]:  # fmt: skip
+            checks.distinct(name, values)
+        known = GENERAL + (BASELINE,)
+        unknown = [s for s in self.solvers if s not in known]
+        if unknown or not self.solvers:
+            raise ValueError(f"unknown solver(s) {unknown}; choose from {list(known)}")
+        if not self.sizes or min(self.sizes) < 1:
+            raise ValueError(f"--sizes must be positive integers, got {list(self.sizes)}")
+        bad = [p for p in self.peers if p not in ("ikpy", "rtb")]
+        if bad:
+            raise ValueError(f"unknown peer(s) {bad}; choose from ikpy, rtb")
+        bad = [p for p in self.problems if p not in ("HHH", "mixed")]
+        if bad or not self.problems:
+            raise ValueError(f"--problems must be HHH and/or mixed, got {list(self.problems)}")
+
+
+def _best(rows, **match):
+    rs = [r for r in rows if all(r.get(k) == v for k, v in match.items()) and "solves_per_s" in r]
+    return max(rs, key=lambda r: r["batch"]) if rs else None
+
+
+def _ratios(rows, peers) -> dict:
+    """Speedups measured in this run, float32: every solver against the optimistix
+    baseline at the largest batch both measured (mixed codes, and HHH), and the default
+    "lm" against the peers (one target at a time) at its largest HHH batch. Each ratio
+    records the batch and the success both reached."""
+    keep = ("batch", "solves_per_s", "success_1e6")
+    out: dict = {}
+    for problem in ("mixed", "HHH"):
+        mine = dict(dtype="float32", problem=problem)
+        ratios = {}
+        for solver in dict.fromkeys(r["solver"] for r in rows):
+            if solver == BASELINE:
+                continue
+            batches = [
+                b for b in {r["batch"] for r in rows}
+                if _best(rows, solver=solver, batch=b, **mine)
+                and _best(rows, solver=BASELINE, batch=b, **mine)
+            ]  # fmt: skip
+            if batches:
+                ours = _best(rows, solver=solver, batch=max(batches), **mine)
+                theirs = _best(rows, solver=BASELINE, batch=max(batches), **mine)
+                ratios[solver] = {
+                    "ratio": ours["solves_per_s"] / theirs["solves_per_s"],
+                    solver: {k: ours[k] for k in keep},
+                    BASELINE: {k: theirs[k] for k in keep},
+                }
+        if ratios:
+            out["speedups_vs_optimistix" + ("" if problem == "mixed" else "_hhh")] = ratios
+    lm = _best(rows, solver="lm", dtype="float32", problem="HHH")
+    for p in peers:
+        if lm and "solves_per_s" in p:
+            out[f"speedup_vs_{p['peer']}"] = {
+                "ratio": lm["solves_per_s"] / p["solves_per_s"],
+                "lm": {k: lm[k] for k in keep},
+                p["peer"]: {k: p[k] for k in ("solves_per_s", "success_1e6")},
+            }
+    return out
+
+
+def run_bench(config: BenchConfig, out: str, *, overwrite: bool = False) -> dict:
+    """Run the children and the peers; write ``out``/bench.json and throughput.png."""
+    from .peers import hhh_goals, peer, write_urdf
+    from .plots import plot_bench
+    from .results import provenance, results_folder
+
+    config.validate()
+    with results_folder(out, "bench", overwrite) as tmp:
+        children = {}
+        for dtype in config.dtypes:
+            path = os.path.join(tmp, f"child-{dtype}.json")
+            cmd = [
+                sys.executable,
+                "-m",
+                "jaxik._jobs.timing",
+                json.dumps(asdict(config)),
+                dtype,
+                path,
+            ]
+            proc = subprocess.run(cmd, text=True, capture_output=True)
+            if proc.returncode != 0:
+                tail = proc.stderr.strip().splitlines()[-1:] or ["(no output)"]
+                raise RuntimeError(f"bench child for {dtype} failed: {tail[0]}")
+            with open(path) as f:
+                children[dtype] = json.load(f)
+            os.remove(path)
+        peers = []
+        urdf = os.path.join(tmp, "hhh.urdf")
+        write_urdf(urdf)
+        goals, _ = hhh_goals(config.seed, config.peer_goals)
+        for name in config.peers:
+            try:
+                peers.append(peer(name, urdf, goals))
+            except ImportError as exc:
+                why = f"not installed ({exc.name}); pip install -e '.[bench]'"
+                peers.append(dict(peer=name, skipped=why))
+        rows = [r for c in children.values() for r in c["rows"]]
+        against = {}
+        for dtype, c in children.items():
+            for problem, per_step in c["lm_flops_per_step"].items():
+                best = _best(rows, solver="lm", dtype=dtype, problem=problem)
+                if best is None:
+                    continue
+                per_solve = per_step * best["mean_steps"]
+                achieved = per_solve * best["solves_per_s"]
+                against[f"{problem}/{dtype}"] = {
+                    "flops_per_step": per_step,
+                    "flops_per_solve": per_solve,
+                    "achieved_flops_per_s": achieved,
+                    "fraction_of_matmul": achieved / c["ceiling"]["matmul_flops_per_s"],
+                    "fraction_of_fma_chain": achieved / c["ceiling"]["fma_chain_flops_per_s"],
+                    **c["ceiling"],
+                }
+        results = {
+            "provenance": provenance(config)
+            | {"child_devices": {d: c["devices"] for d, c in children.items()}},
+            "rows": rows,
+            "peers": peers,
+            "against_machine": against,
+            **_ratios(rows, peers),
+        }
+        with open(os.path.join(tmp, "bench.json"), "w") as f:
+            json.dump(results, f, indent=1)
+        plot_bench(results, tmp)
+    return results
