@@ -105,3 +105,23 @@ def test_stack_arms_rules():
         one.to_padded(jnp.zeros(3))
     with pytest.raises(ValueError, match="stacked"):
         _ = one.n_dof
+
+
+def test_projection_is_inside_a_ball_limit_in_float32_near_the_sphere():
+    """Points within a few ulps of a ball limit |ω| = θmax (where two computations of
+    the norm can round differently) project to an exact float64 norm ≤ θmax."""
+    arm = jk.Arm.from_code("BBH", dtype=jnp.float32)
+    lim = np.float64(np.asarray(arm.ball_limit)[0])
+    rng = np.random.default_rng(7)
+    d = rng.normal(size=(2000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    eps = np.finfo(np.float32).eps
+    radii = lim * (1 + eps * rng.integers(-8, 9, size=2000))
+    q = np.zeros((2000, 3, 3), np.float32)
+    q[:, 0] = (d * radii[:, None]).astype(np.float32)
+    q[:, 1] = q[:, 0][::-1]
+    p = np.asarray(jax.vmap(jk.project, in_axes=(None, 0))(arm, jnp.asarray(q)), np.float64)
+    assert np.linalg.norm(p[:, :2], axis=-1).max() <= lim
+    assert bool(
+        jnp.all(jax.vmap(jk.within_limits, in_axes=(None, 0))(arm, jnp.asarray(p, jnp.float32)))
+    )

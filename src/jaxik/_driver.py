@@ -6,7 +6,8 @@ the viewer's frames), one loop.
 every step the driver computes the error ‖G − E(q)‖ itself, keeps each lane's best
 iterate and stops a lane on the one rule shared by all solvers:
 
-- ``CONVERGED``: error ≤ tol;
+- ``CONVERGED``: error ≤ tol (an attempt goes on to tol less the FK's rounding,
+  `_target`, while its budget lasts, so that an independent FK agrees);
 - ``NONFINITE``: the step produced NaN/Inf (the lane keeps its last finite iterate);
 - ``STALLED``: ``solver.terminate`` fired, or the error has not halved in ``patience``
   steps (a local minimum, often against a joint limit; an unreachable goal's plateau);
@@ -15,20 +16,21 @@ iterate and stops a lane on the one rule shared by all solvers:
 A stopped lane no longer moves, so its result never depends on how long the other lanes
 keep the loop running. Its state is the explicit `_Loop` module.
 
-**Restarts** (`solve_lanes`): after attempt 0 from q0, each of ``restarts`` rounds
-takes the lanes still above tol — gathered in pages of at most ⌈B/32⌉ lanes, so lanes
-that need no restart pay nothing for it — in ``copies`` copies each: copy 0 continues
-from the lane's best pose, the others start from random in-limit poses, and the best
-copy is kept. The random poses are a fixed sequence (seed, round, copy), the same for
-every lane: a lane's result depends on its own goal, arm and q0 only.
+**Rounds and slots** (`solve_lanes`): attempt 0 runs every lane from q0; each of
+``restarts`` rounds after it takes the lanes still above tol in ``copies`` copies each:
+copy 0 continues from the lane's best pose, the others start from random in-limit poses
+(a fixed sequence per seed, round and copy, the same for every lane), and the best copy
+is kept. A round's (lane, copy) items stream through `_SLOTS` slots stepped together: a
+slot whose attempt stops hands its result in, and free slots take the next items, so a
+batch costs the steps its lanes take (lanes that need no restart pay nothing for them,
+and a slow lane does not hold up the rest). A lane's result depends on its own goal,
+arm and q0 only.
 
 **Chunks and devices** (`map_lanes`): a batch runs in chunks of ``chunk`` lanes
-(`lax.map`; small chunks keep a step's intermediates in cache), each chunk split over
-the devices with `shard_map` along its lanes (on one device too, so that the program is
-the same whatever the device count).
+(`lax.map`), each chunk split over the devices with `shard_map` along its lanes when
+there are several.
 """
 
-import math
 from typing import Any
 
 import equinox as eqx
@@ -47,7 +49,7 @@ from ._solver import AbstractSolver
 from ._solver._base import max_leading
 
 _PROGRESS = 0.5  # an attempt must halve its error every `patience` steps
-_PAGE = 32  # a restart page holds at most ⌈B / _PAGE⌉ lanes
+_SLOTS = 128  # lanes stepped together (fewer for a smaller batch): measured fastest, README
 
 
 def _select(mask: Bool[Array, " B"], new, old):
@@ -57,7 +59,7 @@ def _select(mask: Bool[Array, " B"], new, old):
 class _Loop(eqx.Module):
     """The state of an attempt, one entry per lane (lanes last)."""
 
-    k: Int[Array, ""]  # loop iterations so far (the history row)
+    k: Int[Array, " B"]  # evaluations so far (the history row)
     y: Any  # the solver's iterate, not yet evaluated
     state: Any  # the solver's state (its arrays)
     active: Bool[Array, " B"]
@@ -67,7 +69,102 @@ class _Loop(eqx.Module):
     since: Int[Array, " B"]  # evaluations since it last did
     steps: Int[Array, " B"]
     result: Int[Array, " B"]
+    target: Float[Array, " B"]  # the error the attempt stops at (`_target`)
+    budget: Int[Array, " B"]
     history: Float[Array, "H B"] | None
+
+
+def _target(goal: Float[Array, "3 B"], tol: Float[Array, ""]) -> Float[Array, " B"]:
+    """The error an attempt stops at: tol less the rounding of an FK in this dtype,
+    4·eps·(1 + |G|), at most half of tol — so that the pose it returns is within tol in
+    an FK it did not compute too (float32: ~5e-7 for tol 1e-6; float64: tol)."""
+    eps = jnp.finfo(goal.dtype).eps
+    size = jnp.sqrt(goal[0] * goal[0] + goal[1] * goal[1] + goal[2] * goal[2])
+    return tol - jnp.minimum(tol / 2, 4 * eps * (1 + size))
+
+
+def _start(solver, arm, goal, q, budget, tol, history: int | None):
+    """A fresh attempt from ``q`` (projected) with these budgets (−1: an idle lane);
+    returns its `_Loop` (arrays) and the solver state's static part."""
+    q = project(arm, q)
+    y = solver.from_q(arm, q)
+    state, static = eqx.partition(solver.init(arm, goal, y), eqx.is_array)
+    zero = jnp.zeros_like(budget)
+    inf = jnp.full(budget.shape, jnp.inf, q.dtype)
+    loop = _Loop(
+        k=zero,
+        y=y,
+        state=state,
+        active=budget >= 0,
+        best_q=q,
+        best_err=inf,
+        ref=inf,
+        since=zero,
+        steps=zero,
+        result=jnp.full(budget.shape, Result.MAX_STEPS, jnp.int32),
+        target=_target(goal, tol),
+        budget=budget,
+        history=None if history is None else jnp.zeros((history + 1,) + budget.shape, q.dtype),
+    )
+    return loop, static
+
+
+def _advance(solver, arm, goal, c: _Loop, static, tol, patience) -> _Loop:
+    """One iteration of every live lane: evaluate the error at its iterate (from the
+    solver's own FK), then stop the lane (the rule in the module docstring) or step."""
+    full = eqx.combine(c.state, static)
+    err, y1, full1 = solver.evaluate_and_step(arm, goal, c.y, full)
+    q = solver.to_q(arm, c.y)
+    live = c.active
+    finite = jnp.isfinite(err) & jnp.isfinite(max_leading(jnp.abs(q)))
+    converged = finite & (err <= tol)
+    reached = finite & (err <= c.target)
+    better = live & finite & (err < c.best_err)
+    improved = finite & (err < c.ref * _PROGRESS)
+    since = jnp.where(improved, 0, c.since + 1)
+    stalled = (solver.terminate(arm, goal, c.y, full) & (c.k > 0)) | (since > patience)
+    stop = live & (reached | ~finite | stalled | (c.steps >= c.budget))
+    reason = jnp.where(
+        converged,
+        Result.CONVERGED,
+        jnp.where(~finite, Result.NONFINITE, jnp.where(stalled, Result.STALLED, Result.MAX_STEPS)),
+    )
+    take = live & ~stop
+    hist = c.history
+    if hist is not None:  # row k: the error after k steps (rows after the stop repeat it)
+        rows = jnp.arange(hist.shape[0])[:, None]
+        value = jnp.where(finite, err, hist[jnp.maximum(c.k - 1, 0), jnp.arange(err.shape[0])])
+        hist = jnp.where(live & (rows >= c.k), value, hist)
+    return eqx.tree_at(
+        lambda c: (
+            c.k,
+            c.y,
+            c.state,
+            c.active,
+            c.best_q,
+            c.best_err,
+            c.ref,
+            c.since,
+            c.steps,
+            c.result,
+            c.history,
+        ),  # fmt: skip
+        c,
+        (
+            c.k + live.astype(c.k.dtype),
+            _select(take, y1, c.y),
+            _select(take, eqx.filter(full1, eqx.is_array), c.state),
+            take,
+            jnp.where(better, q, c.best_q),
+            jnp.where(better, err, c.best_err),
+            jnp.where(live & improved, err, c.ref),
+            jnp.where(live, since, c.since),
+            c.steps + take.astype(c.steps.dtype),
+            jnp.where(stop, reason, c.result).astype(jnp.int32),
+            hist,
+        ),
+        is_leaf=lambda x: x is None,
+    )
 
 
 def attempt(
@@ -81,78 +178,21 @@ def attempt(
     history: int | None = None,
 ):
     """Up to ``budget`` steps per lane from ``q`` (projected onto the limits; a lane with
-    a negative budget stays idle). Returns
-    each lane's best pose, its error, the steps taken, the `Result` code and, with
-    ``history`` = H, the error after every step (H + 1 rows, padded after the stop).
+    a negative budget stays idle). Returns each lane's best pose, its error, the steps
+    taken, the `Result` code and, with ``history`` = H, the error after every step
+    (H + 1 rows, padded after the stop).
 
     Each iteration evaluates the error at the lane's iterate — from the solver's own
     forward kinematics (`evaluate_and_step`), one FK per step — then stops the lane or
     takes the step; so a lane with budget K is evaluated K + 1 times and the pose it
     ends on is always scored."""
-    q = project(arm, q)
-    y = solver.from_q(arm, q)
-    state, static = eqx.partition(solver.init(arm, goal, y), eqx.is_array)
-    dtype = q.dtype
-    zero = jnp.zeros_like(budget)
-    inf = jnp.full(budget.shape, jnp.inf, dtype)
-    loop = _Loop(
-        k=jnp.asarray(0),
-        y=y,
-        state=state,
-        active=budget >= 0,
-        best_q=q,
-        best_err=inf,
-        ref=inf,
-        since=zero,
-        steps=zero,
-        result=jnp.full(budget.shape, Result.MAX_STEPS, jnp.int32),
-        history=None if history is None else jnp.zeros((history + 1,) + budget.shape, dtype),
+    loop, static = _start(solver, arm, goal, q, budget, tol, history)
+    out = jax.lax.while_loop(
+        lambda c: jnp.any(c.active),
+        lambda c: _advance(solver, arm, goal, c, static, tol, patience),
+        loop,
     )
-
-    def body(c: _Loop) -> _Loop:
-        full = eqx.combine(c.state, static)
-        err, y1, full1 = solver.evaluate_and_step(arm, goal, c.y, full)
-        q = solver.to_q(arm, c.y)
-        live = c.active
-        finite = jnp.isfinite(err) & jnp.isfinite(max_leading(jnp.abs(q)))
-        converged = finite & (err <= tol)
-        better = live & finite & (err < c.best_err)
-        improved = finite & (err < c.ref * _PROGRESS)
-        since = jnp.where(improved, 0, c.since + 1)
-        stalled = (solver.terminate(arm, goal, c.y, full) & (c.k > 0)) | (since > patience)
-        stop = live & (converged | ~finite | stalled | (c.steps >= budget))
-        reason = jnp.where(
-            converged,
-            Result.CONVERGED,
-            jnp.where(
-                ~finite, Result.NONFINITE, jnp.where(stalled, Result.STALLED, Result.MAX_STEPS)
-            ),
-        )
-        take = live & ~stop
-        hist = c.history
-        if hist is not None:
-            before = hist[jnp.maximum(c.k - 1, 0)]
-            hist = hist.at[c.k].set(jnp.where(live & finite, err, before))
-        return _Loop(
-            k=c.k + 1,
-            y=_select(take, y1, c.y),
-            state=_select(take, eqx.filter(full1, eqx.is_array), c.state),
-            active=take,
-            best_q=jnp.where(better, q, c.best_q),
-            best_err=jnp.where(better, err, c.best_err),
-            ref=jnp.where(live & improved, err, c.ref),
-            since=jnp.where(live, since, c.since),
-            steps=c.steps + take.astype(c.steps.dtype),
-            result=jnp.where(stop, reason, c.result).astype(jnp.int32),
-            history=hist,
-        )
-
-    out = jax.lax.while_loop(lambda c: jnp.any(c.active), body, loop)
-    hist = out.history
-    if hist is not None:  # rows after the loop's last evaluation repeat it
-        last = hist[jnp.maximum(out.k - 1, 0)]
-        hist = jnp.where(jnp.arange(hist.shape[0])[:, None] >= out.k, last, hist)
-    return out.best_q, out.best_err, out.steps, out.result, hist
+    return out.best_q, out.best_err, out.steps, out.result, out.history
 
 
 def _take(tree, idx):
@@ -173,6 +213,40 @@ class Policy(eqx.Module):
     seed: int = eqx.field(static=True)
 
 
+def _fresh(arm: Lanes, key, copy: Int[Array, " W"]) -> Float[Array, "n 3 W"]:
+    """Random in-limit poses, one per slot from its copy's key (``key`` is the round's):
+    the same for every lane with that copy."""
+
+    def one(c):
+        return draws(jax.random.fold_in(key, c), arm.joint_types.shape[0], arm.axes.dtype)
+
+    u, d, rr = (jnp.moveaxis(x, 0, -1) for x in jax.vmap(one)(copy))
+    return pose_from_draws(arm, u, d, rr)
+
+
+class _Lanes(eqx.Module):
+    """What the driver keeps per lane (B) across attempts."""
+
+    q: Float[Array, "n 3 B"]
+    err: Float[Array, " B"]
+    steps: Int[Array, " B"]
+    result: Int[Array, " B"]
+    rounds: Int[Array, " B"]
+    history: Float[Array, "H B"] | None
+    copy: Int[Array, " B"]  # the copy that gave this round's best (−1: an earlier round)
+
+
+class _Slots(eqx.Module):
+    """The W slots a round steps together: each works on one (lane, copy) at a time."""
+
+    loop: _Loop
+    lane: Int[Array, " W"]  # B: none
+    copy: Int[Array, " W"]
+    arm: Lanes
+    goal: Float[Array, "3 W"]
+    head: Int[Array, ""]  # the next item of the round's queue
+
+
 def solve_lanes(
     solver: AbstractSolver,
     arm: Lanes,
@@ -185,77 +259,134 @@ def solve_lanes(
     pose, its error, the steps spent on each lane (all attempts and copies), the result
     code, the restart rounds each lane took part in, and attempt 0's history (or None).
 
-    Every attempt runs through one call site on a page of W lanes (so the step is
-    compiled once): attempt 0 takes W lanes a page, a restart round W / copies lanes a
-    page, each lane in ``copies`` slots."""
+    A round's work is a queue: its pending lanes × their copies (1 in attempt 0,
+    ``copies`` after), in that order. W slots step together (one compiled step for
+    every attempt); a slot whose attempt stops hands its result to its lane, and when
+    at most half of the slots are busy the free ones take the next items of the queue.
+    So a batch costs the steps its lanes take, not W × its slowest lane's. A lane's
+    result never depends on the others: each copy starts from what the lane had when the
+    round began (copy 0 is always taken before the lane's other copies), and ties
+    between copies go to the lower copy."""
     B = goal.shape[-1]
-    n = q0.shape[0]
     S = policy.copies
-    W = S * max(1, math.ceil(B / _PAGE))  # slots per page
-    W = min(W, max(B, S))
+    W = min(_SLOTS, B)
     H = policy.max_steps if policy.history else None
-    slot = jnp.arange(W, dtype=jnp.int32)
-    tile = lambda x: jnp.tile(x, (1,) * (x.ndim - 1) + (-(-W // S),))[..., :W]  # noqa: E731
+    patience = policy.patience
 
-    def page(r, c):
-        q, err, steps, result, rounds, hist, pending = c
-        copies = jnp.where(r == 0, 1, S)  # attempt 0: one slot a lane
-        (idx,) = jnp.nonzero(pending, size=W, fill_value=B)
-        pos = slot // copies  # slot j holds the lane at position j // copies, copy j % copies
-        copy = slot % copies
-        lane_of_slot = jnp.take(idx, pos)
-        valid = (pos < W // copies) & (lane_of_slot < B)
-        lane = jnp.minimum(lane_of_slot, B - 1)
-        arm_p, goal_p = _take(arm, lane), jnp.take(goal, lane, axis=-1)
-        u, d, rr = draws(jax.random.fold_in(jax.random.key(policy.seed), r), n, q.dtype, (S,))
-        fresh = pose_from_draws(arm_p, tile(u), tile(d), tile(rr))
-        start = jnp.where(copy == 0, jnp.take(q, lane, axis=-1), fresh)
-        budget = jnp.where(valid, policy.max_steps, -1).astype(jnp.int32)  # -1: idle slot
-        qp, ep, sp, resp, hp = attempt(
-            solver, arm_p, goal_p, start, budget, tol, policy.patience, H
+    def load(r, idx, total, lanes: _Lanes, s: _Slots, static) -> _Slots:
+        """The free slots take the next items of the queue."""
+        copies = jnp.where(r == 0, 1, S)
+        free = ~s.loop.active
+        item = s.head + jnp.cumsum(free, dtype=jnp.int32) - 1
+        new = free & (item < total)
+        lane = jnp.where(new, jnp.take(idx, jnp.minimum(item // copies, B - 1)), B)
+        safe = jnp.minimum(lane, B - 1)
+        copy = item % copies
+        arm_s, goal_s = _take(arm, safe), jnp.take(goal, safe, axis=-1)
+        begun = jnp.take(lanes.q, safe, axis=-1)
+        key = jax.random.fold_in(jax.random.key(policy.seed), r)
+        start = jax.lax.cond(  # attempt 0 has copy 0 only
+            r == 0, lambda: begun, lambda: jnp.where(copy == 0, begun, _fresh(arm_s, key, copy))
         )
-        # the best copy of each lane, if better than what the lane has
-        ep_valid = jnp.where(valid, ep, jnp.inf)
-        # the winning slot of each lane: the smallest error, scattered per lane
-        best_e = jnp.full((B + 1,), jnp.inf, ep.dtype).at[jnp.where(valid, lane, B)].min(ep_valid)
-        win = valid & (ep_valid <= best_e[lane]) & (ep_valid < jnp.take(err, lane))
-        # ties: the first winning slot of a lane
-        win_slot = jnp.full((B + 1,), W, jnp.int32).at[jnp.where(win, lane, B)].min(slot)
-        win = win & (slot == win_slot[lane])
+        budget = jnp.where(new, policy.max_steps, -1).astype(jnp.int32)
+        fresh, _ = _start(solver, arm_s, goal_s, start, budget, tol, H)
+        shared = lambda x, y: x if x.shape[-1] == 1 else jnp.where(new, x, y)  # noqa: E731
+        return _Slots(
+            loop=_select(new, fresh, s.loop),
+            lane=jnp.where(new, lane, s.lane),
+            copy=jnp.where(new, copy, s.copy),
+            arm=jax.tree_util.tree_map(shared, arm_s, s.arm),
+            goal=jnp.where(new, goal_s, s.goal),
+            head=s.head + jnp.sum(new, dtype=jnp.int32),
+        )
+
+    def hand_in(r, lanes: _Lanes, s: _Slots, done) -> _Lanes:
+        """The slots whose attempts stopped give their results to their lanes."""
+        lane = jnp.where(done, s.lane, B)
+        e = jnp.where(done, s.loop.best_err, jnp.inf)
+        # each lane's best copy among these: the smallest error, then the lower copy
+        best_e = jnp.full((B + 1,), jnp.inf, e.dtype).at[lane].min(e)
+        top = done & (e == best_e[lane])
+        best_c = jnp.full((B + 1,), S, jnp.int32).at[jnp.where(top, lane, B)].min(s.copy)
+        top = top & (s.copy == best_c[lane])
+        held_e = jnp.take(lanes.err, jnp.minimum(lane, B - 1))
+        held_c = jnp.take(lanes.copy, jnp.minimum(lane, B - 1))
+        win = top & ((e < held_e) | ((e == held_e) & (s.copy < held_c)))
         into = jnp.where(win, lane, B)
-        head = valid & (copy == 0)  # one slot per lane carries the lane's bookkeeping
+        err = lanes.err.at[into].set(e, mode="drop")
+        head = done & (s.copy == 0)  # copy 0 carries the lane's bookkeeping
         at = jnp.where(head, lane, B)
-        total = jnp.zeros((B + 1,), jnp.int32).at[jnp.where(valid, lane, B)].add(sp)[:B]
-        new_err = err.at[into].set(ep, mode="drop")
-        converged_now = new_err <= tol
-        # why the lane's continuation (copy 0) stopped, unless it converged now
-        res_head = jnp.full((B + 1,), -1, jnp.int32).at[at].set(resp)[:B]
-        result = jnp.where(
-            res_head >= 0, jnp.where(converged_now, Result.CONVERGED, res_head), result
-        ).astype(jnp.int32)
-        if hist is not None:  # attempt 0's history, per lane
-            hist = jnp.where(r == 0, hist.at[:, at].set(hp, mode="drop"), hist)
-        return (
-            q.at[..., into].set(qp, mode="drop"),
-            new_err,
-            steps + total,
-            result,
-            rounds.at[at].add((r > 0).astype(jnp.int32), mode="drop"),
-            hist,
-            pending.at[at].set(False, mode="drop"),
+        result = lanes.result.at[at].set(s.loop.result, mode="drop")
+        ok = done & (jnp.take(err, jnp.minimum(lane, B - 1)) <= tol)
+        result = result.at[jnp.where(ok, lane, B)].set(Result.CONVERGED, mode="drop")
+        hist = lanes.history
+        if hist is not None:  # attempt 0's history
+            hist = hist.at[:, jnp.where(r == 0, at, B)].set(s.loop.history, mode="drop")
+        return _Lanes(
+            q=lanes.q.at[..., into].set(s.loop.best_q, mode="drop"),
+            err=err,
+            steps=lanes.steps.at[lane].add(s.loop.steps, mode="drop"),
+            result=result,
+            rounds=lanes.rounds.at[at].add((r > 0).astype(jnp.int32), mode="drop"),
+            history=hist,
+            copy=lanes.copy.at[into].set(s.copy, mode="drop"),
         )
 
-    def one_round(r, c):
-        q, err, steps, result, rounds, hist = c
-        pending = (err > tol) | (r == 0)
-        c = jax.lax.while_loop(lambda c: jnp.any(c[-1]), lambda c: page(r, c), c + (pending,))
-        return c[:-1]
+    def one_round(c):
+        r, lanes = c
+        pending = (lanes.err > tol) | (r == 0)
+        total = jnp.sum(pending, dtype=jnp.int32) * jnp.where(r == 0, 1, S).astype(jnp.int32)
+        idx = jnp.nonzero(pending, size=B, fill_value=B)[0].astype(jnp.int32)
+        lanes = eqx.tree_at(lambda x: x.copy, lanes, jnp.full((B,), -1, jnp.int32))
+        none = jnp.full((W,), -1, jnp.int32)
+        idle, static = _start(solver, _take(arm, jnp.zeros((W,), jnp.int32)),
+                              jnp.take(goal, jnp.zeros((W,), jnp.int32), axis=-1),
+                              jnp.take(lanes.q, jnp.zeros((W,), jnp.int32), axis=-1),
+                              none, tol, H)  # fmt: skip
+        slots = _Slots(
+            loop=idle,
+            lane=jnp.full((W,), B, jnp.int32),
+            copy=jnp.zeros((W,), jnp.int32),
+            arm=_take(arm, jnp.zeros((W,), jnp.int32)),
+            goal=jnp.take(goal, jnp.zeros((W,), jnp.int32), axis=-1),
+            head=jnp.asarray(0, jnp.int32),
+        )
+
+        def tick(c):
+            lanes, s = c
+            busy = jnp.sum(s.loop.active, dtype=jnp.int32)
+            s = jax.lax.cond(
+                (s.head < total) & (2 * busy <= W),
+                lambda s: load(r, idx, total, lanes, s, static),
+                lambda s: s,
+                s,
+            )
+            was = s.loop.active
+            loop = _advance(solver, s.arm, s.goal, s.loop, static, tol, patience)
+            s = eqx.tree_at(lambda s: s.loop, s, loop)
+            return hand_in(r, lanes, s, was & ~loop.active), s
+
+        lanes, _ = jax.lax.while_loop(
+            lambda c: jnp.any(c[1].loop.active) | (c[1].head < total), tick, (lanes, slots)
+        )
+        return r + 1, lanes
 
     zeros = jnp.zeros((B,), jnp.int32)
-    inf = jnp.full((B,), jnp.inf, q0.dtype)
-    hist0 = None if H is None else jnp.zeros((H + 1, B), q0.dtype)
-    init = (q0, inf, zeros, jnp.full((B,), Result.MAX_STEPS, jnp.int32), zeros, hist0)
-    return jax.lax.fori_loop(0, policy.restarts + 1, one_round, init)
+    lanes = _Lanes(
+        q=q0,
+        err=jnp.full((B,), jnp.inf, q0.dtype),
+        steps=zeros,
+        result=jnp.full((B,), Result.MAX_STEPS, jnp.int32),
+        rounds=zeros,
+        history=None if H is None else jnp.zeros((H + 1, B), q0.dtype),
+        copy=zeros,
+    )
+
+    def more(c):  # rounds stop as soon as no lane is above tol
+        return (c[0] == 0) | ((c[0] <= policy.restarts) & jnp.any(c[1].err > tol))
+
+    _, out = jax.lax.while_loop(more, one_round, (jnp.asarray(0, jnp.int32), lanes))
+    return out.q, out.err, out.steps, out.result, out.rounds, out.history
 
 
 def map_arms(fn, arms: Arm, lane_args, shared, chunk: int, devices: tuple):

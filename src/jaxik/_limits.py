@@ -47,9 +47,11 @@ def project(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]) -> Float[Array, "n 3
     tiny = sq < jnp.finfo(q.dtype).tiny * 1e4
     n = jnp.sqrt(jnp.where(tiny, jnp.ones_like(sq), sq))
     lim = arm.ball_limit
-    # a hair inside, so that the rounded norm of the result never exceeds the limit
+    # a hair inside, so that the rounded norm of the result never exceeds the limit, in
+    # this computation or another one (XLA may contract the squares differently): a
+    # point within 4 eps of the sphere is moved onto the inner sphere too
     inside = 1.0 - 4 * jnp.finfo(q.dtype).eps
-    keep = tiny | (n <= lim) | ~jnp.isfinite(lim)
+    keep = tiny | (n <= lim * inside) | ~jnp.isfinite(lim)
     safe_lim = jnp.where(jnp.isfinite(lim), lim, 1.0)  # no inf/n: its gradient is NaN
     scale = jnp.where(keep, 1.0, inside * safe_lim / n)
     return jnp.where(_ball_mask(arm), q * scale[:, None], q)

@@ -6,6 +6,7 @@ types are data); ``tol`` is data (a new tolerance does not recompile). The optio
 one `Options` object, checked once, whatever the entry point.
 """
 
+import functools
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -63,8 +64,13 @@ def get_solver(solver: "str | AbstractSolver") -> AbstractSolver:
     if isinstance(solver, AbstractSolver):
         return solver
     if isinstance(solver, str) and solver in SOLVERS:
-        return SOLVERS[solver]()
+        return _named(solver)
     raise ValueError(f"unknown solver {solver!r}; choose one of {sorted(SOLVERS)}")
+
+
+@functools.cache
+def _named(name: str) -> AbstractSolver:  # solvers are immutable: one object a name
+    return SOLVERS[name]()
 
 
 class Options(eqx.Module):
@@ -110,13 +116,13 @@ class Options(eqx.Module):
 
     def policy(self, solver: AbstractSolver) -> Policy:
         """The driver's static settings, the solver's defaults filled in."""
-        return Policy(
-            max_steps=checks.integer("max_steps", self.max_steps or solver.default_max_steps),
-            restarts=int(self.restarts),
-            copies=int(self.copies),
-            patience=int(self.patience or solver.default_patience),
-            history=self.history,
-            seed=int(self.seed),
+        return _policy(
+            checks.integer("max_steps", self.max_steps or solver.default_max_steps),
+            int(self.restarts),
+            int(self.copies),
+            int(self.patience or solver.default_patience),
+            self.history,
+            int(self.seed),
         )
 
     def device_tuple(self, solver: AbstractSolver) -> tuple:
@@ -125,8 +131,18 @@ class Options(eqx.Module):
         return devices if solver.shardable else devices[:1]
 
 
+@functools.cache
+def _policy(*fields) -> Policy:
+    return Policy(*fields)
+
+
+_DEFAULTS = Options()
+
+
 def options(**kwargs) -> Options:
     """`Options` from keywords, with a clear error for an unknown one."""
+    if not kwargs:
+        return _DEFAULTS
     unknown = sorted(set(kwargs) - set(Options.__dataclass_fields__))
     if unknown:
         raise ValueError(
@@ -171,7 +187,7 @@ def _float_input(name: str, x, dtype, shape_text: str, ndim: int) -> Array:
             more = f" (and {len(rows) - 5} more)" if len(rows) > 5 else ""
             raise ValueError(f"{name} must be finite: row(s) {rows[:5].tolist()}{more} are not")
         raise ValueError(f"{name} must be finite, got {arr.tolist()}")
-    return jnp.asarray(arr, dtype)
+    return arr.astype(dtype, copy=False)  # NumPy: the compiled call moves it (faster)
 
 
 def _check_arm(arm) -> None:
@@ -294,13 +310,16 @@ def _solve_batch_jit(solver, arms, goals, q0, tol, policy, chunk, devices) -> So
     return _solutions(solver, arms, goals, q0, tol, policy, chunk, devices)
 
 
-@eqx.filter_jit
-def _solve_jit(solver, arm, goal, q0, tol, policy, device, flat) -> Solution:
+def _solve_one(solver, arm, goal, q0, tol, policy, device, flat) -> Solution:
     _TRACES["solve"] = _TRACES.get("solve", 0) + 1
     q0 = arm.default_pose() if q0 is None else q0
     sol = _solutions(solver, arm, goal[None], q0[None], tol, policy, 1, (device,))
     sol = jax.tree_util.tree_map(lambda x: x[0], sol)
     return eqx.tree_at(lambda s: s.q, sol, arm.to_flat(sol.q)) if flat else sol
+
+
+_solve_jit = eqx.filter_jit(_solve_one)
+_solve_static = jax.jit(_solve_one, static_argnums=(0, 5, 6, 7))
 
 
 def solve(
@@ -331,9 +350,15 @@ def solve(
     solver = get_solver(solver)
     opts = options(**kwargs)
     goal, qp0, flat = _prepare(arm, goal, q0)
-    tol = jnp.asarray(opts.tol, arm.dtype)
-    device = opts.device_tuple(solver)[0]
-    return _solve_jit(solver, arm, goal, qp0, tol, opts.policy(solver), device, flat)
+    tol = np.asarray(opts.tol, arm.dtype)
+    # (through the class: an equinox Module's bound method is a Module built per access)
+    device = Options.device_tuple(opts, solver)[0]
+    policy = Options.policy(opts, solver)
+    try:  # a hashable solver (no array fields) is static for plain jax.jit: less overhead
+        hash(solver)
+    except TypeError:
+        return _solve_jit(solver, arm, goal, qp0, tol, policy, device, flat)
+    return _solve_static(solver, arm, goal, qp0, tol, policy, device, flat)
 
 
 def solve_batch(arms: Arm, goals: Float[Array, "batch 3"], q0=None, **kwargs) -> Solution:
