@@ -8,6 +8,7 @@ from jaxtyping import Array, Float
 
 from .. import _checks as checks
 from ._base import AbstractDifferentialSolver, _check_jacobian, transpose_times
+from ._gram import gram
 
 
 def damped_step(
@@ -16,16 +17,8 @@ def damped_step(
     """Δq = Jᵀ (JJᵀ + λ²I)⁻¹ e, lanes-last. The 3×3 system is symmetric positive definite
     for λ² > 0 and solved in closed form (the adjugate); a lane whose determinant
     underflows takes no step."""
-    cols = C.reshape((-1,) + C.shape[2:])  # (m, 3, …)
-
-    # JJᵀ's entries as reductions: XLA keeps a reduction a fusion of its own, while a
-    # chain of adds is fused into (and recomputed in) each of its many uses below —
-    # measured 3.5× slower per step once λ² depends on e (LM)
-    def entry(r, s):
-        return jnp.sum(cols[:, r] * cols[:, s], axis=0)
-
-    a, b, c = entry(0, 0) + lam2, entry(0, 1), entry(0, 2)
-    d, f, g = entry(1, 1) + lam2, entry(1, 2), entry(2, 2) + lam2
+    (a, b, c), (_, d, f), (_, _, g) = gram(C)
+    a, d, g = a + lam2, d + lam2, g + lam2
     c00, c01, c02 = d * g - f * f, c * f - b * g, b * f - c * d
     c11, c12, c22 = a * g - c * c, b * c - a * f, a * d - b * b
     det = a * c00 + b * c01 + c * c02

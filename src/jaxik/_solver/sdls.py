@@ -4,8 +4,8 @@ from typing import ClassVar
 
 import jax.numpy as jnp
 
-from .._jacobian import as_matrix
-from ._base import AbstractDifferentialSolver, _check_jacobian, per_lane
+from ._base import AbstractDifferentialSolver, _check_jacobian, max_leading, transpose_times
+from ._gram import eigh, gram, resolved
 
 
 class SelectivelyDampedLeastSquares(AbstractDifferentialSolver):
@@ -15,7 +15,8 @@ class SelectivelyDampedLeastSquares(AbstractDifferentialSolver):
     largest joint change γᵢ = min(1, Nᵢ/Mᵢ)·γ_max, where Nᵢ = ‖uᵢ‖ (one end effector:
     1) and Mᵢ = σᵢ⁻¹ Σⱼ |vⱼᵢ| ‖Jⱼ‖, the joint-space motion that moving the effector by
     one unit along uᵢ costs. The sum is clipped again to γ_max (``max_step``, 45°).
-    The SVD runs per lane.
+    The singular triplets come from JJᵀ's eigen-decomposition (`_gram`), elementwise
+    over the batch; σᵢ below ``rcond``·σ_max or below what JJᵀ resolves are dropped.
     """
 
     max_step: float | None = 0.7853981633974483
@@ -24,31 +25,29 @@ class SelectivelyDampedLeastSquares(AbstractDifferentialSolver):
     rcond: float = 1e-6
 
     default_max_steps: ClassVar[int] = 50
-    # a batched per-lane SVD (LAPACK) split over two CPU devices ran > 100 s where one
-    # device takes 8 s (10,000 lanes, JAX 0.10): these solvers stay on one device
-    shardable: ClassVar[bool] = False
 
     def __check_init__(self):
         _check_jacobian(self.jacobian)
         if self.max_step is None or not self.max_step > 0:
             raise ValueError("SDLS needs a positive max_step (its γ_max)")
 
-    def _one(self, J, e):
+    def direction(self, C, e):
         gamma_max = self.max_step
         if gamma_max is None:  # excluded by __check_init__; narrows the type
             raise ValueError("SDLS needs a positive max_step (its γ_max)")
-        U, s, Vt = jnp.linalg.svd(J, full_matrices=False)  # U (3,3), s (3,), Vt (3, m)
-        col_norms = jnp.linalg.norm(J, axis=0)  # ‖J_j‖
-        keep = s > self.rcond * s[0]
-        safe_s = jnp.where(keep, s, 1.0)
-        alpha = U.T @ e  # uᵢᵀ e
-        M = jnp.abs(Vt) @ col_norms / safe_s  # Σⱼ |vⱼᵢ| ‖Jⱼ‖ / σᵢ
-        N = 1.0  # ‖uᵢ‖ for one end effector
-        gamma = jnp.minimum(1.0, N / jnp.where(M > 0, M, 1.0)) * gamma_max
-        phi = (alpha / safe_s)[:, None] * Vt  # (3, m)
-        biggest = jnp.max(jnp.abs(phi), axis=1)
-        scale = jnp.minimum(1.0, gamma / jnp.where(biggest > 0, biggest, 1.0))
-        return jnp.sum(jnp.where(keep[:, None], scale[:, None] * phi, 0.0), axis=0)
-
-    def direction(self, C, e):
-        return per_lane(lambda C1, e1: self._one(as_matrix(C1), e1).reshape(C1.shape[:2]), C, e)
+        w, U = eigh(gram(C))
+        keep = resolved(w, self.rcond)
+        col_norms = jnp.sqrt(jnp.sum(C * C, axis=2))  # ‖J_j‖, (n, 3 slots, …)
+        step = jnp.zeros(C.shape[:2] + C.shape[3:], C.dtype)
+        for k in range(3):
+            uk = jnp.stack([U[i][k] for i in range(3)])
+            Ju = transpose_times(C, uk)  # Jᵀuₖ = σₖ vₖ
+            safe_w = jnp.where(keep[k], w[k], 1.0)
+            alpha = uk[0] * e[0] + uk[1] * e[1] + uk[2] * e[2]  # uₖᵀ e
+            M = jnp.sum(jnp.abs(Ju) * col_norms, axis=(0, 1)) / safe_w  # Σⱼ |vⱼₖ| ‖Jⱼ‖ / σₖ
+            gamma = jnp.minimum(1.0, 1.0 / jnp.where(M > 0, M, 1.0)) * gamma_max  # Nₖ = 1
+            phi = (alpha / safe_w) * Ju  # σₖ⁻¹ (uₖᵀe) vₖ
+            biggest = max_leading(jnp.abs(phi))
+            scale = jnp.minimum(1.0, gamma / jnp.where(biggest > 0, biggest, 1.0))
+            step = step + jnp.where(keep[k], scale * phi, 0.0)
+        return step
