@@ -100,12 +100,6 @@ def transpose_times(
     return C[:, :, 0] * v[0] + C[:, :, 1] * v[1] + C[:, :, 2] * v[2]
 
 
-def times(C: Float[Array, "n 3 3 ..."], x: Float[Array, "n 3 ..."]) -> Float[Array, "3 ..."]:
-    """J x."""
-    prod = (C * x[:, :, None]).reshape((-1,) + C.shape[2:])
-    return functools.reduce(jnp.add, [prod[i] for i in range(prod.shape[0])])
-
-
 class AbstractDifferentialSolver(AbstractSolver):
     """Solvers of the form Δq = D(J, e) with e = G − E(q), then q ← project(q ⊕ Δq).
 

@@ -6,7 +6,8 @@ import jax
 import jax.numpy as jnp
 
 from .. import _checks as checks
-from ._base import AbstractDifferentialSolver, _check_jacobian, times, transpose_times
+from ._base import AbstractDifferentialSolver, _check_jacobian, transpose_times
+from ._gram import gram
 
 
 class JacobianTranspose(AbstractDifferentialSolver):
@@ -40,7 +41,8 @@ class JacobianTranspose(AbstractDifferentialSolver):
         g = transpose_times(C, e)
         if not isinstance(self.alpha, str):
             return jnp.asarray(self.alpha, e.dtype) * g
-        Jg = times(C, g)
+        A = gram(C)  # JJᵀe from the Gram matrix's reductions (once, not per use of g)
+        Jg = [A[i][0] * e[0] + A[i][1] * e[1] + A[i][2] * e[2] for i in range(3)]
         denom = Jg[0] * Jg[0] + Jg[1] * Jg[1] + Jg[2] * Jg[2]
         num = e[0] * Jg[0] + e[1] * Jg[1] + e[2] * Jg[2]
         alpha = num / jnp.where(denom > 0, denom, 1.0)

@@ -5,7 +5,7 @@ from typing import ClassVar
 import jax.numpy as jnp
 
 from ._base import AbstractDifferentialSolver, _check_jacobian, transpose_times
-from ._gram import eigh, gram, resolved
+from ._gram import combine, eigh, gram, resolved
 
 
 class PseudoInverse(AbstractDifferentialSolver):
@@ -32,10 +32,8 @@ class PseudoInverse(AbstractDifferentialSolver):
     def direction(self, C, e):
         w, U = eigh(gram(C))
         keep = resolved(w, self.rcond)
-        x = [jnp.zeros_like(e[0])] * 3
+        coef = []
         for k in range(3):
-            uk = [U[i][k] for i in range(3)]
-            coef = (uk[0] * e[0] + uk[1] * e[1] + uk[2] * e[2]) / jnp.where(keep[k], w[k], 1.0)
-            coef = jnp.where(keep[k], coef, 0.0)
-            x = [x[i] + coef * uk[i] for i in range(3)]
-        return transpose_times(C, jnp.stack(x))
+            uk_e = U[0][k] * e[0] + U[1][k] * e[1] + U[2][k] * e[2]
+            coef.append(jnp.where(keep[k], uk_e / jnp.where(keep[k], w[k], 1.0), 0.0))
+        return transpose_times(C, combine(U, coef))

@@ -5,7 +5,7 @@ from typing import ClassVar
 import jax.numpy as jnp
 
 from ._base import AbstractDifferentialSolver, _check_jacobian, max_leading, transpose_times
-from ._gram import eigh, gram, resolved
+from ._gram import combine, eigh, gram, resolved
 
 
 class SelectivelyDampedLeastSquares(AbstractDifferentialSolver):
@@ -38,7 +38,7 @@ class SelectivelyDampedLeastSquares(AbstractDifferentialSolver):
         w, U = eigh(gram(C))
         keep = resolved(w, self.rcond)
         col_norms = jnp.sqrt(jnp.sum(C * C, axis=2))  # ‖J_j‖, (n, 3 slots, …)
-        step = jnp.zeros(C.shape[:2] + C.shape[3:], C.dtype)
+        coef = []  # the step is Jᵀ Σₖ coefₖ uₖ: φₖ = (uₖᵀe / σₖ²) Jᵀuₖ, each clipped
         for k in range(3):
             uk = jnp.stack([U[i][k] for i in range(3)])
             Ju = transpose_times(C, uk)  # Jᵀuₖ = σₖ vₖ
@@ -46,8 +46,7 @@ class SelectivelyDampedLeastSquares(AbstractDifferentialSolver):
             alpha = uk[0] * e[0] + uk[1] * e[1] + uk[2] * e[2]  # uₖᵀ e
             M = jnp.sum(jnp.abs(Ju) * col_norms, axis=(0, 1)) / safe_w  # Σⱼ |vⱼₖ| ‖Jⱼ‖ / σₖ
             gamma = jnp.minimum(1.0, 1.0 / jnp.where(M > 0, M, 1.0)) * gamma_max  # Nₖ = 1
-            phi = (alpha / safe_w) * Ju  # σₖ⁻¹ (uₖᵀe) vₖ
-            biggest = max_leading(jnp.abs(phi))
+            biggest = jnp.abs(alpha / safe_w) * max_leading(jnp.abs(Ju))  # max |φₖ|
             scale = jnp.minimum(1.0, gamma / jnp.where(biggest > 0, biggest, 1.0))
-            step = step + jnp.where(keep[k], scale * phi, 0.0)
-        return step
+            coef.append(jnp.where(keep[k], scale * alpha / safe_w, 0.0))
+        return transpose_times(C, combine(U, coef))
