@@ -339,10 +339,11 @@ def solve_lanes(
         idx = jnp.nonzero(pending, size=B, fill_value=B)[0].astype(jnp.int32)
         lanes = eqx.tree_at(lambda x: x.copy, lanes, jnp.full((B,), -1, jnp.int32))
         none = jnp.full((W,), -1, jnp.int32)
-        idle, static = _start(solver, _take(arm, jnp.zeros((W,), jnp.int32)),
-                              jnp.take(goal, jnp.zeros((W,), jnp.int32), axis=-1),
-                              jnp.take(lanes.q, jnp.zeros((W,), jnp.int32), axis=-1),
-                              none, tol, H)  # fmt: skip
+        # idle slots: a zero `_Loop` of the right structure (its start is never run)
+        idle, static = eqx.filter_eval_shape(
+            _start, solver, _take(arm, none * 0), goal[:, :W], lanes.q[..., :W], none, tol, H
+        )
+        idle = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), idle)
         slots = _Slots(
             loop=idle,
             lane=jnp.full((W,), B, jnp.int32),

@@ -14,9 +14,6 @@ unused branch is evaluated at a safe input) so that values *and* gradients stay 
 at θ = 0 (after jaxlie's `_so3.py`). Quaternions are (w, x, y, z).
 """
 
-import functools
-import operator
-
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
@@ -27,11 +24,6 @@ def small_angle_threshold(dtype) -> float:
 
 
 # -- 3-vector and 3×3 algebra, components first --------------------------------------
-def sum_leading(x: Array) -> Array:
-    """Sum over axis 0 as adds of its slices (fused; see the module docstring)."""
-    return functools.reduce(operator.add, [x[i] for i in range(x.shape[0])])
-
-
 def dot(a: Float[Array, "3 ..."], b: Float[Array, "3 ..."]) -> Float[Array, "..."]:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
