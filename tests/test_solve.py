@@ -45,18 +45,20 @@ def catalogue():
 
 
 CATALOGUE = catalogue()
-# The reachable rows every solver but the fixed-step Jᵀ reaches within its defaults
-# (restarts included): measured, all 54 in float64 (jt: 48 of 54 in its 1000 steps).
-REACHES_ALL = set(ALL_SOLVERS) - {"jt"}
+# The reachable rows every solver but the fixed-step Jᵀ and CCD reaches within its
+# defaults (restarts included): measured, all 54 in float64 (jt: 48 of 54 in its 1000
+# steps; ccd: 52 of 54 — its two PPB rows stall at 1.8e-5, two slides and a ball that
+# CCD couples slowly, and need ~1000 sweeps).
+REACHES_ALL = set(ALL_SOLVERS) - {"jt", "ccd"}
 # The largest |error − distance| on the unreachable rows, measured with the defaults
-# (float64): jt, jt-buss, sdls, optx-lm, optx-dogleg, optx-bfgs ≤ 4e-10; the damped
+# (float64): jt, jt-buss, sdls, ccd, optx-lm, optx-dogleg, optx-bfgs ≤ 4e-10; the damped
 # steps approach the stretched (singular) pose slowly — lm 4.3e-3 (its damping
 # λ² = μ‖e‖² stays large when e cannot vanish), pinv 3.0e-3, dls 1.1e-2; undamped
 # optx-gn stops 0.44–1.06 short (as the restart draws fall). Each bound is the
 # measured gap with a margin.
 CLOSEST = {
-    "jt": 1e-8, "jt-buss": 1e-8, "sdls": 1e-8, "optx-lm": 1e-8, "optx-dogleg": 1e-8,
-    "optx-bfgs": 1e-8, "lm": 1e-2, "pinv": 1e-2, "dls": 3e-2, "optx-gn": 1.5,
+    "jt": 1e-8, "jt-buss": 1e-8, "sdls": 1e-8, "ccd": 1e-8, "optx-lm": 1e-8,
+    "optx-dogleg": 1e-8, "optx-bfgs": 1e-8, "lm": 1e-2, "pinv": 1e-2, "dls": 3e-2, "optx-gn": 1.5,
 }  # fmt: skip
 
 

@@ -71,6 +71,7 @@ if TYPE_CHECKING:
     from ._solver import (
         AbstractDifferentialSolver as AbstractDifferentialSolver,
         AbstractSolver as AbstractSolver,
+        CyclicCoordinateDescent as CyclicCoordinateDescent,
         DampedLeastSquares as DampedLeastSquares,
         JacobianTranspose as JacobianTranspose,
         LevenbergMarquardt as LevenbergMarquardt,
@@ -104,6 +105,7 @@ _MODULES = {  # where each public name lives
     "._solver": (
         "AbstractDifferentialSolver",
         "AbstractSolver",
+        "CyclicCoordinateDescent",
         "DampedLeastSquares",
         "JacobianTranspose",
         "LevenbergMarquardt",

@@ -120,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("track", help="solvers tracking a moving goal, k steps per frame")
     tr.add_argument("--codes", type=_csv, default=("HHH", "BHH", "PHH"))
     tr.add_argument("--paths", type=_csv, default=("circle", "eight", "outside"))
-    tr.add_argument("--solvers", type=_csv, default=("jt", "jt-buss", "pinv", "dls", "sdls", "lm"))
+    tr.add_argument("--solvers", type=_csv, default=None, help="default: jt,…,lm,ccd (7)")
     tr.add_argument("--steps", type=_ints, default=(1, 3, 10), help="steps per frame, e.g. 1,3,10")
     tr.add_argument("--frames", type=_positive_int, default=200)
     tr.add_argument("--dtype", choices=["float32", "float64"], default="float64")
@@ -317,13 +317,14 @@ def _track(args) -> int:
     jax.config.update("jax_enable_x64", args.dtype == "float64")
     from ._jobs.tracking import TrackConfig, run_tracking
 
+    solvers = {} if args.solvers is None else {"solvers": args.solvers}
     config = TrackConfig(
         codes=tuple(c.upper() for c in args.codes),
         paths=args.paths,
-        solvers=args.solvers,
         steps=args.steps,
         frames=args.frames,
         dtype=args.dtype,
+        **solvers,
     )
     results = run_tracking(
         config, args.out, show_progress=not args.no_progress, overwrite=args.overwrite

@@ -26,6 +26,7 @@ from ._kinematics import effector
 from ._solution import Result, Solution
 from ._solver import (
     AbstractSolver,
+    CyclicCoordinateDescent,
     DampedLeastSquares,
     JacobianTranspose,
     LevenbergMarquardt,
@@ -46,6 +47,7 @@ SOLVERS: dict[str, Callable[[], AbstractSolver]] = {
     "pinv": lambda: PseudoInverse(),
     "dls": lambda: DampedLeastSquares(),
     "sdls": lambda: SelectivelyDampedLeastSquares(),
+    "ccd": lambda: CyclicCoordinateDescent(),
     "optx-lm": lambda: Optimistix(optx.LevenbergMarquardt(rtol=_OPTX_TOL, atol=_OPTX_TOL)),
     # Gauss–Newton and Dogleg solve J δ = −r; planar or degenerate arms make J rank
     # deficient (and padded slots add zero columns), so a minimum-norm SVD solve.

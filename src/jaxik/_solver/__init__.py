@@ -2,6 +2,7 @@ from ._base import (
     AbstractDifferentialSolver as AbstractDifferentialSolver,
     AbstractSolver as AbstractSolver,
 )
+from .ccd import CyclicCoordinateDescent as CyclicCoordinateDescent
 from .dls import DampedLeastSquares as DampedLeastSquares
 from .jacobian_transpose import JacobianTranspose as JacobianTranspose
 from .lm import LevenbergMarquardt as LevenbergMarquardt

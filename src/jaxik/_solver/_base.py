@@ -88,6 +88,13 @@ class AbstractSolver(eqx.Module):
         return jnp.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]), y1, state1
 
 
+def unmoved(change: Float[Array, " B"], y: Float[Array, "n 3 B"]) -> Bool[Array, " B"]:
+    """True where a step's largest joint change no longer moves q in floating point
+    (within 4 eps of its size): the stall test of the solvers whose state is that change."""
+    eps = jnp.finfo(y.dtype).eps
+    return change <= 4 * eps * (1.0 + max_leading(jnp.abs(y)))
+
+
 def _check_jacobian(method: str) -> None:
     if method not in _JACOBIANS:
         raise ValueError(f"unknown jacobian {method!r}; choose one of {_JACOBIANS}")
@@ -160,5 +167,4 @@ class AbstractDifferentialSolver(AbstractSolver):
         return err, y_new, max_leading(jnp.abs(y_new - y))
 
     def terminate(self, arm, goal, y, state):
-        eps = jnp.finfo(y.dtype).eps
-        return state <= 4 * eps * (1.0 + max_leading(jnp.abs(y)))
+        return unmoved(state, y)
