@@ -1,0 +1,92 @@
+"""One joint's closed-form move that brings a point of the arm towards a target — CCD's
+per-joint step (the point: the end effector; the target: the goal), kept apart from the
+order of the sweep so that any method made of such moves uses the same one. Lanes-last,
+all three joint types evaluated and selected by type.
+"""
+
+import jax.numpy as jnp
+
+from .. import _so3
+from .._joints import BALL, HINGE, PRISMATIC
+from .._limits import project
+
+
+def norm(v):
+    return jnp.sqrt(_so3.dot(v, v))
+
+
+def _rotate(k, angle, v):
+    """v rotated by ``angle`` about the unit axis k (Rodrigues)."""
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    return v * c + _so3.cross(k, v) * s + k * (_so3.dot(k, v) * (1 - c))
+
+
+def _hinge_angle(theta, phi, lo, hi):
+    """The best hinge value within [lo, hi] when the target lies ``phi`` further round:
+    the distance falls monotonically along the shorter arc towards θ + φ, so it is
+    θ + φ (mod 2π) inside the range, else the end nearer to it in angle."""
+    two_pi = 2 * jnp.pi
+    finite = jnp.isfinite(lo) & jnp.isfinite(hi)
+    mid = jnp.where(finite, 0.5 * (lo + hi), theta)
+    best = theta + phi
+    best = best + two_pi * jnp.round((mid - best) / two_pi)  # its turn nearest the range
+    inside = (best >= lo) & (best <= hi)
+
+    def gap(x):  # the angle between best and x, in [0, π]
+        return jnp.abs(jnp.mod(best - x + jnp.pi, two_pi) - jnp.pi)
+
+    end = jnp.where(gap(lo) <= gap(hi), lo, hi)
+    return jnp.where(inside | ~finite, jnp.where(finite, best, theta + phi), end)
+
+
+def _arc(v, w):
+    """The shortest-arc rotation vector taking the direction of v to that of w (zero
+    when either vanishes; a half-turn about an axis normal to v when they are opposite)."""
+    vw = _so3.cross(v, w)
+    s, c = norm(vw), _so3.dot(v, w)
+    tiny = jnp.finfo(v.dtype).tiny ** 0.5
+    angle = jnp.arctan2(s, c)
+    pick = jnp.abs(v[0]) <= jnp.abs(v[1])  # opposite: the coordinate axis least along v
+    normal = _so3.cross(v, jnp.stack([pick, ~pick, jnp.zeros_like(pick)]).astype(v.dtype))
+    opposite = (s <= 1e-6 * jnp.abs(c)) & (c < 0)
+    axis = jnp.where(opposite, normal, vw)
+    size = norm(axis)
+    ok = (size > tiny) & (norm(v) > tiny) & (norm(w) > tiny)
+    return jnp.where(ok, axis / jnp.where(ok, size, 1.0) * angle, 0.0)
+
+
+def aim(arm, j: int, rows: list, R, v, w):
+    """Joint j's best move bringing the point at v (relative to the joint's centre) to
+    the target at w, within its limits: its new values and the point's new position
+    (relative to the centre). ``rows`` is the pose as a list of (3, *lanes) rows, ``R``
+    the joint's parent rotation R_j.
+
+    - a hinge rotates about its world axis R_j a to align the projections of v and w on
+      its plane — the best angle within its limits (`_hinge_angle`);
+    - a prismatic joint slides by the component of w − v along R_j a, clipped;
+    - a ball joint takes the shortest arc from v to w, composed in the parent frame and
+      projected onto its limit; a move the projection makes worse than none is not
+      taken. Hinge and prismatic moves are never worse than none (the current value is
+      feasible), so a move never takes the point further from its target.
+    """
+    t, row = arm.joint_types[j], rows[j]
+    k = _so3.mv(R, arm.axes[j])
+    lo, hi = arm.lower[j, 0], arm.upper[j, 0]
+    vp, wp = v - k * _so3.dot(k, v), w - k * _so3.dot(k, w)
+    phi = jnp.arctan2(_so3.dot(k, _so3.cross(vp, wp)), _so3.dot(vp, wp))
+    theta = _hinge_angle(row[0], phi, lo, hi)
+    v_hinge = _rotate(k, theta - row[0], v)
+    d = jnp.clip(row[0] + _so3.dot(k, w - v), lo, hi)
+    v_slide = v + k * (d - row[0])
+    omega = _so3.compose_rotvec(_so3.mtv(R, _arc(v, w)), row)
+    omega = project(arm, jnp.stack(rows[:j] + [omega] + rows[j + 1 :]))[j]
+    turn = _so3.mm(_so3.exp(omega), _so3.exp(-row))  # local: new · old⁻¹
+    v_ball = _so3.mv(R, _so3.mv(turn, _so3.mtv(R, v)))
+    new = jnp.where(
+        t == HINGE,
+        jnp.stack([theta, row[1], row[2]]),
+        jnp.where(t == PRISMATIC, jnp.stack([d, row[1], row[2]]), omega),
+    )
+    v_new = jnp.where(t == HINGE, v_hinge, jnp.where(t == PRISMATIC, v_slide, v_ball))
+    worse = (t == BALL) & (norm(w - v_new) > norm(w - v))
+    return jnp.where(worse, row, new), jnp.where(worse, v, v_new)
