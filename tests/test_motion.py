@@ -196,3 +196,9 @@ def test_bad_input_is_rejected():
         save_animation(
             "x", [dict(positions=np.zeros((2, 4, 3))), dict(positions=np.zeros((3, 4, 3)))]
         )
+
+
+def test_largest_move_of_a_linear_joint_motion_is_the_largest_key_change_per_frame():
+    arm = jk.Arm.from_code("HHH")
+    m = jk.animate(arm, jnp.zeros(3), jnp.asarray([0.9, -0.6, 0.3]), 7, timing="linear")
+    np.testing.assert_allclose(float(m.largest_move()), 0.9 / 6, rtol=1e-12)

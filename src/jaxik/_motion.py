@@ -53,6 +53,11 @@ class Motion(eqx.Module):
     key_error: Float[Array, "2"] | None = None
     key_converged: Bool[Array, "2"] | None = None
 
+    def largest_move(self) -> Float[Array, "*batch"]:
+        """The largest change of any joint value between two frames (rad or m): how
+        smooth the motion is."""
+        return jnp.max(jnp.abs(jnp.diff(self.q, axis=-3)), axis=(-3, -2, -1))
+
 
 def _timing(timing: str, frames: int, dtype) -> Float[Array, " T"]:
     if timing not in TIMINGS:

@@ -122,11 +122,10 @@ def run_animation(config: AnimateConfig, out: str, *, overwrite: bool = False) -
                     if getattr(m, k) is not None
                 }
             )
-            moves = np.abs(np.diff(np.asarray(m.q), axis=0)).max(axis=(1, 2))
             summary[mode] = {
                 "max_error": float(np.max(np.asarray(m.error))),
                 "final_error": float(np.asarray(m.error)[-1]),
-                "max_joint_move_per_frame": float(moves.max()),
+                "max_joint_move_per_frame": float(m.largest_move()),
                 "total_steps": int(np.sum(np.asarray(m.steps))),
                 "start_q": np.asarray(arm.to_flat(m.q[0])).tolist(),
                 "end_q": np.asarray(arm.to_flat(m.q[-1])).tolist(),

@@ -20,14 +20,13 @@ import subprocess
 import sys
 from dataclasses import asdict, dataclass
 
+from .._solve import SOLVERS
+
 SIZES = (1, 100, 10_000, 1_000_000)
 QUICK_SIZES = (100, 10_000)
-# jaxik's solvers under its one driver (the names of `jaxik.SOLVERS`), and "optimistix":
-# optimistix's own least_squares with its LevenbergMarquardt, vmapped (the baseline)
-GENERAL = (
-    "lm", "jt", "jt-buss", "pinv", "dls", "sdls",
-    "optx-lm", "optx-gn", "optx-dogleg", "optx-bfgs",
-)  # fmt: skip
+# jaxik's solvers under its one driver (`jaxik.SOLVERS`), and "optimistix": optimistix's
+# own least_squares with its LevenbergMarquardt, vmapped (the baseline)
+GENERAL = tuple(SOLVERS)
 BASELINE = "optimistix"
 
 

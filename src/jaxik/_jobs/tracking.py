@@ -129,10 +129,11 @@ def run_tracking(
     dtype = jnp.float64 if config.dtype == "float64" else jnp.float32
     with results_folder(out, "track", overwrite) as tmp:
         arms, goals, ks, labels, q0, forced = _lanes(config, dtype)
-        errors, motions = {}, {}
+        errors, moves, motions = {}, {}, {}
         for name in tqdm(config.solvers, disable=not show_progress, desc="tracking"):
             m = follow_batch(arms, goals, q0, solver=name, steps=jnp.asarray(ks), tol=config.tol)
             errors[name] = np.asarray(m.error, np.float64)
+            moves[name] = np.asarray(m.largest_move(), np.float64)
             motions[name] = m
         rows = []
         for name, err in errors.items():
@@ -148,6 +149,7 @@ def run_tracking(
                         mean_excess=float(np.mean(e - forced[lane])),
                         p95_error=float(np.quantile(e, 0.95)),
                         max_error=float(e.max()),
+                        max_joint_move=float(moves[name][lane]),
                     )
                 )
         results = {
