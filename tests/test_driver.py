@@ -107,3 +107,16 @@ def test_a_scripted_solver_is_a_module():
     assert isinstance(Scripted(), eqx.Module)
     with pytest.raises(ValueError, match="unknown option"):
         jk.solve_batch(ARM, goals(0.1), solver=Scripted(), max_step=3)
+
+
+def test_a_lane_that_stops_between_its_target_and_tol_is_restarted():
+    """float32: an attempt aims at tol less an FK's rounding (5e-7 for tol 1e-6 here); an
+    attempt whose budget ends at 7.2e-7 — converged by its own FK, but not by the margin
+    that makes another FK agree — gets a restart round, which takes it below the target."""
+    arm = jk.Arm.from_code("PPP", limits=False, dtype=jnp.float32)
+    g = jnp.asarray([[0.0, 3.8, 0.0]], jnp.float32)
+    kw = dict(solver=Scripted(0.5), max_steps=19, copies=2, patience=100)
+    once = jk.solve_batch(arm, g, restarts=0, **kw)
+    assert 5e-7 < float(once.error[0]) <= 1e-6 and bool(once.converged[0])
+    sol = jk.solve_batch(arm, g, restarts=1, **kw)
+    assert int(sol.restarts[0]) == 1 and float(sol.error[0]) <= 5e-7

@@ -17,7 +17,8 @@ A stopped lane no longer moves, so its result never depends on how long the othe
 keep the loop running. Its state is the explicit `_Loop` module.
 
 **Rounds and slots** (`solve_lanes`): attempt 0 runs every lane from q0; each of
-``restarts`` rounds after it takes the lanes still above tol in ``copies`` copies each:
+``restarts`` rounds after it takes the lanes still above their target (`_target`: a
+lane that stalled between it and tol is restarted too) in ``copies`` copies each:
 copy 0 continues from the lane's best pose, the others start from random in-limit poses
 (a fixed sequence per seed, round and copy, the same for every lane), and the best copy
 is kept. A round's (lane, copy) items stream through `_SLOTS` slots stepped together: a
@@ -269,6 +270,7 @@ def solve_lanes(
     between copies go to the lower copy."""
     B = goal.shape[-1]
     S = policy.copies
+    aim = _target(goal, tol)  # a lane stopped above it (stalled, budget) is restarted
     W = min(_SLOTS, B)
     H = policy.max_steps if policy.history else None
     patience = policy.patience
@@ -334,7 +336,7 @@ def solve_lanes(
 
     def one_round(c):
         r, lanes = c
-        pending = (lanes.err > tol) | (r == 0)
+        pending = (lanes.err > aim) | (r == 0)
         total = jnp.sum(pending, dtype=jnp.int32) * jnp.where(r == 0, 1, S).astype(jnp.int32)
         idx = jnp.nonzero(pending, size=B, fill_value=B)[0].astype(jnp.int32)
         lanes = eqx.tree_at(lambda x: x.copy, lanes, jnp.full((B,), -1, jnp.int32))
@@ -383,8 +385,8 @@ def solve_lanes(
         copy=zeros,
     )
 
-    def more(c):  # rounds stop as soon as no lane is above tol
-        return (c[0] == 0) | ((c[0] <= policy.restarts) & jnp.any(c[1].err > tol))
+    def more(c):  # rounds stop as soon as every lane is at its target
+        return (c[0] == 0) | ((c[0] <= policy.restarts) & jnp.any(c[1].err > aim))
 
     _, out = jax.lax.while_loop(more, one_round, (jnp.asarray(0, jnp.int32), lanes))
     return out.q, out.err, out.steps, out.result, out.rounds, out.history

@@ -81,7 +81,8 @@ class Options(eqx.Module):
 
     - ``max_steps``: the steps of one attempt (default: the solver's own);
     - ``tol``: converged means error ≤ tol (data: changing it does not recompile);
-    - ``restarts``: rounds of restarts for the lanes still above tol after attempt 0;
+    - ``restarts``: rounds of restarts for the lanes still above tol (less an FK's
+      rounding, see `_driver`) after attempt 0;
       each round runs ``copies`` copies of such a lane — one continues from its best
       pose, ``copies − 1`` start from random in-limit poses — and keeps the best;
     - ``patience``: an attempt whose error has not halved in this many steps stops as
