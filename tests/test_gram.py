@@ -1,5 +1,7 @@
 """The lanes-last 3×3 Gram matrix and its Jacobi eigen-decomposition, against NumPy's
-LAPACK (float64): eigenvalues, orthonormal eigenvectors, and J's singular values."""
+LAPACK (float64): eigenvalues, orthonormal eigenvectors, and J's singular values; the
+pseudo-inverse and SDLS directions built on them, against the same formulas written
+from NumPy's SVD."""
 
 import jax.numpy as jnp
 import numpy as np
@@ -27,3 +29,49 @@ def test_eigh_matches_lapack_on_gram_matrices_of_random_jacobians():
         s = np.linalg.svd(Jb, compute_uv=False)
         keep = np.asarray([np.asarray(k)[b] for k in resolved([jnp.asarray(x) for x in w], 0.01)])
         assert keep.sum() == (s > 0.01 * s[0]).sum()
+
+
+def _random_columns(seed, lanes=300):
+    rng = np.random.default_rng(seed)
+    C = rng.normal(size=(3, 3, 3, lanes))
+    C[:, 2, :, :60] = 0.0  # rank-deficient lanes (unused slots)
+    C[:, :, 2, 60:120] *= 1e-6  # a nearly flat Jacobian: one singular value dropped
+    e = rng.normal(size=(3, lanes))
+    return C, e
+
+
+def test_pseudo_inverse_direction_is_numpys_pinv():
+    """PseudoInverse.direction (JJᵀ's Jacobi eigenpairs, combined as a reduction) against
+    NumPy's SVD-based pinv with the same relative cut, lane by lane."""
+    from jaxik import PseudoInverse
+
+    C, e = _random_columns(12)
+    dq = np.asarray(PseudoInverse(rcond=0.01).direction(jnp.asarray(C), jnp.asarray(e)))
+    for b in range(C.shape[-1]):
+        J = C[..., b].reshape(9, 3).T  # column (joint, slot) = C[joint, slot, :]
+        ref = np.linalg.pinv(J, rcond=0.01) @ e[:, b]
+        np.testing.assert_allclose(dq[..., b].reshape(9), ref, atol=1e-9 * (1 + abs(ref).max()))
+
+
+def test_sdls_direction_is_buss_and_kims_from_the_svd():
+    """SDLS's direction against Buss & Kim's formula written from NumPy's SVD: per
+    singular triplet φᵢ = (uᵢᵀe/σᵢ) vᵢ clipped to γᵢ = min(1, 1/Mᵢ)·γ_max, Mᵢ =
+    σᵢ⁻¹ Σⱼ |vⱼᵢ| ‖Jⱼ‖, summed (the final γ_max clamp is the step cap, not here)."""
+    from jaxik import SelectivelyDampedLeastSquares
+
+    C, e = _random_columns(13)
+    sdls = SelectivelyDampedLeastSquares()
+    dq = np.asarray(sdls.direction(jnp.asarray(C), jnp.asarray(e)))
+    for b in range(C.shape[-1]):
+        J = C[..., b].reshape(9, 3).T
+        U, S, Vt = np.linalg.svd(J, full_matrices=False)
+        norms = np.linalg.norm(J, axis=0)
+        ref = np.zeros(9)
+        for i in range(3):
+            if not (S[i] > sdls.rcond * S[0] and S[i] ** 2 > 16 * np.finfo(float).eps * S[0] ** 2):
+                continue
+            phi = (U[:, i] @ e[:, b] / S[i]) * Vt[i]
+            M = np.sum(np.abs(Vt[i]) * norms) / S[i]
+            gamma = min(1.0, 1.0 / M) * sdls.max_step
+            ref += phi * min(1.0, gamma / np.abs(phi).max())
+        np.testing.assert_allclose(dq[..., b].reshape(9), ref, atol=1e-9 * (1 + abs(ref).max()))
