@@ -57,3 +57,28 @@ def test_a_sweep_never_increases_the_error_and_limits_hold(batch):
     assert bool(jnp.all(jax.vmap(jk.within_limits)(arms, sol.q)))
     err = np.linalg.norm(numpy_effector(arms, np.asarray(sol.q)) - np.asarray(goals), axis=1)
     assert np.mean(err <= jk.DEFAULT_TOL) > 0.8  # most lanes without a restart
+
+
+def test_the_hinge_move_is_the_best_angle_in_any_range():
+    """`_hinge_angle` against a dense scan: the distance to a target φ further round is
+    2 − 2cos(x − (θ + φ)), so the best x in [lo, hi] has the smallest angular gap to
+    θ + φ; ranges finite, half-infinite or wider than a turn."""
+    from jaxik._solver._aim import _hinge_angle
+
+    rng = np.random.default_rng(43)
+    cases = []
+    for _ in range(400):
+        lo = rng.uniform(-4, 1)
+        hi = lo + rng.choice([rng.uniform(0.1, 3), rng.uniform(3, 8)])
+        lo, hi = rng.choice(
+            [(lo, hi), (-np.inf, hi), (lo, np.inf), (-np.inf, np.inf)], p=[0.6, 0.15, 0.15, 0.1]
+        )
+        theta = np.clip(rng.uniform(-5, 5), lo, hi)
+        cases.append((theta, rng.uniform(-np.pi, np.pi), lo, hi))
+    th, phi, lo, hi = (jnp.asarray(c) for c in np.asarray(cases).T)
+    got = np.asarray(_hinge_angle(th, phi, lo, hi))
+    for (t, f, a, b), x in zip(cases, got, strict=True):
+        assert a <= x <= b
+        grid = np.linspace(max(a, t - 10), min(b, t + 10), 20001)
+        best = 1 - np.cos(grid - (t + f))
+        assert 1 - np.cos(x - (t + f)) <= best.min() + 1e-9, (t, f, a, b, x)

@@ -22,21 +22,27 @@ def _rotate(k, angle, v):
 
 
 def _hinge_angle(theta, phi, lo, hi):
-    """The best hinge value within [lo, hi] when the target lies ``phi`` further round:
-    the distance falls monotonically along the shorter arc towards θ + φ, so it is
-    θ + φ (mod 2π) inside the range, else the end nearer to it in angle."""
+    """The best hinge value within [lo, hi] (either end may be infinite) when the target
+    lies ``phi`` (|φ| ≤ π) further round: the distance falls monotonically along the
+    shorter arc towards θ + φ, so it is a turn of θ + φ inside the range if there is
+    one, else the end nearer to it in angle."""
     two_pi = 2 * jnp.pi
-    finite = jnp.isfinite(lo) & jnp.isfinite(hi)
-    mid = jnp.where(finite, 0.5 * (lo + hi), theta)
     best = theta + phi
-    best = best + two_pi * jnp.round((mid - best) / two_pi)  # its turn nearest the range
-    inside = (best >= lo) & (best <= hi)
+    low, high = jnp.isfinite(lo), jnp.isfinite(hi)
+    # the turn of θ + φ nearest above lo (or below hi when only hi is finite)
+    turn = jnp.where(
+        low,
+        lo + jnp.mod(best - lo, two_pi),
+        hi - jnp.mod(jnp.where(high, hi, 0.0) - best, two_pi),
+    )
+    turn = jnp.where(low | high, turn, best)  # no limit: the shorter arc itself
+    inside = (turn >= lo) & (turn <= hi)
 
-    def gap(x):  # the angle between best and x, in [0, π]
+    def gap(x):  # the angle between θ + φ and x, in [0, π]
         return jnp.abs(jnp.mod(best - x + jnp.pi, two_pi) - jnp.pi)
 
     end = jnp.where(gap(lo) <= gap(hi), lo, hi)
-    return jnp.where(inside | ~finite, jnp.where(finite, best, theta + phi), end)
+    return jnp.where(inside, turn, end)
 
 
 def _arc(v, w):
