@@ -74,11 +74,12 @@ def wait_for(predicate, timeout: float = 30.0, every: float = 0.05) -> bool:
     return bool(predicate())
 
 
-def numpy_effector(arm: jk.Arm, q) -> np.ndarray:
-    """End effectors by an FK written here in NumPy float64, independent of jaxik's
-    kernel: per joint a 4×4 homogeneous transform (hinge: Rodrigues about the unit axis;
-    prismatic: a slide along it; ball: Rodrigues of ω), then the link offset. ``arm``
-    one Arm or a stacked batch; ``q`` padded, (n, 3) or (batch, n, 3)."""
+def numpy_frames(arm: jk.Arm, q) -> tuple[np.ndarray, np.ndarray]:
+    """Joint positions p_0 … p_n and rotations R_0 … R_n by an FK written here in NumPy
+    float64, independent of jaxik's kernel: per joint a 4×4 homogeneous transform (hinge:
+    Rodrigues about the unit axis; prismatic: a slide along it; ball: Rodrigues of ω),
+    then the link offset. ``arm`` one Arm or a stacked batch; ``q`` padded, (n, 3) or
+    (batch, n, 3); the results (…, n+1, 3) and (…, n+1, 3, 3)."""
     q = np.asarray(q, np.float64)
     single = q.ndim == 2
     q = q[None] if single else q
@@ -94,10 +95,13 @@ def numpy_effector(arm: jk.Arm, q) -> np.ndarray:
         K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
         return np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * K @ K
 
-    out = np.zeros((q.shape[0], 3))
+    n = q.shape[1]
+    points = np.zeros((q.shape[0], n + 1, 3))
+    rotations = np.zeros((q.shape[0], n + 1, 3, 3))
     for b in range(q.shape[0]):
         T = np.eye(4)
-        for i in range(q.shape[1]):
+        rotations[b, 0] = T[:3, :3]
+        for i in range(n):
             J = np.eye(4)
             t = types[b, i]
             if t == jk.HINGE:
@@ -110,5 +114,11 @@ def numpy_effector(arm: jk.Arm, q) -> np.ndarray:
             L[:3, 3] = links[b, i]
             # p_i = p_{i-1} + R_i (link_i + d a_i): joint motion, then the rotated link
             T = T @ J @ L
-        out[b] = T[:3, 3]
-    return out[0] if single else out
+            points[b, i + 1] = T[:3, 3]
+            rotations[b, i + 1] = T[:3, :3]
+    return (points[0], rotations[0]) if single else (points, rotations)
+
+
+def numpy_effector(arm: jk.Arm, q) -> np.ndarray:
+    """End effectors by the NumPy FK of `numpy_frames` (independent of jaxik's kernel)."""
+    return numpy_frames(arm, q)[0][..., -1, :]

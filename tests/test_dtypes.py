@@ -39,9 +39,17 @@ SCRIPT = textwrap.dedent(
 # Success at 1e-4 on the 32 goals above with 150-step attempts (and restarts) must reach
 # these: measured in float32, every solver listed here 1.0.
 LEAST = {"lm": 0.95, "jt-buss": 0.95, "dls": 0.95, "sdls": 0.95, "pinv": 0.95,
-         "ccd": 0.95, "optx-lm": 0.95, "optx-bfgs": 0.95}  # fmt: skip
+         "ccd": 0.95, "fabrik": 0.95, "optx-lm": 0.95, "optx-bfgs": 0.95}  # fmt: skip
 GROUPS = {
-    "own": ["lm", "jt-buss", "dls", "sdls", "pinv", "ccd"],  # jt: dls's path, another step
+    "own": [
+        "lm",
+        "jt-buss",
+        "dls",
+        "sdls",
+        "pinv",
+        "ccd",
+        "fabrik",
+    ],  # jt: dls's path, another step
     "optimistix": ["optx-lm", "optx-bfgs"],  # optx-gn, optx-dogleg: the same adapter
 }
 

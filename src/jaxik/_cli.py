@@ -120,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("track", help="solvers tracking a moving goal, k steps per frame")
     tr.add_argument("--codes", type=_csv, default=("HHH", "BHH", "PHH"))
     tr.add_argument("--paths", type=_csv, default=("circle", "eight", "outside"))
-    tr.add_argument("--solvers", type=_csv, default=None, help="default: jt,…,lm,ccd (7)")
+    tr.add_argument("--solvers", type=_csv, default=None, help="default: jt,…,lm,ccd,fabrik (8)")
     tr.add_argument("--steps", type=_ints, default=(1, 3, 10), help="steps per frame, e.g. 1,3,10")
     tr.add_argument("--frames", type=_positive_int, default=200)
     tr.add_argument("--dtype", choices=["float32", "float64"], default="float64")

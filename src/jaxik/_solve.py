@@ -28,6 +28,7 @@ from ._solver import (
     AbstractSolver,
     CyclicCoordinateDescent,
     DampedLeastSquares,
+    ForwardAndBackwardReaching,
     JacobianTranspose,
     LevenbergMarquardt,
     Optimistix,
@@ -48,6 +49,7 @@ SOLVERS: dict[str, Callable[[], AbstractSolver]] = {
     "dls": lambda: DampedLeastSquares(),
     "sdls": lambda: SelectivelyDampedLeastSquares(),
     "ccd": lambda: CyclicCoordinateDescent(),
+    "fabrik": lambda: ForwardAndBackwardReaching(),
     "optx-lm": lambda: Optimistix(optx.LevenbergMarquardt(rtol=_OPTX_TOL, atol=_OPTX_TOL)),
     # Gauss–Newton and Dogleg solve J δ = −r; planar or degenerate arms make J rank
     # deficient (and padded slots add zero columns), so a minimum-norm SVD solve.

@@ -54,7 +54,7 @@ def path_points(name: str, reach: float, frames: int) -> np.ndarray:
 class TrackConfig:
     codes: tuple[str, ...] = ("HHH", "BHH", "PHH")
     paths: tuple[str, ...] = PATHS
-    solvers: tuple[str, ...] = ("jt", "jt-buss", "pinv", "dls", "sdls", "lm", "ccd")
+    solvers: tuple[str, ...] = ("jt", "jt-buss", "pinv", "dls", "sdls", "lm", "ccd", "fabrik")
     steps: tuple[int, ...] = (1, 3, 10)
     frames: int = 200
     tol: float = 1e-6

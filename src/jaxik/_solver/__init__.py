@@ -4,6 +4,7 @@ from ._base import (
 )
 from .ccd import CyclicCoordinateDescent as CyclicCoordinateDescent
 from .dls import DampedLeastSquares as DampedLeastSquares
+from .fabrik import ForwardAndBackwardReaching as ForwardAndBackwardReaching
 from .jacobian_transpose import JacobianTranspose as JacobianTranspose
 from .lm import LevenbergMarquardt as LevenbergMarquardt
 from .optimistix import Optimistix as Optimistix

@@ -41,7 +41,7 @@ from .._solver import AbstractSolver, DampedLeastSquares, JacobianTranspose
 
 JOINT_TYPES = ("H", "P", "B")
 #: The solvers the viewer offers (short names of `jaxik.SOLVERS`).
-LIVE_SOLVERS = ("jt", "jt-buss", "pinv", "dls", "sdls", "lm", "ccd")
+LIVE_SOLVERS = ("jt", "jt-buss", "pinv", "dls", "sdls", "lm", "ccd", "fabrik")
 MAX_STEPS_PER_FRAME = 10_000
 
 

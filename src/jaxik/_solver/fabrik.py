@@ -1,0 +1,246 @@
+"""FABRIK, forward and backward reaching inverse kinematics (Aristidou & Lasenby 2011),
+on the arm's own joints: the reaching passes move *pivots*, the joint values are read
+back in the forward pass, so the result is a pose in the arm's parameters within its
+limits.
+
+Pivots are the centres of the rotational joints (hinge, ball) and the end effector. A
+prismatic joint is not a pivot: it does not turn, so the links from a rotational joint
+to the next pivot form one rigid *segment* whose length the slides in it vary within
+their ranges (`_segments`). With joint types as data, each lane has its own pivots.
+"""
+
+from typing import ClassVar
+
+import jax.numpy as jnp
+
+from .. import _so3
+from .._joints import BALL, HINGE, PRISMATIC
+from .._kinematics import chain, local_motion
+from .._limits import project
+from ._aim import _hinge_angle, aim, norm
+from ._base import AbstractSolver, max_leading, unmoved
+
+# Unit axes count as parallel when their cosine is within this of 1 (and a link lies on
+# an axis when its off-axis part is this small a fraction): above float32's rounding of
+# a normalised axis, well below any axis a user would mean as different.
+_PARALLEL = 1e-6
+
+
+def _segments(arm, rows):
+    """Per joint j, the vector from its centre to the next pivot in its child frame
+    (its own link, then those of the prismatic joints straight after it, which turn with
+    it), and that segment's shortest and longest length over the slides in it —
+    exact when the slides lie along the segment (the default arms), to first order
+    otherwise. ``rows``: the pose as a list of (3, *lanes) rows."""
+    n, t = len(rows), arm.joint_types
+    _, trans = local_motion(arm, jnp.stack(rows))
+    own = [arm.links[k] + trans[k] for k in range(n)]
+    segs = list(own)
+    for j in reversed(range(n - 1)):
+        segs[j] = own[j] + jnp.where(t[j + 1] == PRISMATIC, segs[j + 1], 0.0)
+    shortest, longest = [], []
+    for j in range(n):
+        size = norm(segs[j])
+        unit = segs[j] / jnp.where(size > 0, size, 1.0)
+        give = take = jnp.zeros_like(size)  # how far the slides can lengthen / shorten it
+        inside = jnp.ones_like(size, bool)
+        for k in range(j + 1, n):
+            inside = inside & (t[k] == PRISMATIC)
+            along = jnp.abs(_so3.dot(unit, arm.axes[k]))
+            d, lo, hi = rows[k][0], arm.lower[k, 0], arm.upper[k, 0]
+            give = give + jnp.where(inside & (along > 0), along * (hi - d), 0.0)
+            take = take + jnp.where(inside & (along > 0), along * (d - lo), 0.0)
+        shortest.append(jnp.maximum(size - take, 0.0))
+        longest.append(size + give)
+    return segs, shortest, longest
+
+
+def _on_base_line(arm, rows, j, pivot, target, shortest, longest):
+    """Where joint j's centre should go when the joints before it are slides along one
+    line (the base is fixed, so that line is where its centre can be): the point of the
+    line, within the slides' ranges, whose distance to ``target`` (its next pivot's) is
+    nearest the segment's length range [shortest, longest] — the nearer-to-now one of
+    the two crossings of line and sphere where there are two. Also whether it applies
+    (joints 0 … j−1 all slides with parallel axes)."""
+    t = arm.joint_types
+    a = arm.axes[0]
+    ok = jnp.ones_like(t[0] == t[0], bool)
+    s_lo = s_hi = jnp.zeros_like(rows[0][0])  # how far the centre can move along a, back and forth
+    for k in range(j):
+        ok = ok & (t[k] == PRISMATIC)
+        sign = _so3.dot(arm.axes[k], a)
+        ok = ok & (jnp.abs(sign) >= 1 - _PARALLEL)
+        d, lo, hi = rows[k][0], arm.lower[k, 0], arm.upper[k, 0]
+        up, down = jnp.where(sign > 0, hi - d, d - lo), jnp.where(sign > 0, d - lo, hi - d)
+        s_hi, s_lo = s_hi + up, s_lo - down
+    rel = pivot - target
+    b, dist_sq = _so3.dot(a, rel), _so3.dot(rel, rel)
+
+    def reach(s):  # distance from the target at pivot + s·a
+        return jnp.sqrt(jnp.maximum(dist_sq + 2 * s * b + s * s, 0.0))
+
+    def miss(s):
+        r = reach(s)
+        return jnp.maximum(shortest - r, 0.0) + jnp.maximum(r - longest, 0.0)
+
+    best = jnp.clip(-b, s_lo, s_hi)  # the point nearest the target
+    for size in (shortest, longest):
+        disc = b * b - (dist_sq - size * size)
+        root = jnp.sqrt(jnp.maximum(disc, 0.0))
+        for s in (-b + root, -b - root):
+            s = jnp.clip(jnp.where(disc >= 0, s, -b), s_lo, s_hi)
+            better = (miss(s) < miss(best)) | (
+                (miss(s) <= miss(best)) & (jnp.abs(s) < jnp.abs(best))
+            )
+            best = jnp.where(better, s, best)
+    return pivot + a * best, ok
+
+
+def _twist_onto_plane(u, n, w, c):
+    """The turn ψ about the unit axis u that brings the unit normal n to n(ψ)·w = c
+    (a hinge with axis n then reaches a point w from its centre when its segment's
+    component along its axis is c): the root nearer zero of A cos ψ + B sin ψ = D, or
+    where none exists the ψ that comes closest. Zero when n is (nearly) along u."""
+    along = _so3.dot(u, n)
+    n_perp = n - u * along
+    A, B = _so3.dot(n_perp, w), _so3.dot(_so3.cross(u, n_perp), w)
+    D = c - along * _so3.dot(u, w)
+    r = jnp.sqrt(A * A + B * B)
+    ok = r > jnp.finfo(r.dtype).eps * (1.0 + norm(w))
+    phase = jnp.arctan2(B, A)
+    delta = jnp.arccos(jnp.clip(D / jnp.where(ok, r, 1.0), -1.0, 1.0))
+
+    def wrap(x):
+        return jnp.mod(x + jnp.pi, 2 * jnp.pi) - jnp.pi
+
+    one, two = wrap(phase + delta), wrap(phase - delta)
+    return jnp.where(ok, jnp.where(jnp.abs(one) <= jnp.abs(two), one, two), 0.0)
+
+
+class ForwardAndBackwardReaching(AbstractSolver):
+    """FABRIK: one step is one backward and one forward reaching pass.
+
+    - **Backward** (tip to base, positions only): the end effector's target is the goal;
+      each pivot's target lies on the line from the next pivot's target to the pivot's
+      current position, at its segment's length (clipped to the range its slides give).
+      A first pivot behind base slides along one line goes to the point of that line at
+      its segment's length from its target (`_on_base_line`); a goal beyond the arm's
+      reach is every pivot's target, which stretches the arm towards it.
+    - **Forward** (base to tip, in the arm's parameters): each joint in turn takes its
+      closed-form best move bringing its next pivot to that pivot's target within its
+      limits (`_aim.aim`: a hinge turns in its plane, a slide moves along its axis, a
+      ball takes the shortest arc), and the frames after it follow by the kinematics.
+      A ball joint whose next pivot is a hinge then turns about its segment (which leaves
+      the pivot where it is) until the plane of that hinge — and of the parallel hinges
+      after it — holds their last target (`_twist_onto_plane`); so does a hinge whose
+      segment lies on its axis (it cannot move its pivot, only turn the next plane).
+      Without this a chain of balls and hinges would never set its twist.
+
+    On a chain of free ball joints a step is Aristidou & Lasenby's iteration exactly;
+    with hinges and limits the constraints enter the forward pass, so a step can be
+    worse than the last (the driver keeps the best iterate). Defined for every code.
+    The state is the step's largest joint change (stalled when it no longer moves q).
+    """
+
+    default_max_steps: ClassVar[int] = 200
+    default_patience: ClassVar[int] = 50  # linear convergence: slow is not stuck
+
+    def init(self, arm, goal, y):
+        return jnp.full(goal.shape[1:], jnp.inf, y.dtype)
+
+    def step(self, arm, goal, y, state):
+        return self.evaluate_and_step(arm, goal, y, state)[1:]
+
+    def evaluate_and_step(self, arm, goal, y, state):
+        n, t = y.shape[0], arm.joint_types
+        rows = [y[j] for j in range(n)]
+        ps, _ = chain(arm, y)
+        err = norm(goal - ps[-1])
+        segs, shortest, longest = _segments(arm, rows)
+
+        # backward: ahead[j] is the target of joint j's next pivot; a goal beyond the
+        # arm's reach (a bound by the triangle inequality) is every pivot's target, so
+        # the forward pass stretches the arm towards it (the paper's unreachable case)
+        ahead = [goal] * n
+        reach = sum(
+            norm(arm.links[k])
+            + jnp.where(
+                t[k] == PRISMATIC,
+                jnp.maximum(jnp.abs(arm.lower[k, 0]), jnp.abs(arm.upper[k, 0])),
+                0.0,
+            )
+            for k in range(n)
+        )
+        beyond = norm(goal - ps[0]) > reach
+        for j in reversed(range(1, n)):
+            u = ps[j] - ahead[j]
+            dist = norm(u)
+            size = jnp.clip(dist, shortest[j], longest[j])
+            here = ahead[j] + u * (size / jnp.where(dist > 0, dist, 1.0))
+            on_line, slid = _on_base_line(arm, rows, j, ps[j], ahead[j], shortest[j], longest[j])
+            here = jnp.where(slid, on_line, here)
+            ahead[j - 1] = jnp.where((t[j] == PRISMATIC) | beyond, ahead[j], here)
+
+        # forward: each joint brings its next pivot to that pivot's target
+        R, p = _so3.eye(y.dtype, y.shape[2:]), jnp.zeros_like(goal)
+        for j in range(n):
+            segs, _, _ = _segments(arm, rows)
+            rot, _ = local_motion(arm, jnp.stack(rows))
+            v = _so3.mv(_so3.mm(R, _so3.exp(rot[j])), segs[j])
+            rows[j], _ = aim(arm, j, rows, R, v, ahead[j] - p)
+            if j + 1 < n:
+                rows[j] = self._twist(arm, j, rows, R, p, segs, ahead)
+            rot, trans = local_motion(arm, jnp.stack(rows))
+            R = _so3.mm(R, _so3.exp(rot[j]))
+            p = p + _so3.mv(R, arm.links[j] + trans[j])
+        y_new = project(arm, jnp.stack(rows))
+        return err, y_new, max_leading(jnp.abs(y_new - y))
+
+    @staticmethod
+    def _twist(arm, j, rows, R, p, segs, ahead):
+        """Joint j's value after turning about its segment so that its next pivot's
+        hinge (if that pivot is a hinge) can reach its own target (see the class)."""
+        t, n = arm.joint_types, len(rows)
+        # joint j's next pivot h, if a hinge, and the run of hinges parallel to it (a
+        # planar sub-chain: every pivot in it stays in h's plane): its last target and
+        # the run's offset along the axis, selected over the candidates k > j
+        found = jnp.zeros_like(t[j] == t[j], bool)
+        run = found
+        axis_h = jnp.zeros_like(arm.axes[j])
+        c_h = jnp.zeros_like(rows[j][0])
+        ahead_h = jnp.zeros_like(ahead[j])
+        hinge_next = found
+        for k in range(j + 1, n):
+            turns = t[k] != PRISMATIC
+            first = ~found & turns
+            axis_h = jnp.where(first, arm.axes[k], axis_h)
+            hinge_next = hinge_next | (first & (t[k] == HINGE))
+            parallel = _so3.dot(arm.axes[k], axis_h) >= 1 - _PARALLEL
+            more = first | (found & run & (t[k] == HINGE) & parallel)
+            run = jnp.where(first, t[k] == HINGE, run & (more | ~turns))
+            c_h = jnp.where(more, jnp.where(first, 0.0, c_h) + _so3.dot(axis_h, segs[k]), c_h)
+            ahead_h = jnp.where(more, ahead[k], ahead_h)
+            found = found | turns
+        rot, _ = local_motion(arm, jnp.stack(rows))
+        child = _so3.mm(R, _so3.exp(rot[j]))
+        seg = _so3.mv(child, segs[j])
+        pivot = p + seg
+        k_j = _so3.mv(R, arm.axes[j])
+        seg_size = norm(seg)
+        off_axis = norm(seg - k_j * _so3.dot(k_j, seg))
+        on_axis = off_axis <= _PARALLEL * seg_size
+        ball = t[j] == BALL
+        u = jnp.where(ball, seg / jnp.where(seg_size > 0, seg_size, 1.0), k_j)
+        psi = _twist_onto_plane(u, _so3.mv(child, axis_h), ahead_h - pivot, c_h)
+        row = rows[j]
+        omega = project(
+            arm,
+            jnp.stack(rows[:j] + [_so3.compose_rotvec(_so3.mtv(R, u * psi), row)] + rows[j + 1 :]),
+        )[j]
+        theta = _hinge_angle(row[0], psi, arm.lower[j, 0], arm.upper[j, 0])
+        hinge = jnp.stack([theta, row[1], row[2]])
+        turned = jnp.where(ball, omega, jnp.where((t[j] == HINGE) & on_axis, hinge, row))
+        return jnp.where(hinge_next & (seg_size > 0), turned, row)
+
+    def terminate(self, arm, goal, y, state):
+        return unmoved(state, y)

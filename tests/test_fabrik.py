@@ -1,0 +1,119 @@
+"""FABRIK's own promises, beyond the contract every solver passes (`test_solve.py`): on a
+chain of free ball joints a step is Aristidou & Lasenby's iteration on the joint
+positions (written here in NumPy), read back into a pose whose FK gives those positions;
+base slides along one line put the first pivot where it reaches the goal; a ball, or a
+hinge whose link lies on its axis, turns the next hinge's plane onto its target. Poses
+are checked with the NumPy FK of `helpers`, not jaxik's."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxik as jk
+from helpers import key, numpy_effector, numpy_frames
+from jaxik._kinematics import lanes
+
+pytestmark = pytest.mark.xdist_group("fabrik")
+
+
+def one_step(arms, goals, q0):
+    """One FABRIK step from q0, lanes-last as the driver calls it (no best-iterate)."""
+    solver, arm = jk.ForwardAndBackwardReaching(), lanes(arms)
+    g, y = jnp.asarray(goals).T, jnp.moveaxis(jnp.asarray(q0), 0, -1)
+    y_new, _ = solver.step(arm, g, y, solver.init(arm, g, y))
+    return np.asarray(jnp.moveaxis(y_new, -1, 0))
+
+
+def classic_fabrik(points, goal):
+    """One iteration on joint positions (Aristidou & Lasenby 2011, Algorithm 1): a goal
+    beyond the summed lengths stretches the chain towards it; else one backward and one
+    forward pass."""
+    p = [np.asarray(x) for x in points]
+    lengths = [np.linalg.norm(p[i + 1] - p[i]) for i in range(len(p) - 1)]
+    back = [goal] * len(p)
+    if np.linalg.norm(goal - p[0]) <= sum(lengths):
+        for i in reversed(range(1, len(p) - 1)):
+            u = p[i] - back[i + 1]
+            back[i] = back[i + 1] + lengths[i] * u / np.linalg.norm(u)
+    out = [p[0]]
+    for i in range(len(p) - 1):
+        u = back[i + 1] - out[i]
+        out.append(out[i] + lengths[i] * u / np.linalg.norm(u))
+    return np.stack(out)
+
+
+def test_a_step_on_a_free_ball_chain_is_the_classic_iteration():
+    """BBB and BBBB without limits, random link lengths, wild starts, reachable and far
+    goals: the positions of the new pose (NumPy FK) are the classic pass's."""
+    rng = np.random.default_rng(7)
+    for code in ("BBB", "BBBB"):
+        arms = jk.stack_arms(
+            [
+                jk.Arm.from_code(
+                    code, lengths=rng.uniform(0.5, 1.5, len(code)).tolist(), limits=False
+                )
+                for _ in range(40)
+            ]
+        )
+        q0 = jax.vmap(jk.random_pose)(jax.random.split(key(60, len(code)), 40), arms)
+        q0 = np.asarray(q0) * 1.7  # away from the rest pose, beyond any old limit
+        goals = rng.normal(size=(40, 3))
+        goals[:30] *= 0.8 * len(code) / np.linalg.norm(goals[:30], axis=1, keepdims=True)
+        goals[30:] *= 2.0 * len(code) / np.linalg.norm(goals[30:], axis=1, keepdims=True)
+        q1 = one_step(arms, goals, q0)
+        before, _ = numpy_frames(arms, q0)
+        after, _ = numpy_frames(arms, q1)
+        for b in range(40):
+            np.testing.assert_allclose(after[b], classic_fabrik(before[b], goals[b]), atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("code", "axes"),
+    [("PPB", None), ("PPH", None), ("PPB", [[0, 1, 0], [0, -1, 0], [0, 1, 0]]), ("PPP", None)],
+)
+def test_base_slides_along_one_line_reach_any_reachable_goal_in_one_step(code, axes):
+    """The first pivot is placed on the slides' line at its segment's length from the
+    goal (both slides within their ranges), so with free rotational joints one step
+    reaches every reachable goal from any start."""
+    arm = jk.Arm.from_code(code, axes=axes, ball_limit=None, hinge_limits=None)
+    goals, _ = jk.reachable_goals(key(61), arm, 60)
+    arms = jk.stack_arms([arm] * 60)
+    q0 = jax.vmap(jk.random_pose)(jax.random.split(key(62), 60), arms)
+    q1 = one_step(arms, np.asarray(goals), q0)
+    assert bool(jnp.all(jax.vmap(jk.within_limits)(arms, jnp.asarray(q1))))
+    err = np.linalg.norm(numpy_effector(arms, q1) - np.asarray(goals), axis=1)
+    assert err.max() < 1e-9, err.max()
+
+
+def spatial_zyy():
+    """A spatial 3-revolute arm: axes z, y, y and unit links along z (the base hinge's
+    link lies on its axis, so it cannot move its pivot, only turn the next plane)."""
+    base = jk.Arm.from_code("HHH", axes=[[0, 0, 1], [0, 1, 0], [0, 1, 0]], hinge_limits=None)
+    return dataclasses.replace(base, links=jnp.asarray([[0.0, 0.0, 1.0]] * 3))
+
+
+@pytest.mark.parametrize("name", ["BHH", "BPH", "zyy"])
+def test_the_joint_before_a_hinge_turns_its_plane_onto_the_goal(name):
+    """After one step the goal lies in the plane of the parallel hinges that end the
+    chain (their world axis n at the first of them, p_h: n·(G − p_h) = 0 for links
+    normal to the axis), by the NumPy frames of the new pose."""
+    if name == "zyy":
+        arm, h = spatial_zyy(), 1
+    else:
+        arm, h = jk.Arm.from_code(name, ball_limit=None, hinge_limits=None), 2 if "P" in name else 1
+    goals, _ = jk.reachable_goals(key(63), arm, 60)
+    arms = jk.stack_arms([arm] * 60)
+    q0 = jax.vmap(jk.random_pose)(jax.random.split(key(64), 60), arms)
+    q1 = one_step(arms, np.asarray(goals), q0)
+    g = np.asarray(goals)
+
+    def off_plane(q):
+        points, rotations = numpy_frames(arms, q)
+        normal = np.einsum("bij,j->bi", rotations[:, h], np.asarray(arm.axes[h]))
+        return np.abs(np.einsum("bi,bi->b", normal, g - points[:, h]))
+
+    assert np.median(off_plane(np.asarray(q0))) > 0.1  # the starts were off the plane
+    assert off_plane(q1).max() < 1e-9, off_plane(q1).max()
