@@ -1,6 +1,7 @@
 """Keyframe motion and tracking: keys, limits, the ball geodesic, task-space frames,
 batched tracking against a step-by-step reference, GIF writing and bad input."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -155,6 +156,31 @@ def test_more_steps_track_closer_and_jt_lags_dls():
     assert err[("jt", 8)] < err[("jt", 1)]
     assert err[("dls", 1)] < 0.2 * err[("jt", 1)]
     assert err[("dls", 8)] < 1e-3
+
+
+def test_optimistix_moves_on_every_frame_and_resumes_its_trust_region():
+    """optimistix's first step only evaluates its start; the adapter takes it at init,
+    so one step a frame moves the arm (before, optx-lm at k = 1 never moved). A frame
+    resumes the last one's trust-region size, capped at optimistix's initial 1."""
+    arm = jk.Arm.from_code("HHH")
+    a = jnp.linspace(0, 2 * jnp.pi, 40)
+    goals = jnp.stack([0.6 * jnp.sin(a), 1.65 - 0.6 * jnp.cos(a), 0 * a], axis=1)
+    q0 = jk.solve(arm, goals[0]).q
+    m = follow(arm, goals, q0, solver="optx-lm", steps=1)
+    moved = np.abs(np.diff(np.asarray(m.q), axis=0)).max(axis=(1, 2)) > 0
+    assert moved.mean() > 0.9, moved
+    frozen = np.linalg.norm(np.asarray(goals) - np.asarray(jk.end_effector(arm, q0)), axis=1)
+    assert float(m.error.mean()) < 0.2 * frozen.mean()
+
+    solver, arms = jk.get_solver("optx-lm"), lanes(arm)
+    g, y = goals[3][:, None], solver.from_q(arms, arm.to_padded(q0)[..., None])
+    carried = solver.carry(solver.init(arms, g, y))
+    np.testing.assert_array_equal(carried.step_size, [1.0])
+    for size, kept in [(0.01, 0.01), (100.0, 1.0)]:
+        state = solver.resume(
+            arms, g, y, eqx.tree_at(lambda c: c.step_size, carried, jnp.array([size]))
+        )
+        np.testing.assert_allclose(solver.carry(state).step_size, [kept])
 
 
 def test_gif_is_written_headless(tmp_path):

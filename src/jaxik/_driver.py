@@ -84,12 +84,14 @@ def _target(goal: Float[Array, "3 B"], tol: Float[Array, ""]) -> Float[Array, " 
     return tol - jnp.minimum(tol / 2, 4 * eps * (1 + size))
 
 
-def _start(solver, arm, goal, q, budget, tol, history: int | None):
-    """A fresh attempt from ``q`` (projected) with these budgets (−1: an idle lane);
-    returns its `_Loop` (arrays) and the solver state's static part."""
+def _start(solver, arm, goal, q, budget, tol, history: int | None, carried=None):
+    """A fresh attempt from ``q`` (projected) with these budgets (−1: an idle lane) —
+    resumed from what a tracking frame handed on, if ``carried`` — and returns its
+    `_Loop` (arrays) and the solver state's static part."""
     q = project(arm, q)
     y = solver.from_q(arm, q)
-    state, static = eqx.partition(solver.init(arm, goal, y), eqx.is_array)
+    first = solver.init(arm, goal, y) if carried is None else solver.resume(arm, goal, y, carried)
+    state, static = eqx.partition(first, eqx.is_array)
     zero = jnp.zeros_like(budget)
     inf = jnp.full(budget.shape, jnp.inf, q.dtype)
     loop = _Loop(
@@ -177,23 +179,27 @@ def attempt(
     tol: Float[Array, ""],
     patience: int | Int[Array, ""],
     history: int | None = None,
+    carried: Any = None,
 ):
     """Up to ``budget`` steps per lane from ``q`` (projected onto the limits; a lane with
-    a negative budget stays idle). Returns each lane's best pose, its error, the steps
-    taken, the `Result` code and, with ``history`` = H, the error after every step
-    (H + 1 rows, padded after the stop).
+    a negative budget stays idle), from a fresh solver state or, given ``carried``, one
+    resumed from the last attempt's (`AbstractSolver.resume`, for tracking). Returns
+    each lane's best pose, its error, the steps taken, the `Result` code, with
+    ``history`` = H the error after every step (H + 1 rows, padded after the stop), and
+    what the final state hands on (`AbstractSolver.carry`).
 
     Each iteration evaluates the error at the lane's iterate — from the solver's own
     forward kinematics (`evaluate_and_step`), one FK per step — then stops the lane or
     takes the step; so a lane with budget K is evaluated K + 1 times and the pose it
     ends on is always scored."""
-    loop, static = _start(solver, arm, goal, q, budget, tol, history)
+    loop, static = _start(solver, arm, goal, q, budget, tol, history, carried)
     out = jax.lax.while_loop(
         lambda c: jnp.any(c.active),
         lambda c: _advance(solver, arm, goal, c, static, tol, patience),
         loop,
     )
-    return out.best_q, out.best_err, out.steps, out.result, out.history
+    handed = solver.carry(eqx.combine(out.state, static))
+    return out.best_q, out.best_err, out.steps, out.result, out.history, handed
 
 
 def _take(tree, idx):

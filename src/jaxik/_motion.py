@@ -132,13 +132,20 @@ def interpolate(
 def follow_lanes(solver: AbstractSolver, arm: Lanes, goals, q0, steps, tol):
     """The kernel of tracking, lanes-last: goals (T, 3, B), q0 (n, 3, B), steps (B,).
     Frame t is one driver `attempt` of up to ``steps`` steps from frame t−1's best
-    pose (no patience: a frame is short; no restarts: a restart would jump)."""
+    pose, its solver state resumed from frame t−1's (`AbstractSolver.carry`: e.g.
+    optimistix's trust-region size) — no patience: a frame is short; no restarts: a
+    restart would jump."""
+    q0 = project(arm, q0)
+    carried0 = solver.carry(solver.init(arm, goals[0], solver.from_q(arm, q0)))
 
-    def one(q, goal):
-        q1, e, taken, _, _ = attempt(solver, arm, goal, q, steps, tol, _NO_PATIENCE)
-        return q1, (q1, e, taken)
+    def one(c, goal):
+        q, carried = c
+        q1, e, taken, _, _, carried1 = attempt(
+            solver, arm, goal, q, steps, tol, _NO_PATIENCE, carried=carried
+        )
+        return (q1, carried1), (q1, e, taken)
 
-    _, out = jax.lax.scan(one, project(arm, q0), goals)
+    _, out = jax.lax.scan(one, (q0, carried0), goals)
     return out
 
 

@@ -80,6 +80,16 @@ class AbstractSolver(eqx.Module):
     ) -> Bool[Array, " B"]:
         """True per lane when the method has stalled (no further progress possible)."""
 
+    def carry(self, state: Any) -> Any:
+        """What of its state a tracking frame hands to the next (arrays, lanes-last):
+        by default nothing — each frame starts afresh from `init`."""
+        return None
+
+    def resume(self, arm: Lanes, goal: Float[Array, "3 B"], y: Any, carried: Any) -> Any:
+        """The state a tracking frame starts from at y for its own goal, given what the
+        last frame handed on (`carry`); by default `init`."""
+        return self.init(arm, goal, y)
+
     def evaluate_and_step(self, arm: Lanes, goal: Float[Array, "3 B"], y: Any, state: Any):
         """(‖G − E(q(y))‖, next y, next state): what the driver calls each iteration. A
         solver whose step computes E(q) anyway overrides this to reuse it."""

@@ -14,6 +14,7 @@ minimiser (BFGS) gets ½‖r‖², as `optimistix.least_squares` itself does for
 
 from typing import Any, ClassVar
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import optimistix as optx
@@ -65,12 +66,38 @@ class Optimistix(AbstractSolver):
 
     # optimistix's init / step / terminate, lane by lane (its state is per problem)
     def init(self, arm, goal, y) -> Any:
-        def one(a, g, u):
+        return self._begin(arm, goal, y, None)
+
+    def carry(self, state):
+        """The search's state (LM's and Dogleg's trust-region size, BFGS's line-search
+        step): a tracking frame resumes it (see `_begin`)."""
+        return getattr(state, "search_state", None)
+
+    def resume(self, arm, goal, y, carried):
+        return self._begin(arm, goal, y, carried)
+
+    def _begin(self, arm, goal, y, search_state):
+        """optimistix's ``init``, then its first ``step``, which only evaluates fn (and
+        its Jacobian) at the start, accepts it and proposes the first point: so each
+        driver step evaluates a new point, as a step of jaxik's own solvers does. With
+        ``search_state``, the search resumes from it (the first step keeps its size),
+        capped at optimistix's initial size: uncapped, LM's trust region grows 3.5× on
+        every accepted step across frames (to 1e57 by frame 40 of a figure-eight), its
+        steps turn into undamped Gauss–Newton steps and frames of 10 steps stalled at a
+        mean error of 7e-4 instead of 2e-7."""
+
+        def one(a, g, u, *carried):
             args = (a, g)
             f_struct, aux_struct = jax.eval_shape(self._fn, u, args)
-            return self.solver.init(self._fn, u, args, {}, f_struct, aux_struct, frozenset())
+            s = self.solver.init(self._fn, u, args, {}, f_struct, aux_struct, frozenset())
+            if carried:
+                capped = jax.tree_util.tree_map(jnp.minimum, carried[0], s.search_state)
+                s = eqx.tree_at(lambda s: s.search_state, s, capped)
+            _, s, _ = self.solver.step(self._fn, u, args, {}, s, frozenset())
+            return s
 
-        return per_lane(one, goal, y, arm=arm)
+        extra = () if search_state is None else (search_state,)
+        return per_lane(one, goal, y, *extra, arm=arm)
 
     def step(self, arm, goal, y, state):
         def one(a, g, u, s):
