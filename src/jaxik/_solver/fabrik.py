@@ -142,8 +142,8 @@ class ForwardAndBackwardReaching(AbstractSolver):
     The state is the step's largest joint change (stalled when it no longer moves q).
     """
 
-    default_max_steps: ClassVar[int] = 200
-    default_patience: ClassVar[int] = 50  # linear convergence: slow is not stuck
+    default_max_steps: ClassVar[int] = 100
+    default_patience: ClassVar[int] = 30
 
     def init(self, arm, goal, y):
         return jnp.full(goal.shape[1:], jnp.inf, y.dtype)
@@ -183,8 +183,7 @@ class ForwardAndBackwardReaching(AbstractSolver):
 
         # forward: each joint brings its next pivot to that pivot's target
         R, p = _so3.eye(y.dtype, y.shape[2:]), jnp.zeros_like(goal)
-        for j in range(n):
-            segs, _, _ = _segments(arm, rows)
+        for j in range(n):  # (segs[j:] still hold: joints j… have not moved yet)
             rot, _ = local_motion(arm, jnp.stack(rows))
             v = _so3.mv(_so3.mm(R, _so3.exp(rot[j])), segs[j])
             rows[j], _ = aim(arm, j, rows, R, v, ahead[j] - p)
