@@ -23,6 +23,7 @@ from ._arm import Arm
 from ._driver import Policy, map_arms, solve_lanes
 from ._implicit import implicit_solution
 from ._kinematics import effector
+from ._limits import project
 from ._solution import Result, Solution
 from ._solver import (
     AbstractSolver,
@@ -371,9 +372,40 @@ def solve_batch(arms: Arm, goals: Float[Array, "batch 3"], q0=None, **kwargs) ->
     batch from `stack_arms` (any code mix; padded q). ``q0`` (batch, n, 3), or flat
     (batch, n_dof) for one arm with a code. Keywords: ``solver`` and the `Options`, as
     in `solve`. Returns a batched `Solution` (q padded). Compiles once per (solver,
-    options, batch shape); arm codes and ``tol`` never recompile."""
+    options, `bucket` of the batch size); arm codes and ``tol`` never recompile."""
     args = prepare_batch(arms, goals, q0, **kwargs)
-    return args[0] if len(args) == 1 else _solve_batch_jit(*args)
+    if len(args) == 1:
+        return args[0]
+    batch = args[2].shape[0]
+    sol = _solve_batch_jit(*_padded(args, bucket(batch)))
+    return jax.tree_util.tree_map(lambda x: x[:batch], sol)
+
+
+def bucket(batch: int) -> int:
+    """The batch size `solve_batch` compiles for: the next power of two, so that batch
+    sizes share compilations (100 and 77 goals: one program for 128)."""
+    return 1 << max(batch - 1, 0).bit_length()
+
+
+def _padded(args: tuple, size: int) -> tuple:
+    """`prepare_batch`'s arguments grown to ``size`` lanes: copies of the last arm,
+    each at the last start pose with that pose's own end effector as its goal, so that
+    a padding lane converges at its first evaluation and costs no steps."""
+    solver, arms, goals, q0, *rest = args
+    extra = size - goals.shape[0]
+    if extra == 0:
+        return args
+    batched = arms.joint_types.ndim == 2
+    last = jax.tree_util.tree_map(lambda x: x[-1], arms) if batched else arms
+    q_last = project(last, q0[-1])
+    g_last = effector(last, q_last)
+
+    def grow(x, row):
+        return jnp.concatenate([x, jnp.broadcast_to(row, (extra,) + row.shape)])
+
+    if batched:
+        arms = jax.tree_util.tree_map(lambda x: grow(x, x[-1]), arms)
+    return (solver, arms, grow(goals, g_last), grow(q0, q_last), *rest)
 
 
 def compile_batch(arms: Arm, goals: Float[Array, "batch 3"], q0=None, **kwargs):
