@@ -248,20 +248,13 @@ def test_one_compilation_per_solver_for_any_code_mix_and_tol():
 
 
 def test_batch_sizes_in_one_bucket_share_a_compilation():
-    """solve_batch compiles for the next power of two: 100 and 77 goals run one program
+    """solve_batch compiles per bucket of batch sizes: 100 and 77 goals run one program
     (the padding lanes start converged and change no real lane), 129 compiles again."""
     from jaxik._solve import bucket, compile_count
 
-    assert [bucket(b) for b in (1, 2, 3, 64, 65, 100, 128, 129)] == [
-        1,
-        2,
-        4,
-        64,
-        128,
-        128,
-        128,
-        256,
-    ]
+    sizes = (1, 2, 3, 64, 65, 100, 128, 129, 1000, 1025, 2500)
+    expected = [1, 2, 4, 64, 128, 128, 128, 256, 1024, 2048, 3072]
+    assert [bucket(b, 1024) for b in sizes] == expected
     arms, goals, _ = jk.mixed_batch(key(19), CODES, 5)  # 135 goals
     # max_steps=37: options no other test compiles with, so the counts are this test's
     before = compile_count()

@@ -377,14 +377,18 @@ def solve_batch(arms: Arm, goals: Float[Array, "batch 3"], q0=None, **kwargs) ->
     if len(args) == 1:
         return args[0]
     batch = args[2].shape[0]
-    sol = _solve_batch_jit(*_padded(args, bucket(batch)))
+    sol = _solve_batch_jit(*_padded(args, bucket(batch, args[6])))
     return jax.tree_util.tree_map(lambda x: x[:batch], sol)
 
 
-def bucket(batch: int) -> int:
-    """The batch size `solve_batch` compiles for: the next power of two, so that batch
-    sizes share compilations (100 and 77 goals: one program for 128)."""
-    return 1 << max(batch - 1, 0).bit_length()
+def bucket(batch: int, chunk: int) -> int:
+    """The batch size `solve_batch` compiles for, so that batch sizes share
+    compilations: the next power of two up to ``chunk`` (100 and 77 goals: one program
+    for 128), beyond it the next multiple of ``chunk`` (the batch runs in chunks
+    anyway)."""
+    if batch > chunk:
+        return -(-batch // chunk) * chunk
+    return min(1 << max(batch - 1, 0).bit_length(), chunk)
 
 
 def _padded(args: tuple, size: int) -> tuple:
