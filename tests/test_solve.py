@@ -248,23 +248,23 @@ def test_one_compilation_per_solver_for_any_code_mix_and_tol():
 
 
 def test_batch_sizes_in_one_bucket_share_a_compilation():
-    """solve_batch compiles per bucket of batch sizes: 100 and 77 goals run one program
-    (the padding lanes start converged and change no real lane), 129 compiles again."""
+    """solve_batch compiles per bucket of batch sizes: 100 and 99 goals run one program
+    (the padding lanes start converged and change no real lane), 113 compiles again."""
     from jaxik._solve import bucket, compile_count
 
-    sizes = (1, 2, 3, 64, 65, 100, 128, 129, 1000, 1025, 2500)
-    expected = [1, 2, 4, 64, 128, 128, 128, 256, 1024, 2048, 3072]
+    sizes = (1, 2, 3, 9, 16, 17, 99, 100, 112, 113, 1000, 1025, 2500)
+    expected = [1, 2, 3, 10, 16, 20, 112, 112, 112, 128, 1024, 2048, 3072]
     assert [bucket(b, 1024) for b in sizes] == expected
     arms, goals, _ = jk.mixed_batch(key(19), CODES, 5)  # 135 goals
     # max_steps=37: options no other test compiles with, so the counts are this test's
     before = compile_count()
     big = jk.solve_batch(_rows(arms, 100), goals[:100], solver="sdls", max_steps=37)
-    small = jk.solve_batch(_rows(arms, 77), goals[:77], solver="sdls", max_steps=37)
+    small = jk.solve_batch(_rows(arms, 99), goals[:99], solver="sdls", max_steps=37)
     assert compile_count() == before + 1
-    assert small.q.shape == (77, 3, 3) and big.steps.shape == (100,)
-    np.testing.assert_allclose(np.asarray(small.error), np.asarray(big.error[:77]), atol=1e-12)
-    np.testing.assert_array_equal(np.asarray(small.steps), np.asarray(big.steps[:77]))
-    jk.solve_batch(_rows(arms, 129), goals[:129], solver="sdls", max_steps=37)
+    assert small.q.shape == (99, 3, 3) and big.steps.shape == (100,)
+    np.testing.assert_allclose(np.asarray(small.error), np.asarray(big.error[:99]), atol=1e-12)
+    np.testing.assert_array_equal(np.asarray(small.steps), np.asarray(big.steps[:99]))
+    jk.solve_batch(_rows(arms, 113), goals[:113], solver="sdls", max_steps=37)
     assert compile_count() == before + 2
 
 

@@ -248,7 +248,7 @@ def prepare_batch(arms: Arm, goals, q0=None, *, solver="lm", **kwargs) -> tuple:
     n = arms.n_joints
     if q0 is None:
         if arm_batched:
-            q0 = jax.vmap(Arm.default_pose)(arms)
+            q0 = _default_poses(arms)
         else:
             q0 = jnp.broadcast_to(arms.default_pose(), (batch, n, 3))
     else:
@@ -265,6 +265,8 @@ def prepare_batch(arms: Arm, goals, q0=None, *, solver="lm", **kwargs) -> tuple:
     tol = jnp.asarray(opts.tol, arms.dtype)
     return solver, arms, goals, q0, tol, opts.policy(solver), opts.chunk, opts.device_tuple(solver)
 
+
+_default_poses = jax.jit(jax.vmap(Arm.default_pose))  # eager, its vmap was retraced per call
 
 _TRACES: dict[str, int] = {}
 
@@ -377,28 +379,46 @@ def solve_batch(arms: Arm, goals: Float[Array, "batch 3"], q0=None, **kwargs) ->
     if len(args) == 1:
         return args[0]
     batch = args[2].shape[0]
-    sol = _solve_batch_jit(*_padded(args, bucket(batch, args[6])))
+    size = bucket(batch, args[6])
+    sol = _solve_batch_jit(*_padded(args, size))
+    return sol if size == batch else _first(sol, batch)
+
+
+@functools.partial(jax.jit, static_argnums=1)
+def _first(sol: Solution, batch: int) -> Solution:
+    """The first ``batch`` rows of a padded batch's solution (compiled: eager slicing
+    of its fields cost milliseconds)."""
     return jax.tree_util.tree_map(lambda x: x[:batch], sol)
 
 
 def bucket(batch: int, chunk: int) -> int:
-    """The batch size `solve_batch` compiles for, so that batch sizes share
-    compilations: the next power of two up to ``chunk`` (100 and 77 goals: one program
-    for 128), beyond it the next multiple of ``chunk`` (the batch runs in chunks
-    anyway)."""
+    """The batch size `solve_batch` compiles for, so that nearby batch sizes share a
+    compilation: up to ``chunk``, the next multiple of an eighth of the enclosing power
+    of two (at most 12.5% padding: 99 and 100 goals run one program for 112, 10,000 one
+    for 10,240); beyond it the next multiple of ``chunk``, which the chunked batch pads
+    to anyway. (Powers of two cost 1.5× on 10,000 goals: a lane costs the driver more
+    than its steps.)"""
     if batch > chunk:
         return -(-batch // chunk) * chunk
-    return min(1 << max(batch - 1, 0).bit_length(), chunk)
+    step = 1 << max((batch - 1).bit_length() - 3, 0)
+    return min(-(-batch // step) * step, chunk)
 
 
 def _padded(args: tuple, size: int) -> tuple:
-    """`prepare_batch`'s arguments grown to ``size`` lanes: copies of the last arm,
-    each at the last start pose with that pose's own end effector as its goal, so that
-    a padding lane converges at its first evaluation and costs no steps."""
+    """`prepare_batch`'s arguments grown to ``size`` lanes (`_grow`)."""
     solver, arms, goals, q0, *rest = args
-    extra = size - goals.shape[0]
-    if extra == 0:
+    if size == goals.shape[0]:
         return args
+    return (solver, *_grow(arms, goals, q0, size), *rest)
+
+
+@functools.partial(jax.jit, static_argnums=3)
+def _grow(arms: Arm, goals, q0, size: int):
+    """Copies of the last arm, each at the last start pose with that pose's own end
+    effector as its goal, so that a padding lane converges at its first evaluation and
+    costs no steps (one small compiled call: eager, its dozens of ops cost more than a
+    batch of 10,000 solves)."""
+    extra = size - goals.shape[0]
     batched = arms.joint_types.ndim == 2
     last = jax.tree_util.tree_map(lambda x: x[-1], arms) if batched else arms
     q_last = project(last, q0[-1])
@@ -409,7 +429,7 @@ def _padded(args: tuple, size: int) -> tuple:
 
     if batched:
         arms = jax.tree_util.tree_map(lambda x: grow(x, x[-1]), arms)
-    return (solver, arms, grow(goals, g_last), grow(q0, q_last), *rest)
+    return arms, grow(goals, g_last), grow(q0, q_last)
 
 
 def compile_batch(arms: Arm, goals: Float[Array, "batch 3"], q0=None, **kwargs):
