@@ -280,6 +280,11 @@ class Arm(eqx.Module):
         return project(self, q)
 
 
+#: `Arm.default_pose` of every arm of a stacked batch, (B, n, 3): one compiled call
+#: (eager, the vmap is traced again on every call — ~10 ms for 3,000 arms).
+default_poses = jax.jit(jax.vmap(Arm.default_pose))
+
+
 def stack_arms(arms: Sequence[Arm]) -> Arm:
     """Stack arms of the same joint count into one batched Arm (``code=None``).
 

@@ -424,13 +424,24 @@ def map_lanes(fn, lane_args, shared, batch: int, chunk: int, devices: tuple):
     n_chunks = -(-batch // size)
     pad = n_chunks * size - batch
 
+    def deal(x, forward: bool):
+        """A chunk's lanes dealt round the devices (lane j to device j mod ndev) and
+        back: a batch sorted by code or difficulty (the sweep's, `mixed_batch`'s) then
+        splits evenly instead of leaving one device with the slow half."""
+        if ndev == 1:
+            return x
+        first, second = (size // ndev, ndev) if forward else (ndev, size // ndev)
+        x = x.reshape((n_chunks, first, second) + x.shape[2:])
+        return jnp.swapaxes(x, 1, 2).reshape((n_chunks, size) + x.shape[3:])
+
     def lanes_last(x):  # (B, …) → (chunks, …, size), the last lane repeated as padding
         if pad:
             x = jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)])
-        return jnp.moveaxis(x.reshape((n_chunks, size) + x.shape[1:]), 1, -1)
+        x = deal(x.reshape((n_chunks, size) + x.shape[1:]), True)
+        return jnp.moveaxis(x, 1, -1)
 
     def batch_first(x):  # (chunks, …, size) → (B, …)
-        x = jnp.moveaxis(x, -1, 1)
+        x = deal(jnp.moveaxis(x, -1, 1), False)
         return x.reshape((n_chunks * size,) + x.shape[2:])[:batch]
 
     chunks = jax.tree_util.tree_map(lanes_last, lane_args)

@@ -25,7 +25,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from . import _checks as checks, _so3
-from ._arm import BALL, Arm
+from ._arm import BALL, Arm, default_poses
 from ._driver import attempt, map_arms
 from ._kinematics import Lanes, effector, end_effector, lanes
 from ._limits import project, within_limits
@@ -244,7 +244,7 @@ def follow_batch(
         raise ValueError(f"{arms.joint_types.shape[0]} arms for {batch} goal paths")
     if q0 is None:
         q0 = (
-            jax.vmap(Arm.default_pose)(arms)
+            default_poses(arms)
             if arm_batched
             else jnp.broadcast_to(arms.default_pose(), (batch, arms.n_joints, 3))
         )

@@ -19,7 +19,7 @@ import optimistix as optx
 from jaxtyping import Array, Float
 
 from . import _checks as checks
-from ._arm import Arm
+from ._arm import Arm, default_poses
 from ._driver import Policy, map_arms, solve_lanes
 from ._implicit import implicit_solution
 from ._kinematics import effector
@@ -248,7 +248,7 @@ def prepare_batch(arms: Arm, goals, q0=None, *, solver="lm", **kwargs) -> tuple:
     n = arms.n_joints
     if q0 is None:
         if arm_batched:
-            q0 = _default_poses(arms)
+            q0 = default_poses(arms)
         else:
             q0 = jnp.broadcast_to(arms.default_pose(), (batch, n, 3))
     else:
@@ -265,8 +265,6 @@ def prepare_batch(arms: Arm, goals, q0=None, *, solver="lm", **kwargs) -> tuple:
     tol = jnp.asarray(opts.tol, arms.dtype)
     return solver, arms, goals, q0, tol, opts.policy(solver), opts.chunk, opts.device_tuple(solver)
 
-
-_default_poses = jax.jit(jax.vmap(Arm.default_pose))  # eager, its vmap was retraced per call
 
 _TRACES: dict[str, int] = {}
 
