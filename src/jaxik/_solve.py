@@ -394,7 +394,8 @@ def bucket(batch: int, chunk: int) -> int:
     compilation: up to ``chunk``, the next multiple of an eighth of the enclosing power
     of two (at most 12.5% padding: 99 and 100 goals run one program for 112, 10,000 one
     for 10,240); beyond it the next multiple of ``chunk``, which the chunked batch pads
-    to anyway. (Powers of two cost 1.5× on 10,000 goals: a lane costs the driver more
+    to anyway. (Against an unpadded call in the same run, 10,000 goals took 1.55× its
+    time padded to a power of two and 1.09× to an eighth: a lane costs the driver more
     than its steps.)"""
     if batch > chunk:
         return -(-batch // chunk) * chunk
@@ -414,8 +415,8 @@ def _padded(args: tuple, size: int) -> tuple:
 def _grow(arms: Arm, goals, q0, size: int):
     """Copies of the last arm, each at the last start pose with that pose's own end
     effector as its goal, so that a padding lane converges at its first evaluation and
-    costs no steps (one small compiled call: eager, its dozens of ops cost more than a
-    batch of 10,000 solves)."""
+    costs no steps (one small compiled call: eager, its dozens of ops cost ~6 ms a
+    call)."""
     extra = size - goals.shape[0]
     batched = arms.joint_types.ndim == 2
     last = jax.tree_util.tree_map(lambda x: x[-1], arms) if batched else arms
