@@ -1,3 +1,10 @@
-from ._cli import entry
+"""``python -m jaxik``. A signal that comes while the command line's modules load, before
+`_cli.main` has its handlers in place, is kept and delivered once they are."""
+
+from ._jobs import interrupts
+
+interrupts.hold_early()
+
+from ._cli import entry  # noqa: E402
 
 entry()

@@ -358,11 +358,12 @@ def _preload(command: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     import signal
 
-    from ._jobs.interrupts import catching, held
+    from ._jobs.interrupts import catching, deliver_early, held
 
     command = None
     with catching() as delivery:
         try:
+            deliver_early()  # one that came while `python -m jaxik` loaded
             args = build_parser().parse_args(argv)
             command = args.command
             with held():  # a signal inside a library's import can crash it, or be printed

@@ -44,6 +44,23 @@ class Delivery:
             _thread.interrupt_main(signal.Signals(signum))  # `handler` again, main thread
 
 
+_EARLY: list[int] = []
+
+
+def hold_early() -> None:
+    """Keep SIGINT and SIGTERM from process start until `deliver_early` (a program's
+    first lines, before its heavy imports: a signal there would print a traceback)."""
+    for s in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(s) != signal.SIG_IGN:
+            signal.signal(s, lambda signum, _: _EARLY.append(signum))
+
+
+def deliver_early() -> None:
+    """The first signal `hold_early` kept, delivered now (to the handlers in place)."""
+    if _EARLY:
+        signal.raise_signal(_EARLY.pop(0))
+
+
 def _in_main() -> bool:
     return threading.current_thread() is threading.main_thread()
 
