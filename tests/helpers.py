@@ -74,6 +74,32 @@ def wait_for(predicate, timeout: float = 30.0, every: float = 0.05) -> bool:
     return bool(predicate())
 
 
+def numpy_rotation(w) -> np.ndarray:
+    """exp([ω]×) by Rodrigues' formula in NumPy float64."""
+    w = np.asarray(w, np.float64)
+    th = np.linalg.norm(w)
+    if th < 1e-300:
+        return np.eye(3)
+    k = w / th
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * K @ K
+
+
+def numpy_swing_twist(R: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """A rotation matrix's swing–twist coordinates about the unit axis a, from the
+    matrix alone: the axis's image d = R a (the swing moves a onto d along their great
+    circle, angle σ), and the twist τ, the angle of the rest S⁻¹R (a rotation about a)."""
+    d = R @ a
+    sigma = float(np.arccos(np.clip(a @ d, -1.0, 1.0)))
+    n = np.cross(a, d)
+    S = numpy_rotation(sigma * n / np.linalg.norm(n)) if np.linalg.norm(n) > 1e-12 else np.eye(3)
+    T = S.T @ R
+    b = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+    b /= np.linalg.norm(b)
+    c = np.cross(a, b)
+    return d, sigma, float(np.arctan2(c @ (T @ b), b @ (T @ b)))
+
+
 def numpy_frames(arm: jk.Arm, q) -> tuple[np.ndarray, np.ndarray]:
     """Joint positions p_0 … p_n and rotations R_0 … R_n by an FK written here in NumPy
     float64, independent of jaxik's kernel: per joint a 4×4 homogeneous transform (hinge:
@@ -87,14 +113,7 @@ def numpy_frames(arm: jk.Arm, q) -> tuple[np.ndarray, np.ndarray]:
     axes = np.broadcast_to(np.asarray(arm.axes, np.float64), q.shape)
     links = np.broadcast_to(np.asarray(arm.links, np.float64), q.shape)
 
-    def rot(w):
-        th = np.linalg.norm(w)
-        if th < 1e-300:
-            return np.eye(3)
-        k = w / th
-        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-        return np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * K @ K
-
+    rot = numpy_rotation
     n = q.shape[1]
     points = np.zeros((q.shape[0], n + 1, 3))
     rotations = np.zeros((q.shape[0], n + 1, 3, 3))

@@ -4,6 +4,8 @@ solver), and the behaviour of `solve` / `solve_batch` around it.
 Every number checked here comes from outside the solver: an FK written in NumPy
 (`helpers.numpy_effector`), distances worked out by hand, or a dense sampling."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -26,7 +28,9 @@ def catalogue():
     - "outside": the same goals from a start outside the limits (projected first);
     - "far": HHH goals at distance 5 in its plane (reach 3: the distance is 2);
     - "plane": an HHH goal 0.6 above its plane (the distance is 0.6);
-    - "line": a PPP goal 1 off its line of reach (the distance is 1)."""
+    - "line": a PPP goal 1 off its line of reach (the distance is 1);
+    - "cone": reachable goals of ball arms with swing–twist limits, from starts
+      outside the limits."""
     arms_r, goals_r, codes = jk.mixed_batch(key(14), CODES, 1)
     q_in = jax.vmap(jk.Arm.default_pose)(arms_r)
     wild = jax.vmap(jk.random_pose)(jax.random.split(key(15), len(CODES)), arms_r)
@@ -36,11 +40,25 @@ def catalogue():
     far = 5.0 * np.stack([-np.sin(angles), np.cos(angles), 0 * angles], axis=1)
     extra_goals = np.concatenate([far, [[0.8, 1.1, 0.6]], [[1.0, 2.5, 0.0]]])
     extra = jk.stack_arms([hhh] * 5 + [ppp])
-    arms = jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), arms_r, arms_r, extra)
-    goals = jnp.concatenate([goals_r, goals_r, jnp.asarray(extra_goals)])
-    q0 = jnp.concatenate([q_in, q_out, jax.vmap(jk.Arm.default_pose)(extra)])
-    dist = np.concatenate([np.zeros(2 * len(CODES)), [2.0] * 4, [0.6], [1.0]])
-    tags = ["reach"] * len(CODES) + ["outside"] * len(CODES) + ["far"] * 4 + ["plane", "line"]
+    cones = [
+        jk.Arm.from_code(c, swing_limit=1.0, twist_limits=(-0.6, 0.9))
+        for c in ("BBB", "BHB", "HBP", "PBB")
+    ]
+    cone_q = jnp.stack([jk.random_pose(key(17, i), a) for i, a in enumerate(cones)])
+    cone_goals = jnp.stack([jk.end_effector(a, q) for a, q in zip(cones, cone_q, strict=True)])
+    # batches concatenate when their static `has_swing_twist` agrees: all True here
+    batches = [
+        dataclasses.replace(b, has_swing_twist=True)
+        for b in (arms_r, arms_r, extra, jk.stack_arms(cones))
+    ]
+    arms = jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *batches)
+    goals = jnp.concatenate([goals_r, goals_r, jnp.asarray(extra_goals), cone_goals])
+    q0 = jnp.concatenate([q_in, q_out, jax.vmap(jk.Arm.default_pose)(extra), 3.0 * cone_q[::-1]])
+    dist = np.concatenate([np.zeros(2 * len(CODES)), [2.0] * 4, [0.6], [1.0], [0.0] * 4])
+    tags = (
+        ["reach"] * len(CODES) + ["outside"] * len(CODES) + ["far"] * 4 + ["plane", "line"]
+        + ["cone"] * 4
+    )  # fmt: skip
     return arms, goals, q0, dist, np.asarray(tags)
 
 
@@ -170,8 +188,13 @@ def problems(draw, n):
     plo = draw(st.floats(-0.8, 0.0))
     phi = draw(st.floats(0.05, 0.8))
     ball = draw(st.floats(0.1, 3.14))
+    # a ball joint's limit: an angle, or a swing cone and a twist range
+    cone = draw(st.one_of(st.none(), st.tuples(st.floats(0.1, 3.0), st.floats(-3.0, 0.0))))
+    kinds = {"ball_limit": ball} if cone is None else {
+        "swing_limit": cone[0], "twist_limits": (cone[1], cone[1] + 0.2)
+    }  # fmt: skip
     arm = jk.Arm.from_code(
-        code, lengths=lengths, hinge_limits=(lo, hi), prismatic_limits=(plo, phi), ball_limit=ball
+        code, lengths=lengths, hinge_limits=(lo, hi), prismatic_limits=(plo, phi), **kinds
     )
     goal = draw(st.lists(st.floats(-5, 5), min_size=3, max_size=3))
     q0 = jk.random_pose(jax.random.key(draw(st.integers(0, 2**20))), jk.Arm.from_code(code))

@@ -33,7 +33,13 @@ _DOF = {HINGE: 1, PRISMATIC: 1, BALL: 3}
 #: Default limits of `Arm.from_code` (the seed's joint constraints).
 DEFAULT_HINGE_LIMITS = (-5 * math.pi / 6, 5 * math.pi / 6)  # ±150°
 DEFAULT_PRISMATIC_LIMITS = (-0.5, 0.5)  # link length 1 ± 0.5
-DEFAULT_BALL_LIMIT = 2 * math.pi / 3  # |ω| ≤ 120°
+
+
+class _Default(float):
+    """A default value that `Arm.from_code` can tell from the same number passed."""
+
+
+DEFAULT_BALL_LIMIT: float = _Default(2 * math.pi / 3)  # |ω| ≤ 120°
 
 # The default start pose of the solvers: bent, so not the singular straight pose.
 _START_HINGE = 0.4
@@ -80,8 +86,10 @@ class Arm(eqx.Module):
     extension (0 for other joints). The end effector is E = pₙ.
 
     Limits live in padded form: a box ``[lower, upper]`` per slot (hinge θ, prismatic d;
-    ±inf means off; unused slots [0, 0]) and ``ball_limit``, the largest |ω| of a ball
-    joint (inf means off).
+    ±inf means off; unused slots [0, 0]) and, for a ball joint, one of two kinds (inf
+    means off): ``ball_limit``, its largest |ω|, or swing–twist limits about the
+    following link's direction — ``swing_limit``, the cone's half-angle σmax ∈ (0, π],
+    and the twist range [``twist_lower``, ``twist_upper``] ⊂ [−π, π] (see `_limits`).
     """
 
     joint_types: Int[Array, " n"]
@@ -90,11 +98,33 @@ class Arm(eqx.Module):
     lower: Float[Array, "n 3"]
     upper: Float[Array, "n 3"]
     ball_limit: Float[Array, " n"]
+    swing_limit: Float[Array, " n"]
+    twist_lower: Float[Array, " n"]
+    twist_upper: Float[Array, " n"]
     code: str | None = eqx.field(static=True, default=None)
+    #: Whether any joint has swing–twist limits: a static property of an arm or a stacked
+    #: batch, like its code, so that arms without them trace no swing–twist code (it
+    #: would cost a batch without them a third of its speed). Derived at construction
+    #: from concrete data (`stack_arms` gives a batch the members' "any"); True when
+    #: built from traced arrays.
+    has_swing_twist: bool | None = eqx.field(static=True, default=None)
+
+    def __post_init__(self):
+        if self.has_swing_twist is None:
+            limits = (self.joint_types, self.swing_limit, self.twist_lower)
+            concrete = all(_is_concrete(x) for x in limits)
+            self.has_swing_twist = not concrete or bool(
+                np.any(
+                    (np.asarray(self.joint_types) == BALL)
+                    & (
+                        np.isfinite(np.asarray(self.swing_limit))
+                        | np.isfinite(np.asarray(self.twist_lower))
+                    )
+                )
+            )
 
     def __check_init__(self):
-        leaves = (self.joint_types, self.axes, self.links, self.lower, self.upper)
-        if not all(_is_concrete(x) for x in leaves + (self.ball_limit,)):
+        if not all(_is_concrete(x) for x in arm_fields(self)):
             return
         t = np.asarray(self.joint_types)
         if t.ndim != 1:
@@ -106,6 +136,9 @@ class Arm(eqx.Module):
             ("lower", self.lower, (n, 3)),
             ("upper", self.upper, (n, 3)),
             ("ball_limit", self.ball_limit, (n,)),
+            ("swing_limit", self.swing_limit, (n,)),
+            ("twist_lower", self.twist_lower, (n,)),
+            ("twist_upper", self.twist_upper, (n,)),
         ]:
             if tuple(x.shape) != shape:
                 raise ValueError(f"Arm.{name} must have shape {shape}, got {tuple(x.shape)}")
@@ -138,9 +171,41 @@ class Arm(eqx.Module):
         bb = bl[t == BALL]
         if (np.isfinite(bb) & (bb > math.pi + 1e-6)).any():
             raise ValueError(f"a ball limit |ω| ≤ θmax needs θmax ≤ π, got {bl[t == BALL]}")
+        self._check_swing_twist(t, bl)
         if self.code is not None:
             if len(self.code) != n or [_LETTERS.get(c, -1) for c in self.code] != t.tolist():
                 raise ValueError(f"code {self.code!r} does not match joint_types {t}")
+
+    def _check_swing_twist(self, t: np.ndarray, ball_limit: np.ndarray) -> None:
+        sw = np.asarray(self.swing_limit)
+        lo, hi = np.asarray(self.twist_lower), np.asarray(self.twist_upper)
+        if np.isnan(sw).any() or np.isnan(lo).any() or np.isnan(hi).any():
+            raise ValueError("swing and twist limits must not be NaN (use inf to switch off)")
+        if (sw <= 0).any() or (np.isfinite(sw) & (sw > math.pi + 1e-6)).any():
+            raise ValueError(f"a swing limit is a cone half-angle in (0, π], got {sw.tolist()}")
+        if (np.isfinite(lo) != np.isfinite(hi)).any() or (lo >= hi).any():
+            raise ValueError(
+                "twist limits must be finite on both sides with lower < upper, or off on "
+                f"both (got lower={lo.tolist()}, upper={hi.tolist()})"
+            )
+        finite = np.isfinite(lo)
+        if (lo[finite] < -math.pi - 1e-6).any() or (hi[finite] > math.pi + 1e-6).any():
+            raise ValueError(f"twist limits must lie in [−π, π], got {lo.tolist()}, {hi.tolist()}")
+        st = np.isfinite(sw) | finite
+        for i in np.flatnonzero(st):
+            kind = "HPB"[t[i]]
+            if t[i] != BALL:
+                raise ValueError(f"joint {i} ({kind}): swing–twist limits are for ball joints")
+            if np.isfinite(ball_limit[i]):
+                raise ValueError(
+                    f"joint {i} (B): a ball joint has either an angle limit |ω| ≤ θmax or "
+                    "swing–twist limits, not both"
+                )
+            if not np.linalg.norm(np.asarray(self.links)[i]) > 0:
+                raise ValueError(
+                    f"joint {i} (B): swing–twist limits are about the following link, "
+                    "which must not be zero"
+                )
 
     # -- construction -----------------------------------------------------------
     @classmethod
@@ -152,6 +217,8 @@ class Arm(eqx.Module):
         hinge_limits: tuple[float, float] | None = DEFAULT_HINGE_LIMITS,
         prismatic_limits: tuple[float, float] | None = DEFAULT_PRISMATIC_LIMITS,
         ball_limit: float | None = DEFAULT_BALL_LIMIT,
+        swing_limit: float | None = None,
+        twist_limits: tuple[float, float] | None = None,
         axes: Sequence[Sequence[float]] | None = None,
         limits: bool = True,
         dtype=None,
@@ -163,6 +230,9 @@ class Arm(eqx.Module):
         joints rotate about all three axes. Any code length works (an n-joint arm).
         ``hinge_limits``/``prismatic_limits`` are (lo, hi) boxes and ``ball_limit`` the
         largest |ω|; ``None`` switches that limit off, ``limits=False`` all of them.
+        ``swing_limit`` (a cone half-angle about the following link) and
+        ``twist_limits`` (lo, hi) give every ball joint swing–twist limits instead of
+        the |ω| one (which is then off; passing both kinds is an error).
         ``axes`` overrides each joint's local axis (hinge rotation / prismatic slide).
         """
         types = _check_code(code)
@@ -176,6 +246,18 @@ class Arm(eqx.Module):
         for name, box in (("hinge_limits", hinge_limits), ("prismatic_limits", prismatic_limits)):
             if box is not None and np.shape(box) != (2,):
                 raise ValueError(f"{name} must be a pair (lower, upper) or None, got {box!r}")
+        if twist_limits is not None and np.shape(twist_limits) != (2,):
+            raise ValueError(
+                f"twist_limits must be a pair (lower, upper) or None, got {twist_limits!r}"
+            )
+        swing_twist = swing_limit is not None or twist_limits is not None
+        if swing_twist and ball_limit is not None and ball_limit is not DEFAULT_BALL_LIMIT:
+            raise ValueError(
+                "a ball joint has either ball_limit (|ω| ≤ θmax) or swing_limit/twist_limits, "
+                "not both"
+            )
+        if swing_twist:
+            ball_limit = None
         links = np.zeros((n, 3))
         links[:, 1] = lengths_arr
         default_axes = np.array([[0, 0, 1] if t == HINGE else [0, 1, 0] for t in types], float)
@@ -189,11 +271,17 @@ class Arm(eqx.Module):
         lower = np.zeros((n, 3))
         upper = np.zeros((n, 3))
         blim = np.full(n, np.inf)
+        swing = np.full(n, np.inf)
+        twist_lo, twist_hi = np.full(n, -np.inf), np.full(n, np.inf)
         for i, t in enumerate(types):
             if t == BALL:
                 lower[i], upper[i] = -np.inf, np.inf
                 if limits and ball_limit is not None:
                     blim[i] = ball_limit
+                if limits and swing_limit is not None:
+                    swing[i] = swing_limit
+                if limits and twist_limits is not None:
+                    twist_lo[i], twist_hi[i] = twist_limits
                 continue
             box = hinge_limits if t == HINGE else prismatic_limits
             if limits and box is not None:
@@ -208,6 +296,9 @@ class Arm(eqx.Module):
             lower=jnp.asarray(lower, dtype=dtype),
             upper=jnp.asarray(upper, dtype=dtype),
             ball_limit=jnp.asarray(blim, dtype=dtype),
+            swing_limit=jnp.asarray(swing, dtype=dtype),
+            twist_lower=jnp.asarray(twist_lo, dtype=dtype),
+            twist_upper=jnp.asarray(twist_hi, dtype=dtype),
             code=code.upper(),
         )
 
@@ -280,6 +371,25 @@ class Arm(eqx.Module):
         return project(self, q)
 
 
+#: The arm's array fields, in order (what `_kinematics.Lanes` lays out lanes-last).
+ARRAY_FIELDS = (
+    "joint_types",
+    "axes",
+    "links",
+    "lower",
+    "upper",
+    "ball_limit",
+    "swing_limit",
+    "twist_lower",
+    "twist_upper",
+)
+
+
+def arm_fields(arm) -> tuple:
+    """The arm's arrays in `ARRAY_FIELDS` order."""
+    return tuple(getattr(arm, name) for name in ARRAY_FIELDS)
+
+
 #: `Arm.default_pose` of every arm of a stacked batch, (B, n, 3): one compiled call
 #: (eager, the vmap is traced again on every call — ~10 ms for 3,000 arms).
 default_poses = jax.jit(jax.vmap(Arm.default_pose))
@@ -300,7 +410,8 @@ def stack_arms(arms: Sequence[Arm]) -> Arm:
     dtypes = {a.dtype for a in arms}
     if len(dtypes) != 1:
         raise ValueError(f"stack_arms needs arms of one dtype, got {dtypes}")
-    arms = [dataclasses.replace(a, code=None) for a in arms]
+    flag = any(a.has_swing_twist for a in arms)
+    arms = [dataclasses.replace(a, code=None, has_swing_twist=flag) for a in arms]
 
     def stack(*xs):
         if all(_is_concrete(x) for x in xs):  # one host copy: jnp.stack of 1000s is slow

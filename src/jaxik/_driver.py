@@ -41,7 +41,7 @@ import numpy as np
 from jax.sharding import Mesh, PartitionSpec as P
 from jaxtyping import Array, Bool, Float, Int
 
-from ._arm import Arm
+from ._arm import ARRAY_FIELDS, Arm, arm_fields
 from ._kinematics import Lanes, lanes
 from ._limits import project
 from ._sample import draws, pose_from_draws
@@ -402,12 +402,16 @@ def map_arms(fn, arms: Arm, lane_args, shared, chunk: int, devices: tuple):
     """`map_lanes` with an arm: ``fn(arm, lane_chunk, shared)`` gets the arm as `Lanes`
     — a stacked batch (B, n, …) travels with its lanes, one arm is shared by all."""
     batched = arms.joint_types.ndim == 2
-    fields = (arms.joint_types, arms.axes, arms.links, arms.lower, arms.upper, arms.ball_limit)
+    fields = arm_fields(arms)
+    flag = bool(arms.has_swing_twist)
     args = (lane_args, fields if batched else None)
     common = (shared, None if batched else lanes(arms))
 
     def chunk_fn(args, common):
-        arm = Lanes(*args[1]) if batched else common[1]
+        if batched:
+            arm = Lanes(**dict(zip(ARRAY_FIELDS, args[1], strict=True)), has_swing_twist=flag)
+        else:
+            arm = common[1]
         return fn(arm, args[0], common[0])
 
     batch = jax.tree_util.tree_leaves(lane_args)[0].shape[0]

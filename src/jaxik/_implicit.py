@@ -9,8 +9,9 @@ on the free directions, with the constrained ones fixed by their limit:
 
 - a hinge/prismatic slot at a box limit follows that bound (zero when the bound does
   not move), and the unused padded slots stay zero;
-- a ball joint at its limit |ω| = θmax keeps its radial component at the limit and is
-  free tangentially.
+- a ball joint at an active bound — its angle limit |ω| = θmax, the edge of its
+  swing cone σ = σmax, or an end of its twist range — moves so that the bound keeps
+  holding (along the bound's normal, by the bound's own change) and is free along it.
 
 H is singular for a redundant arm (a goal's solution set is a manifold) and near a
 singular pose; the solve on the free directions uses a pseudo-inverse with a relative
@@ -30,6 +31,7 @@ from jaxtyping import Array, Float
 
 from ._arm import BALL, Arm
 from ._kinematics import end_effector
+from ._limits import ball_bounds
 
 
 def _loss(arm: Arm, goal, q):
@@ -72,33 +74,48 @@ def _implicit_jvp(primals, tangents):
         )
     t_goal = jnp.zeros_like(goal) if t_goal is None else t_goal
 
-    def grad_at(d_arm, g):
-        return _grad_q(eqx.combine(d_arm, static_arm), g, q)
-
-    # b = (∂∇_q L/∂arm) d arm + (∂∇_q L/∂G) dG, at fixed q*
-    _, b = jax.jvp(grad_at, (diff_arm, goal), (t_arm, t_goal))
     n = q.shape[0]
     m = 3 * n
-    H = jax.hessian(_loss, argnums=2)(arm, goal, q).reshape(m, m)
+    # a ball joint's active bounds g_k(q; arm) = 0 (its angle limit, or its swing cone
+    # and twist range): N = ∂g/∂q, its rows the active normals, per joint
+    _, active = ball_bounds(arm, q)
+    full = jax.jacfwd(lambda x: ball_bounds(arm, x)[0])(q)  # (n, 3, n, 3)
+    normals = jnp.where(active[:, :, None], jnp.stack([full[i, :, i] for i in range(n)]), 0.0)
+    inverse = jnp.linalg.pinv(normals)  # (n, 3, 3); zero rows (inactive) drop out
+    # their multipliers, from stationarity ∇L + Nᵀμ = 0; the Lagrangian L + μ·g carries
+    # the bounds' curvature (a cone's rim is curved), which L alone misses
+    mu = -jnp.einsum("nji,nj->ni", inverse, _grad_q(arm, goal, q))
 
-    # the constrained part of dq: box slots at a bound follow it; a ball at its limit
-    # keeps its radius at the limit (unused slots have lo == hi == 0: fixed at 0)
+    def lagrangian(a, g, x):
+        return _loss(a, g, x) + jnp.sum(mu * jnp.where(active, ball_bounds(a, x)[0], 0.0))
+
+    def grad_at(d_arm, g):
+        return jax.grad(lagrangian, argnums=2)(eqx.combine(d_arm, static_arm), g, q)
+
+    # b = (∂∇_q ℒ/∂arm) d arm + (∂∇_q ℒ/∂G) dG, at fixed q*
+    _, b = jax.jvp(grad_at, (diff_arm, goal), (t_arm, t_goal))
+    H = jax.hessian(lagrangian, argnums=2)(arm, goal, q).reshape(m, m)
+
+    # the constrained part of dq: box slots at a bound follow it (unused slots have
+    # lo == hi == 0: fixed at 0); a ball joint's active bounds keep holding: dq_ball =
+    # −N⁺ (∂g/∂arm · d arm), free along the null space of N
     ball = (arm.joint_types == BALL)[:, None]
     at_lo = ~ball & (q <= arm.lower)
     at_hi = ~ball & (q >= arm.upper)
     d_box = jnp.where(at_hi, t_arm.upper, jnp.where(at_lo, t_arm.lower, 0.0))
-    radius = jnp.linalg.norm(q, axis=1)
-    tight = (arm.joint_types == BALL) & (
-        radius >= arm.ball_limit * (1 - 16 * jnp.finfo(q.dtype).eps)
-    )
-    unit = q / jnp.where(radius > 0, radius, 1.0)[:, None]
-    d_ball = jnp.where(tight[:, None], unit * t_arm.ball_limit[:, None], 0.0)
+
+    def bounds_at(d_arm):
+        return ball_bounds(eqx.combine(d_arm, static_arm), q)[0]
+
+    _, dg = jax.jvp(bounds_at, (diff_arm,), (t_arm,))
+    dg = jnp.where(active, dg, 0.0)
+    d_ball = -jnp.einsum("nij,nj->ni", inverse, dg)
     dq_fixed = jnp.where(ball, d_ball, d_box)
 
     # the projector onto the free directions
     box_free = (~ball & ~at_lo & ~at_hi).astype(q.dtype)  # (n, 3)
     eye3 = jnp.eye(3, dtype=q.dtype)
-    ball_block = jnp.where(tight[:, None, None], eye3 - unit[:, :, None] * unit[:, None, :], eye3)
+    ball_block = eye3 - inverse @ normals
     blocks = jnp.where(ball[:, :, None], ball_block, box_free[:, :, None] * eye3)  # (n, 3, 3)
     P = jax.scipy.linalg.block_diag(*[blocks[i] for i in range(n)])
 

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
 from . import _so3
-from ._arm import BALL, HINGE, PRISMATIC, Arm
+from ._arm import ARRAY_FIELDS, BALL, HINGE, PRISMATIC, Arm, arm_fields
 
 
 class Lanes(eqx.Module):
@@ -35,6 +35,10 @@ class Lanes(eqx.Module):
     lower: Float[Array, "n 3 ..."]
     upper: Float[Array, "n 3 ..."]
     ball_limit: Float[Array, "n ..."]
+    swing_limit: Float[Array, "n ..."]
+    twist_lower: Float[Array, "n ..."]
+    twist_upper: Float[Array, "n ..."]
+    has_swing_twist: bool = eqx.field(static=True, default=True)  # see `Arm`
 
 
 def lanes(arm: Arm) -> Lanes:
@@ -45,8 +49,8 @@ def lanes(arm: Arm) -> Lanes:
     def move(x):
         return jnp.moveaxis(x, 0, -1) if batched else x[..., None]
 
-    fields = (arm.joint_types, arm.axes, arm.links, arm.lower, arm.upper, arm.ball_limit)
-    return Lanes(*(move(x) for x in fields))
+    moved = {name: move(x) for name, x in zip(ARRAY_FIELDS, arm_fields(arm), strict=True)}
+    return Lanes(**moved, has_swing_twist=bool(arm.has_swing_twist))
 
 
 class Frames(eqx.Module):

@@ -1,13 +1,25 @@
 """Joint limits: projection, a membership test, and a smooth bijective reparameterisation.
 
-jaxik's own iterative solvers *project* after every step (clip the hinge/prismatic box,
-scale a ball's rotation vector back to |ω| ≤ θmax). optimistix has no bound constraints
-for least squares, so its solvers run on unconstrained variables u with
+A ball joint has one of two kinds of limit (or none): a bound |ω| ≤ θmax on its rotation
+angle, or **swing–twist** limits about its rest axis a (the following link's direction):
+exp([ω]×) = exp([s]×)·exp(τ[a]×) (`_so3.swing_twist`) with the swing angle |s| ≤ σmax (a
+cone of half-angle σmax about a, which the link's direction stays in) and the twist
+τ ∈ [τlo, τhi].
 
-- q = lo + (hi − lo)·sigmoid(u) on a finite box (identity where the box is off), and
-- ω = θmax·tanh(|u|)·u/|u| on a limited ball joint,
+jaxik's own iterative solvers *project* after every step: clip the hinge/prismatic box,
+scale a ball's rotation vector back to |ω| ≤ θmax, and for swing–twist limits take the
+nearest point in swing–twist coordinates — the link's direction moved along its great
+circle through a onto the cone (the nearest direction of the cone on the sphere) and the
+twist to its nearer bound round the circle, the two independently. optimistix has no
+bound constraints for least squares, so its solvers run on unconstrained variables u with
 
-both smooth bijections onto the open limit set; a final projection removes rounding.
+- q = lo + (hi − lo)·sigmoid(u) on a finite box (identity where the box is off),
+- ω = θmax·tanh(|u|)·u/|u| on a ball joint with an angle limit, and
+- for swing–twist limits, u split into its part u_s ⟂ a and u_τ = u·a: the swing
+  s = σmax·tanh(|u_s|)·u_s/|u_s| and the twist τ = τmid + τhalf·tanh(u_τ) (the range's
+  middle and half-width; 0 and π where the twist is free),
+
+all smooth bijections onto the open limit set; a final projection removes rounding.
 """
 
 from typing import TYPE_CHECKING
@@ -16,6 +28,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
+from . import _so3
 from ._joints import BALL
 
 if TYPE_CHECKING:  # annotations only: the arm module uses `project`
@@ -34,13 +47,129 @@ def _safe_norm(x: Float[Array, "... 3"]) -> tuple[Array, Array, Array]:
     return sq, tiny, n
 
 
+def slot_dot(x: Float[Array, "n 3 ..."], y: Float[Array, "n 3 ..."]) -> Float[Array, "n ..."]:
+    """x_i · y_i per joint, as adds of the three slots."""
+    return x[:, 0] * y[:, 0] + x[:, 1] * y[:, 1] + x[:, 2] * y[:, 2]
+
+
 def slot_norm(q: Float[Array, "n 3 ..."]) -> Float[Array, "n ..."]:
     """|q_i| per joint (a ball joint's rotation angle), as adds of the three slots."""
     return jnp.sqrt(q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1] + q[:, 2] * q[:, 2])
 
 
+def swing_twist_limited(arm: "Arm | Lanes") -> Bool[Array, "n ..."]:
+    """Per joint: a ball joint with a swing or a twist limit."""
+    return (arm.joint_types == BALL) & (
+        jnp.isfinite(arm.swing_limit) | jnp.isfinite(arm.twist_lower)
+    )
+
+
+def rest_axis(arm: "Arm | Lanes") -> Float[Array, "n 3 ..."]:
+    """Each joint's swing–twist axis a: its following link's direction (any unit vector
+    where the link is zero; a limited ball joint must have a link, see `Arm`)."""
+    length = slot_norm(arm.links)
+    unit = arm.links / jnp.where(length > 0, length, 1.0)[:, None]
+    return jnp.where((length > 0)[:, None], unit, jnp.zeros_like(unit).at[:, 1].set(1.0))
+
+
+def swing_twist(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]):
+    """Per joint, the swing vector s (n, 3, …) and twist τ (n, …) of q's rotation
+    vectors about `rest_axis` (meaningful for ball joints)."""
+    s, tau = _so3.swing_twist(jnp.moveaxis(q, 1, 0), jnp.moveaxis(rest_axis(arm), 1, 0))
+    return jnp.moveaxis(s, 0, 1), tau
+
+
+def from_swing_twist(arm: "Arm | Lanes", s, tau):
+    a = jnp.moveaxis(rest_axis(arm), 1, 0)
+    return jnp.moveaxis(_so3.from_swing_twist(jnp.moveaxis(s, 1, 0), tau, a), 0, 1)
+
+
+def _hair(dtype) -> float:
+    """How far inside a swing–twist bound the projection puts a point (radians), so
+    that the decomposition of the recomposed rotation, rounded, is still inside."""
+    return 8 * float(jnp.finfo(dtype).eps)
+
+
+def _swing_twist_bounds(arm: "Arm | Lanes", dtype):
+    """σmax (π where off), whether the twist is limited, and the twist range's middle
+    and half-width (0 and π where off)."""
+    smax = jnp.where(jnp.isfinite(arm.swing_limit), arm.swing_limit, jnp.pi).astype(dtype)
+    twisted = jnp.isfinite(arm.twist_lower)
+    lo = jnp.where(twisted, arm.twist_lower, -jnp.pi)  # no inf arithmetic: its tangent is NaN
+    hi = jnp.where(twisted, arm.twist_upper, jnp.pi)
+    mid = jnp.where(twisted, 0.5 * (lo + hi), 0.0).astype(dtype)
+    half = (0.5 * (hi - lo)).astype(dtype)
+    return smax, twisted, mid, half
+
+
+def ball_bounds(arm: "Arm", q: Float[Array, "n 3"]):
+    """Per joint, the three ball bounds as g(q) ≤ 0 — |ω| − θmax, σ − σmax and
+    |τ − τmid| − τhalf — and which of them hold with equality at q (to rounding and
+    the projection's hair): the constraints the implicit derivative keeps active."""
+    eps = jnp.finfo(q.dtype).eps
+    ball = arm.joint_types == BALL
+    _, _, r = _safe_norm(q)
+    r = r[:, 0]
+    s, tau = swing_twist(arm, q)
+    _, _, sigma = _safe_norm(s)
+    sigma = sigma[:, 0]
+    smax, twisted, _, half = _swing_twist_bounds(arm, q.dtype)
+    d = jnp.abs(twist_from_middle(arm, tau))
+    lim = jnp.where(jnp.isfinite(arm.ball_limit), arm.ball_limit, 1.0)
+    g = jnp.stack([r - lim, sigma - smax, d - half], axis=1)
+    cos_half = jnp.maximum(jnp.cos(0.5 * jnp.minimum(sigma, smax)), 0.05)
+    st = swing_twist_limited(arm)
+    active = jnp.stack(
+        [
+            ball & jnp.isfinite(arm.ball_limit) & (r >= lim * (1 - 16 * eps)),
+            st & jnp.isfinite(arm.swing_limit) & (sigma >= smax - 4 * _hair(q.dtype)),
+            st & twisted & (d >= half - 4 * _hair(q.dtype) / cos_half),
+        ],
+        axis=1,
+    )
+    return g, active
+
+
+def wrap_angle(x):
+    """x wrapped to [−π, π)."""
+    return x - 2 * jnp.pi * jnp.floor((x + jnp.pi) / (2 * jnp.pi))
+
+
+def twist_from_middle(arm: "Arm | Lanes", tau):
+    """The twist's offset from its range's middle, wrapped to [−π, π): a comparison
+    round the circle, with no seam at ±π (where τ's sign is decided by rounding)."""
+    _, _, mid, _ = _swing_twist_bounds(arm, tau.dtype)
+    return wrap_angle(tau - mid)
+
+
+def twist_in_range(arm: "Arm | Lanes", tau):
+    """τ's representative nearest its range's middle (τ itself where the twist is free)."""
+    _, _, mid, _ = _swing_twist_bounds(arm, tau.dtype)
+    return mid + twist_from_middle(arm, tau)
+
+
+def _project_swing_twist(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]):
+    s, tau = swing_twist(arm, q)
+    smax, twisted, mid, half = _swing_twist_bounds(arm, q.dtype)
+    hair = _hair(q.dtype)
+    sigma = slot_norm(s)
+    swung = jnp.isfinite(arm.swing_limit) & (sigma > smax - hair / 2)
+    scale = (smax - hair) / jnp.where(swung, sigma, 1.0)
+    s_new = jnp.where(swung[:, None], s * scale[:, None], s)
+    # the twist is ill-conditioned as the swing nears π (it is undefined at π): its
+    # rounding grows as 1/cos(σ/2), and so does the hair
+    cos_half = jnp.cos(0.5 * jnp.minimum(sigma, smax))
+    h = jnp.minimum(hair / jnp.maximum(cos_half, 0.05), half / 2)
+    d = twist_from_middle(arm, tau)
+    outside = twisted & (jnp.abs(d) > half - h / 2)
+    tau_new = jnp.where(outside, mid + jnp.sign(d) * (half - h), tau)  # the nearer bound
+    moved = swing_twist_limited(arm) & (swung | outside)
+    return jnp.where(moved[:, None], from_swing_twist(arm, s_new, tau_new), q)
+
+
 def project(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]) -> Float[Array, "n 3 ..."]:
-    """The nearest point of the limit set (per joint: box clip; ball: radial scale).
+    """The nearest point of the limit set (per joint: box clip; ball: radial scale, or
+    the nearest point in swing–twist coordinates; see the module docstring).
     A kernel function: one pose (n, 3) or lanes-last poses (n, 3, *lanes)."""
     q = jnp.clip(q, arm.lower, arm.upper)
     sq = q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1] + q[:, 2] * q[:, 2]
@@ -54,14 +183,24 @@ def project(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]) -> Float[Array, "n 3
     keep = tiny | (n <= lim * inside) | ~jnp.isfinite(lim)
     safe_lim = jnp.where(jnp.isfinite(lim), lim, 1.0)  # no inf/n: its gradient is NaN
     scale = jnp.where(keep, 1.0, inside * safe_lim / n)
-    return jnp.where(_ball_mask(arm), q * scale[:, None], q)
+    q = jnp.where(_ball_mask(arm), q * scale[:, None], q)
+    # swing–twist limits cost a decomposition per joint: skipped (a real branch in the
+    # driver's lanes-last loop; both sides under vmap) when no joint of the batch has one
+    return _project_swing_twist(arm, q) if arm.has_swing_twist else q
 
 
 def within_limits(arm: "Arm", q: Float[Array, "n 3"], slack: float = 0.0) -> Bool[Array, ""]:
     """True when q lies in the limit set (to ``slack``)."""
     box = jnp.all((q >= arm.lower - slack) & (q <= arm.upper + slack))
     ball = jnp.all(jnp.where(arm.joint_types == BALL, slot_norm(q) <= arm.ball_limit + slack, True))
-    return box & ball
+    if not arm.has_swing_twist:
+        return box & ball
+    s, tau = swing_twist(arm, q)
+    smax, twisted, _, half = _swing_twist_bounds(arm, q.dtype)
+    inside = (slot_norm(s) <= smax + slack) & (
+        ~twisted | (jnp.abs(twist_from_middle(arm, tau)) <= half + slack)
+    )
+    return box & ball & jnp.all(jnp.where(swing_twist_limited(arm), inside, True))
 
 
 def _finite_box(arm: "Arm"):
@@ -85,7 +224,36 @@ def from_unconstrained(arm: "Arm", u: Float[Array, "n 3"]) -> Float[Array, "n 3"
     ratio = jnp.where(small, 1.0 - sq / 3.0, jnp.tanh(r) / r)
     q_ball = safe_lim * ratio * u
     q_ball = jnp.where(tiny, safe_lim * u, q_ball)
-    return jnp.where(limited, q_ball, q)
+    q = jnp.where(limited, q_ball, q)
+    if not arm.has_swing_twist:
+        return q
+    return jnp.where(swing_twist_limited(arm)[:, None], _swing_twist_from_u(arm, u), q)
+
+
+def _swing_twist_from_u(arm: "Arm", u: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
+    a = rest_axis(arm)
+    u_tau = slot_dot(u, a)
+    u_s = u - u_tau[:, None] * a
+    smax, _, mid, half = _swing_twist_bounds(arm, u.dtype)
+    sq, tiny, r = _safe_norm(u_s)
+    sq, r = sq[:, 0], r[:, 0]
+    ratio = jnp.where(sq < 1e-6, 1.0 - sq / 3.0, jnp.tanh(r) / r)
+    s = (smax * ratio)[:, None] * u_s
+    tau = mid + half * jnp.tanh(u_tau)  # = lo + (hi − lo)·sigmoid(2 u_τ)
+    return from_swing_twist(arm, s, tau)
+
+
+def _swing_twist_to_u(arm: "Arm", q: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
+    eps = jnp.sqrt(jnp.finfo(q.dtype).eps)
+    s, tau = swing_twist(arm, q)
+    smax, _, _, half = _swing_twist_bounds(arm, q.dtype)
+    rho = jnp.clip(slot_norm(s) / smax, 0.0, 1.0 - eps)
+    small = (rho * rho) < 1e-6
+    safe_rho = jnp.where(small, 0.5, rho)
+    ratio = jnp.where(small, 1.0 + rho * rho / 3.0, jnp.arctanh(safe_rho) / safe_rho)
+    u_s = (ratio / smax)[:, None] * s
+    u_tau = jnp.arctanh(jnp.clip(twist_from_middle(arm, tau) / half, -1.0 + eps, 1.0 - eps))
+    return u_s + u_tau[:, None] * rest_axis(arm)
 
 
 def to_unconstrained(arm: "Arm", q: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
@@ -106,4 +274,7 @@ def to_unconstrained(arm: "Arm", q: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
     safe_rho = jnp.where(small, 0.5, rho)
     ratio = jnp.where(small, 1.0 + rho * rho / 3.0, jnp.arctanh(safe_rho) / safe_rho)
     u_ball = jnp.where(tiny, q / safe_lim, ratio * q / safe_lim)
-    return jnp.where(limited, u_ball, u)
+    u = jnp.where(limited, u_ball, u)
+    if not arm.has_swing_twist:
+        return u
+    return jnp.where(swing_twist_limited(arm)[:, None], _swing_twist_to_u(arm, q), u)

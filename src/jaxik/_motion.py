@@ -6,7 +6,10 @@
   rotation vector |ω| ≤ π has one — and, as a cap of S³ of radius < π/2 is convex,
   the whole arc stays inside a ball limit |ω| ≤ θmax ≤ π: every frame is within
   limits. It is the shortest geodesic whenever the relative rotation is ≤ π (always
-  when θmax ≤ π/2).
+  when θmax ≤ π/2). A ball joint with swing–twist limits moves linearly in its
+  swing–twist coordinates instead (the swing vector and the twist; the twist the short
+  way round where it is free): the limit set is a disc times an interval there, which
+  is convex, so every frame is within limits too.
 - **Task space** (`follow`, used by `animate(mode="task")` and for tracking): the goal
   moves along a path, and each frame takes up to ``steps`` solver steps warm-started
   from the previous frame's pose (the seed's "continually solving"): each frame is one
@@ -28,7 +31,15 @@ from . import _checks as checks, _so3
 from ._arm import BALL, Arm, default_poses
 from ._driver import attempt, map_arms
 from ._kinematics import Lanes, effector, end_effector, lanes
-from ._limits import project, within_limits
+from ._limits import (
+    from_swing_twist,
+    project,
+    swing_twist,
+    swing_twist_limited,
+    twist_in_range,
+    within_limits,
+    wrap_angle,
+)
 from ._solve import DEFAULT_TOL, get_solver, solve
 from ._solver import AbstractSolver
 
@@ -104,9 +115,21 @@ def _check_frames(frames) -> int:
 def _interpolate(arm: Arm, q0, q1, s):
     ball = (arm.joint_types == BALL)[:, None]
 
+    st = swing_twist_limited(arm)[:, None]
+    s0, tau0 = swing_twist(arm, q0)
+    s1, tau1 = swing_twist(arm, q1)
+    # each key's twist as the representative inside its range (no seam at ±π); a free
+    # twist goes the short way round
+    free = ~jnp.isfinite(arm.twist_lower)
+    tau0 = twist_in_range(arm, tau0)
+    tau1 = jnp.where(free, tau0 + wrap_angle(tau1 - tau0), twist_in_range(arm, tau1))
+
     def at(si):
         lin = (1.0 - si) * q0 + si * q1
         rot = jax.vmap(slerp_rotvec, in_axes=(0, 0, None))(q0, q1, si)
+        if arm.has_swing_twist:
+            s, tau = (1.0 - si) * s0 + si * s1, (1.0 - si) * tau0 + si * tau1
+            rot = jnp.where(st, from_swing_twist(arm, s, tau), rot)
         return project(arm, jnp.where(ball, rot, lin))
 
     q = jax.vmap(at)(s)

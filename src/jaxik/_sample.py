@@ -1,7 +1,9 @@
 """Random problems: poses uniform within the limits, reachable goals, random arms.
 
 Where a limit is switched off, hinge angles are drawn from [−π, π], prismatic
-extensions from [−0.5, 0.5] and ball rotations from |ω| ≤ π.
+extensions from [−0.5, 0.5] and ball rotations from |ω| ≤ π. A ball joint with
+swing–twist limits gets its link's direction uniform on the cone's cap and its twist
+uniform on its range.
 """
 
 from collections.abc import Sequence
@@ -13,7 +15,14 @@ from jaxtyping import Array, Float, PRNGKeyArray
 
 from ._arm import BALL, HINGE, Arm, stack_arms
 from ._kinematics import Lanes, end_effector
-from ._limits import slot_norm
+from ._limits import (
+    from_swing_twist,
+    project,
+    rest_axis,
+    slot_dot,
+    slot_norm,
+    swing_twist_limited,
+)
 
 
 def pose_from_draws(
@@ -33,7 +42,27 @@ def pose_from_draws(
     box = lo + u * (hi - lo)
     direction = d / slot_norm(d)[:, None]
     radius = jnp.minimum(arm.ball_limit, jnp.pi) * r ** (1.0 / 3.0)
-    return jnp.where((arm.joint_types == BALL)[:, None], direction * radius[:, None], box)
+    angle = direction * radius[:, None]
+    if arm.has_swing_twist:
+        angle = jnp.where(swing_twist_limited(arm)[:, None], _swing_twist_pose(arm, u, d), angle)
+    ball = angle
+    return jnp.where((arm.joint_types == BALL)[:, None], ball, box)
+
+
+def _swing_twist_pose(arm: "Arm | Lanes", u, d):
+    """A rotation with swing–twist limits, from the draws: the link's direction uniform
+    on the cone's cap (cos σ uniform on [cos σmax, 1], the swing axis the normal draw's
+    part ⟂ a, which is uniform round a) and the twist uniform on its range."""
+    a = rest_axis(arm)
+    smax = jnp.where(jnp.isfinite(arm.swing_limit), arm.swing_limit, jnp.pi)
+    cos_sigma = 1.0 - u[:, 0] * (1.0 - jnp.cos(smax))
+    sigma = jnp.arccos(jnp.clip(cos_sigma, -1.0, 1.0))
+    perp = d - slot_dot(d, a)[:, None] * a
+    perp = perp / jnp.maximum(slot_norm(perp), jnp.finfo(d.dtype).tiny)[:, None]
+    lo = jnp.where(jnp.isfinite(arm.twist_lower), arm.twist_lower, -jnp.pi)
+    hi = jnp.where(jnp.isfinite(arm.twist_upper), arm.twist_upper, jnp.pi)
+    tau = lo + u[:, 2] * (hi - lo)
+    return project(arm, from_swing_twist(arm, sigma[:, None] * perp, tau))
 
 
 def draws(key: PRNGKeyArray, n: int, dtype, lanes: tuple[int, ...] = ()):

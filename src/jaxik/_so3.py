@@ -179,3 +179,38 @@ def log(R: Float[Array, "3 3 ..."]) -> Float[Array, "3 ..."]:
         q, best = jnp.where(take, c, q), jnp.where(take, p, best)
     norm = jnp.sqrt(q[0] * q[0] + dot(q[1:], q[1:]))
     return rotvec_from_quat(q / norm)
+
+
+# -- swing–twist ----------------------------------------------------------------------
+def swing_twist(
+    w: Float[Array, "3 ..."], axis: Float[Array, "3 ..."]
+) -> tuple[Float[Array, "3 ..."], Float[Array, "..."]]:
+    """The swing–twist decomposition of exp([ω]×) about the unit ``axis`` a:
+    exp([ω]×) = exp([s]×)·exp(τ[a]×), the twist τ ∈ [−π, π] about a first, then the swing
+    s ⟂ a, whose angle |s| ∈ [0, π] is the angle between a and R a (the swing moves the
+    axis, the twist does not). At a swing of π the twist is undefined; it is 0 there.
+
+    With q = (w, v) the quaternion (w ≥ 0) and p = v·a: the twist's quaternion is
+    (w, p a)/m, m = √(w² + p²), and the swing's q ⊗ twist⁻¹ = (m, (w(v − p a) − p v×a)/m).
+    """
+    q = quat_from_rotvec(w)
+    q = jnp.where(q[0] < 0, -q, q)
+    c, v = q[0], q[1:]
+    p = dot(v, axis)
+    m_sq = c * c + p * p
+    tiny = m_sq < jnp.finfo(w.dtype).eps ** 2
+    m = jnp.sqrt(jnp.where(tiny, jnp.ones_like(m_sq), m_sq))
+    tau = 2.0 * jnp.arctan2(jnp.where(tiny, 0.0, p), jnp.where(tiny, 1.0, c))
+    u = (c * (v - p * axis) - p * cross(v, axis)) / m
+    u = jnp.where(tiny, v, u)  # a half turn about v ⟂ a: the swing is the rotation itself
+    swing = rotvec_from_quat(jnp.concatenate([jnp.where(tiny, 0.0, m)[None], u]))
+    return swing, tau
+
+
+def from_swing_twist(
+    swing: Float[Array, "3 ..."], tau: Float[Array, "..."], axis: Float[Array, "3 ..."]
+) -> Float[Array, "3 ..."]:
+    """The rotation vector of exp([s]×)·exp(τ[a]×) (the inverse of `swing_twist`)."""
+    half = 0.5 * tau
+    twist = jnp.concatenate([jnp.cos(half)[None], jnp.sin(half) * axis])
+    return rotvec_from_quat(quat_mul(quat_from_rotvec(swing), twist))

@@ -1,0 +1,256 @@
+"""Swing–twist ball limits (`_limits`, `_so3.swing_twist`): the decomposition against
+one computed from the rotation matrix in NumPy, the projection against a brute-force
+nearest point, membership in float32 and float64, sampling, the reparameterisation,
+interpolation, the implicit derivative at an active cone and twist bound (against
+central differences of the solve), and the arm's errors."""
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+import jaxik as jk
+from helpers import key, numpy_effector, numpy_rotation, numpy_swing_twist
+from jaxik import _limits
+
+pytestmark = pytest.mark.xdist_group("swing_twist")
+
+REST = np.array([0.0, 1.0, 0.0])  # `from_code` links lie along local +y
+project_all = jax.jit(jax.vmap(jk.project, in_axes=(None, 0)))
+inside_all = jax.jit(jax.vmap(jk.within_limits, in_axes=(None, 0)))
+
+
+def _circle(x):
+    return np.abs((x + np.pi) % (2 * np.pi) - np.pi)
+
+
+def test_decomposition_matches_the_matrix_one():
+    arm = jk.Arm.from_code("B", swing_limit=1.0)
+    rng = np.random.default_rng(0)
+    w = rng.normal(size=(300, 1, 3)) * rng.uniform(0.1, 3.1, size=(300, 1, 1))
+    s, tau = jax.vmap(_limits.swing_twist, in_axes=(None, 0))(arm, jnp.asarray(w))
+    s, tau = np.asarray(s)[:, 0], np.asarray(tau)[:, 0]
+    for i in range(len(w)):
+        R = numpy_rotation(w[i, 0])
+        d, sigma, twist = numpy_swing_twist(R, REST)
+        assert abs(np.linalg.norm(s[i]) - sigma) < 1e-9
+        assert abs(s[i] @ REST) < 1e-12  # the swing is perpendicular to the axis
+        assert _circle(tau[i] - twist) < 1e-8
+        # and exp(s)·exp(τa) is the rotation
+        np.testing.assert_allclose(
+            numpy_rotation(s[i]) @ numpy_rotation(tau[i] * REST), R, atol=1e-12
+        )
+
+
+@pytest.mark.parametrize(
+    "swing, twist", [(1.0, (-0.6, 0.9)), (2.4, (2.5, math.pi)), (0.3, None), (None, (-0.2, 0.2))]
+)
+def test_projection_is_the_brute_force_nearest_point(swing, twist):
+    """Outside points project to the nearest point of the set in swing–twist coordinates
+    (squared geodesic distance of the link's direction plus squared twist distance round
+    the circle), found by brute force over a grid of the set built from matrices."""
+    arm = jk.Arm.from_code("B", swing_limit=swing, twist_limits=twist)
+    smax = math.pi if swing is None else swing
+    lo, hi = (-math.pi, math.pi) if twist is None else twist
+    rng = np.random.default_rng(1)
+    w = rng.normal(size=(40, 1, 3)) * 2.0
+    p = np.asarray(project_all(arm, jnp.asarray(w)))
+    # the grid: directions on the cap (σ′, φ′), twists in the range
+    b, c = np.array([1.0, 0, 0]), np.array([0, 0, 1.0])
+    sig_g, phi_g = np.meshgrid(np.linspace(0, smax, 241), np.linspace(0, 2 * np.pi, 720))
+    dirs = (
+        np.cos(sig_g)[..., None] * REST
+        + np.sin(sig_g)[..., None] * (np.cos(phi_g)[..., None] * b + np.sin(phi_g)[..., None] * c)
+    ).reshape(-1, 3)
+    twists = np.linspace(lo, hi, 2001)
+    moved = 0
+    for i in range(len(w)):
+        d, sigma, tau = numpy_swing_twist(numpy_rotation(w[i, 0]), REST)
+        d_p, sigma_p, tau_p = numpy_swing_twist(numpy_rotation(p[i, 0]), REST)
+        assert sigma_p <= smax + 1e-9
+        if twist is not None:
+            assert _circle(tau_p - 0.5 * (lo + hi)) <= 0.5 * (hi - lo) + 1e-9
+        off = twist is not None and _circle(tau - (lo + hi) / 2) > (hi - lo) / 2
+        outside = sigma > smax or off
+        if not outside:
+            np.testing.assert_array_equal(p[i], w[i])  # inside: kept exactly
+            continue
+        moved += 1
+        cost_dir = np.arccos(np.clip(dirs @ d, -1, 1)) ** 2
+        cost_tw = _circle(twists - tau) ** 2
+        best = cost_dir.min() + cost_tw.min()
+        mine = np.arccos(np.clip(d_p @ d, -1, 1)) ** 2 + _circle(tau_p - tau) ** 2
+        assert mine <= best + 1e-9, (i, mine, best)
+        # and the grid's nearest point is the projection, to the grid's spacing
+        assert np.arccos(np.clip(dirs[cost_dir.argmin()] @ d_p, -1, 1)) < 0.02
+        assert _circle(twists[cost_tw.argmin()] - tau_p) < 0.01
+    assert moved >= 10
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.floats(0.05, math.pi),
+    st.floats(-math.pi, math.pi - 0.02),
+    st.floats(0.01, 2 * math.pi),
+    st.integers(0, 2**20),
+    st.sampled_from([np.float32, np.float64]),
+)
+def test_projection_lands_inside_in_its_own_dtype_and_stays(swing, lo, width, seed, dtype):
+    hi = min(lo + width, math.pi)
+    arm = jk.Arm.from_code("BBB", swing_limit=swing, twist_limits=(lo, hi), dtype=dtype)
+    q = jnp.asarray(np.random.default_rng(seed).normal(size=(64, 3, 3)) * 2.5, dtype)
+    p = project_all(arm, q)
+    assert p.dtype == dtype and bool(jnp.all(jnp.isfinite(p)))
+    # swing near π (with a cone wider than ~174°) leaves the twist to rounding; elsewhere
+    # the projection is inside exactly, and projecting again changes it by rounding only
+    s, _ = jax.vmap(_limits.swing_twist, in_axes=(None, 0))(arm, p)
+    clear = np.linalg.norm(np.asarray(s, np.float64), axis=-1).max(axis=1) < 3.04
+    assert np.asarray(inside_all(arm, p))[clear].all()
+    again = np.asarray(project_all(arm, p))
+    np.testing.assert_allclose(again[clear], np.asarray(p)[clear], atol=30 * np.finfo(dtype).eps)
+
+
+def test_sampled_poses_are_uniform_on_the_cap_and_the_range():
+    arm = jk.Arm.from_code("BHB", swing_limit=1.0, twist_limits=(-0.5, 0.8))
+    goals, poses = jk.reachable_goals(key(80), arm, 4000)
+    assert bool(jnp.all(inside_all(arm, poses)))
+    for joint in (0, 2):
+        stats = [numpy_swing_twist(numpy_rotation(x), REST) for x in np.asarray(poses[:, joint])]
+        cos_sigma = np.cos([x[1] for x in stats])
+        twist = np.asarray([x[2] for x in stats])
+        # uniform on the cap ⇔ cos σ uniform on [cos σmax, 1]; 10 bins of 400 expected
+        counts = np.histogram(cos_sigma, bins=10, range=(math.cos(1.0), 1.0))[0]
+        assert counts.min() > 320 and counts.max() < 480, counts
+        counts = np.histogram(twist, bins=10, range=(-0.5, 0.8))[0]
+        assert counts.min() > 320 and counts.max() < 480, counts
+
+
+def test_reparameterisation_is_a_smooth_bijection_onto_the_set():
+    arm = jk.Arm.from_code("BHB", swing_limit=1.2, twist_limits=(-0.5, 0.8))
+    rng = np.random.default_rng(2)
+    u = jnp.asarray(rng.normal(size=(200, 3, 3)) * 3.0)
+    q = jax.vmap(_limits.from_unconstrained, in_axes=(None, 0))(arm, u)
+    assert bool(jnp.all(inside_all(arm, q)))
+    back = jax.vmap(_limits.to_unconstrained, in_axes=(None, 0))(arm, q)
+    q2 = jax.vmap(_limits.from_unconstrained, in_axes=(None, 0))(arm, back)
+    # the same end effector by an independent FK (u itself is clipped near the edge)
+    np.testing.assert_allclose(numpy_effector(arm, q2), numpy_effector(arm, q), atol=1e-6)
+    fk = jax.vmap(jax.jacfwd(lambda x: jk.end_effector(arm, _limits.from_unconstrained(arm, x))))
+    assert bool(jnp.all(jnp.isfinite(fk(u))))
+
+
+def test_interpolation_stays_inside_and_a_free_twist_goes_the_short_way():
+    arm = jk.Arm.from_code("BB", swing_limit=1.0, twist_limits=(-1.0, 1.0))
+    a = jnp.asarray([[0.5, 0.0, 0.0], [0.0, 0.9, 0.3]])
+    b = jnp.asarray([[-0.4, 0.6, 0.5], [0.6, -0.8, -0.2]])
+    a, b = jk.project(arm, a), jk.project(arm, b)
+    path = jk.interpolate(arm, a, b, frames=50)
+    assert bool(jnp.all(jax.vmap(jk.within_limits, in_axes=(None, 0))(arm, path)))
+    np.testing.assert_array_equal(path[0], a)
+    np.testing.assert_array_equal(path[-1], b)
+    # twist free, keys at τ = ±3: the path crosses π, never passes τ = 0
+    free = jk.Arm.from_code("B", swing_limit=1.0)
+    keys = [jnp.asarray([[0.0, t, 0.0]]) for t in (3.0, -3.0)]
+    path = jk.interpolate(free, *keys, frames=21, timing="linear")
+    twists = [numpy_swing_twist(numpy_rotation(x), REST)[2] for x in np.asarray(path[:, 0])]
+    assert min(abs(t) for t in twists) > 2.9
+
+
+def test_implicit_derivative_along_an_active_cone_is_the_closed_form():
+    """One ball joint and a goal outside its cone: the effector stops on the rim, on the
+    great circle towards the goal, E* = cos σmax a + sin σmax û (û the goal's direction
+    ⟂ a). d E*/d(goal, σmax) through the solve equals that formula's derivative — the
+    cone's curvature enters through the bound's multiplier."""
+    arm = jk.Arm.from_code("B", swing_limit=0.6)
+
+    def closed_form(x):
+        g = x[:3] / jnp.linalg.norm(x[:3])
+        a = jnp.asarray(REST)
+        u = g - (g @ a) * a
+        return jnp.cos(x[3]) * a + jnp.sin(x[3]) * u / jnp.linalg.norm(u)
+
+    def effector(x):
+        a = eqx.tree_at(lambda a: a.swing_limit, arm, arm.swing_limit.at[0].set(x[3]))
+        return jk.end_effector(a, jk.solve(a, x[:3], solver="ccd").q)
+
+    for x in ([1.5, 0.3, 0.8, 0.6], [-0.4, -1.0, 0.5, 0.6], [0.2, 0.1, -2.0, 0.6]):
+        x = jnp.asarray(x)
+        np.testing.assert_allclose(effector(x), closed_form(x), atol=1e-12)
+        np.testing.assert_allclose(jax.jacfwd(effector)(x), jax.jacfwd(closed_form)(x), atol=1e-9)
+
+
+def test_implicit_derivative_at_an_active_twist_bound_keeps_the_goal_and_the_bound():
+    """A goal reached with the twist on its upper bound (checked): the derivative
+    with respect to the goal moves the effector by dG and keeps the twist; the one
+    with respect to the bound moves the twist with it and keeps the effector — both
+    seen by a NumPy FK and a NumPy decomposition at q* ± h·dq."""
+    arm = jk.Arm.from_code("BH", twist_limits=(-0.3, 0.4), hinge_limits=(0.6, 1.2))
+    w = _limits.from_swing_twist(
+        arm, jnp.asarray([[0.5, 0.0, 0.3], [0.0] * 3]), jnp.asarray([1.2, 0.0])
+    )
+    goal = jnp.asarray(numpy_effector(arm, jnp.asarray([w[0], [0.7, 0.0, 0.0]])))
+    q = arm.to_padded(jk.solve(arm, goal, solver="ccd", tol=1e-12).q)
+    assert np.asarray(_limits.ball_bounds(arm, q)[1])[0].tolist() == [False, False, True]
+
+    def solution(x):
+        a = eqx.tree_at(lambda a: a.twist_upper, arm, arm.twist_upper.at[0].set(x[3]))
+        return a.to_padded(jk.solve(a, x[:3], q, solver="ccd", tol=1e-12).q)
+
+    dq = np.asarray(jax.jacfwd(solution)(jnp.concatenate([goal, jnp.asarray([0.4])])))
+    h, qn = 1e-6, np.asarray(q)
+
+    def twist(x):
+        return numpy_swing_twist(numpy_rotation(x[0]), REST)[2]
+
+    for k, (d_effector, d_twist) in enumerate(
+        [(np.eye(3)[0], 0.0), (np.eye(3)[1], 0.0), (np.eye(3)[2], 0.0), (np.zeros(3), 1.0)]
+    ):
+        plus, minus = qn + h * dq[..., k], qn - h * dq[..., k]
+        diff = (numpy_effector(arm, plus) - numpy_effector(arm, minus)) / (2 * h)
+        np.testing.assert_allclose(diff, d_effector, atol=1e-6)
+        assert abs((twist(plus) - twist(minus)) / (2 * h) - d_twist) < 1e-6
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(swing_limit=1.0, ball_limit=1.0), "not both"),
+        (dict(swing_limit=4.0), r"\(0, π\]"),
+        (dict(swing_limit=0.0), r"\(0, π\]"),
+        (dict(twist_limits=(0.5, 0.5)), "lower < upper"),
+        (dict(twist_limits=(-4.0, 0.0)), r"\[−π, π\]"),
+        (dict(twist_limits=(0.0,)), "pair"),
+    ],
+)
+def test_bad_swing_twist_limits_raise(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        jk.Arm.from_code("BHB", **kwargs)
+
+
+def test_swing_twist_limits_are_for_ball_joints_with_a_link():
+    import dataclasses
+
+    base = jk.Arm.from_code("HB", swing_limit=1.0)
+    np.testing.assert_array_equal(np.isfinite(base.swing_limit), [False, True])
+    assert np.isinf(base.ball_limit).all()  # the |ω| limit is off
+    with pytest.raises(ValueError, match="for ball joints"):
+        dataclasses.replace(base, swing_limit=jnp.asarray([1.0, 1.0]))
+    with pytest.raises(ValueError, match="must not be zero"):
+        dataclasses.replace(base, links=base.links.at[1].set(0.0))
+
+
+def test_arms_without_swing_twist_limits_trace_none():
+    """`has_swing_twist` is static: a batch without such limits runs the plain
+    projection (the speed of the common case); a batch with one member that has them
+    runs the swing–twist code for all."""
+    plain, cone = jk.Arm.from_code("BBB"), jk.Arm.from_code("BBB", swing_limit=1.0)
+    assert not plain.has_swing_twist and cone.has_swing_twist
+    assert jk.stack_arms([plain, cone]).has_swing_twist
+    assert not jk.stack_arms([plain, plain]).has_swing_twist
+    jaxpr = str(jax.make_jaxpr(jk.project)(plain, plain.default_pose()))
+    assert "atan2" not in jaxpr
+    assert "atan2" in str(jax.make_jaxpr(jk.project)(cone, cone.default_pose()))
