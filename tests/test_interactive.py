@@ -113,8 +113,10 @@ def test_poses_stay_within_limits_and_finite(code, limited, seed):
         s.set_joint(i, type=t, limited=on)
         if t == "H":
             s.set_joint(i, lower=-40.0, upper=60.0)
-        elif t == "B":
+        elif t == "B" and i % 2:
             s.set_joint(i, ball_limit=35.0)
+        elif t == "B":  # a swing cone and a twist range
+            s.set_joint(i, ball_kind="swing-twist", swing_limit=40.0, twist_upper=20.0)
     goals = np.asarray(jax.random.normal(key(seed), (4, 3))) * 2.5  # some out of reach
     for g in goals:
         s.move_target(g)
@@ -171,6 +173,15 @@ def test_reset_returns_to_the_default_pose_and_clears_keys():
         (lambda s: s.set_joint(0, lower=10.0, upper=-10.0), "lower limit 10.0 > upper limit"),
         (lambda s: s.set_joint(0, lower=float("nan")), "lower limit must be a finite"),
         (lambda s: s.set_joint(1, type="B", ball_limit=200.0), "ball limit must be ≤ 180°"),
+        (lambda s: s.set_joint(1, type="B", ball_kind="cone"), "ball limit kind must be"),
+        (
+            lambda s: s.set_joint(1, type="B", ball_kind="swing-twist", swing_limit=190.0),
+            "swing limit must be ≤ 180°",
+        ),
+        (
+            lambda s: s.set_joint(1, type="B", ball_kind="swing-twist", twist_lower=100.0),
+            "lower < upper",
+        ),
         (lambda s: s.set_joint(2, length=0.0), "link length must be a positive"),
         (lambda s: s.set_solver("newton"), "unknown live solver"),
         (lambda s: s.set_solver(alpha=-1.0), "α (alpha) must be a positive"),
@@ -193,3 +204,20 @@ def test_bad_input_is_rejected_and_changes_nothing(call, fragment):
     np.testing.assert_array_equal(np.asarray(s.q), q)
     np.testing.assert_array_equal(s.goal, goal)
     assert s.solver_name == "jt-buss" and s.steps == 10
+
+
+def test_a_swing_twist_ball_joint_is_the_arm_the_spec_says_and_shares_the_frame():
+    from jaxik import _solve
+
+    s = Session("HBH", solver="dls", steps=5)
+    s.step()
+    traces = dict(_solve._TRACES)
+    s.set_joint(1, ball_kind="swing-twist", swing_limit=30.0, twist_lower=-10.0, twist_upper=45.0)
+    np.testing.assert_allclose(s.arm.swing_limit[1], np.radians(30.0))
+    np.testing.assert_allclose([s.arm.twist_lower[1], s.arm.twist_upper[1]], np.radians([-10, 45]))
+    assert np.isinf(s.arm.ball_limit[1])
+    s.move_target([1.5, 1.0, 0.8])
+    for _ in range(20):
+        s.step()
+        assert bool(jk.within_limits(s.arm, s.q, slack=1e-9))
+    assert _solve._TRACES == traces  # no new compile for the new kind of limit

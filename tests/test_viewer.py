@@ -46,6 +46,13 @@ def test_gui_edits_reach_the_session_and_errors_stay_in_the_gui(viewer):
     controls.type.value = "B — ball"  # as a click in the dropdown would
     assert s.code == "HBH" and viewer.last_error is None
     assert controls.ball_limit.visible and not controls.lower.visible
+    controls.ball_kind.value = "swing-twist"  # cone and twist fields, and the cone drawn
+    assert controls.swing_limit.visible and not controls.ball_limit.visible
+    assert s.specs[1].ball_kind == "swing-twist" and viewer._cones[1][0] is not None
+    controls.swing_limit.value = 45.0
+    assert abs(float(s.arm.swing_limit[1]) - np.radians(45.0)) < 1e-12
+    controls.ball_kind.value = "angle"
+    assert viewer._cones[1][0] is None and controls.ball_limit.visible
     controls.type.value = "P — prismatic"  # the new type's own limits, not the old ones
     assert s.specs[1].type == "P" and (s.specs[1].lower, s.specs[1].upper) == (-0.5, 0.5)
     assert (controls.lower.value, controls.upper.value) == (-0.5, 0.5)

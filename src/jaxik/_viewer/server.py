@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from .. import _checks as checks
-from .session import LIVE_SOLVERS, Session
+from .session import BALL_KINDS, LIVE_SOLVERS, Session
 
 #: Joint colours by type (hinge, prismatic, ball) — the legend in the GUI says the same.
 COLORS = {"H": (52, 120, 230), "P": (40, 170, 80), "B": (240, 130, 40)}
@@ -82,22 +82,64 @@ class _JointControls:
         self.limited = gui.add_checkbox("limit on", spec.limited)
         self.lower = gui.add_number("lower", spec.lower, step=0.01)
         self.upper = gui.add_number("upper", spec.upper, step=0.01)
+        self.ball_kind = gui.add_dropdown("ball limit", BALL_KINDS, initial_value=spec.ball_kind)
         self.ball_limit = gui.add_number("ball limit (°)", spec.ball_limit, step=1.0)
+        self.swing_limit = gui.add_number("swing cone (°)", spec.swing_limit, step=1.0)
+        self.twist_lower = gui.add_number("twist lower (°)", spec.twist_lower, step=1.0)
+        self.twist_upper = gui.add_number("twist upper (°)", spec.twist_upper, step=1.0)
         self.length = gui.add_number("link length", spec.length, min=0.01, step=0.05)
         self.show(spec)
+
+    FIELDS = (
+        "type",
+        "limited",
+        "lower",
+        "upper",
+        "ball_kind",
+        "ball_limit",
+        "swing_limit",
+        "twist_lower",
+        "twist_upper",
+        "length",
+    )
 
     def show(self, spec) -> None:
         """Show the inputs that apply to the joint's type, with its values."""
         self.type.value = _label(spec.type)
         self.limited.value = spec.limited
-        self.lower.value, self.upper.value = spec.lower, spec.upper
-        self.ball_limit.value, self.length.value = spec.ball_limit, spec.length
+        for field in self.FIELDS[2:]:
+            getattr(self, field).value = getattr(spec, field)
         box = spec.type != "B"
+        swing_twist = not box and spec.ball_kind == "swing-twist"
         self.lower.visible = self.upper.visible = box
-        self.ball_limit.visible = not box
+        self.ball_kind.visible = not box
+        self.ball_limit.visible = not box and not swing_twist
+        self.swing_limit.visible = self.twist_lower.visible = swing_twist
+        self.twist_upper.visible = swing_twist
 
 
 JOINT_LABELS = ("H — hinge (°)", "P — prismatic", "B — ball")
+
+
+def _has_cone(spec) -> bool:
+    return spec.type == "B" and spec.limited and spec.ball_kind == "swing-twist"
+
+
+def _cone_mesh(half_angle: float, size: float, sides: int = 32):
+    """A cone of ``half_angle`` about +y (a link's rest direction), apex at the origin,
+    its rim on the sphere of radius ``size`` (so a cone wider than 90° opens backwards)."""
+    phi = np.linspace(0.0, 2 * np.pi, sides, endpoint=False)
+    rim = size * np.stack(
+        [
+            math.sin(half_angle) * np.cos(phi),
+            np.full(sides, math.cos(half_angle)),
+            math.sin(half_angle) * np.sin(phi),
+        ],
+        axis=1,
+    )
+    vertices = np.concatenate([np.zeros((1, 3)), rim]).astype(np.float32)
+    faces = np.stack([np.zeros(sides), 1 + np.arange(sides), 1 + (np.arange(sides) + 1) % sides])
+    return vertices, faces.T.astype(np.uint32)
 
 
 def _label(joint_type: str) -> str:
@@ -159,6 +201,7 @@ class Viewer:
             "/arm/links", self._segments(), colors=(70, 70, 80), thickness=0.06
         )
         self._joints: list[Any] = []
+        self._cones: dict[int, tuple[Any, Any]] = {}  # joint: (mesh, the swing it shows)
         self._joint_code = ""
         self.keys: dict[str, Any] = {}  # ghost line segments of the stored keys
         self._key_shown: dict[str, Any] = {}
@@ -217,6 +260,39 @@ class Viewer:
         for i, node in enumerate(self._joints):  # a joint's shape turns with it
             node.position = s.positions[i]
             node.wxyz = _wxyz(s.rotations[i])
+        self._draw_cones()
+
+    def _draw_cones(self) -> None:
+        """A ball joint's swing cone, fixed in its parent's frame (the link's direction
+        stays inside it)."""
+        s = self.session
+        for i, spec in enumerate(s.specs):
+            shape = (spec.swing_limit,) if _has_cone(spec) else None
+            node, shown = self._cones.get(i, (None, None))
+            if shape != shown:
+                if node is not None:
+                    node.remove()
+                node = None
+                if shape is not None:
+                    vertices, faces = _cone_mesh(math.radians(spec.swing_limit), 0.45)
+                    node = self.server.scene.add_mesh_simple(
+                        f"/cones/joint{i}",
+                        vertices,
+                        faces,
+                        color=COLORS["B"],
+                        opacity=0.3,
+                        side="double",
+                        cast_shadow=False,
+                        receive_shadow=False,
+                    )
+                self._cones[i] = (node, shape)
+            if node is not None:
+                node.position = s.positions[i]
+                node.wxyz = _wxyz(s.rotations[i - 1] if i > 0 else np.eye(3))
+        for i in [i for i in self._cones if i >= len(s.specs)]:
+            node, _ = self._cones.pop(i)
+            if node is not None:
+                node.remove()
 
     def redraw(self) -> None:
         """Draw the session's state: arm, effector, target, error and status."""
@@ -249,7 +325,7 @@ class Viewer:
         for i, spec in enumerate(s.specs):
             with gui.add_folder(f"Joint {i + 1}", expand_by_default=i == 0):
                 controls = _JointControls(gui, spec)
-            for field in ("type", "limited", "lower", "upper", "ball_limit", "length"):
+            for field in _JointControls.FIELDS:
                 getattr(controls, field).on_update(
                     lambda _, i=i: self._guarded(lambda: self._on_joint(i))
                 )
@@ -328,12 +404,7 @@ class Viewer:
             self.session.set_joint(i, type=joint_type, length=c.length.value)
         else:
             self.session.set_joint(
-                i,
-                limited=c.limited.value,
-                lower=c.lower.value,
-                upper=c.upper.value,
-                ball_limit=c.ball_limit.value,
-                length=c.length.value,
+                i, limited=c.limited.value, **{f: getattr(c, f).value for f in c.FIELDS[2:]}
             )
         # Show the joint as the session now holds it (a new type: its default limits).
         # A rejected edit keeps what was typed, so a second edit can make it valid.

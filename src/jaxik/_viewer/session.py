@@ -43,14 +43,18 @@ JOINT_TYPES = ("H", "P", "B")
 #: The solvers the viewer offers (short names of `jaxik.SOLVERS`).
 LIVE_SOLVERS = ("jt", "jt-buss", "pinv", "dls", "sdls", "lm", "ccd", "fabrik")
 MAX_STEPS_PER_FRAME = 10_000
+#: A ball joint's two kinds of limit: |ω| ≤ angle, or a swing cone and a twist range.
+BALL_KINDS = ("angle", "swing-twist")
 
 
 @dataclasses.dataclass(frozen=True)
 class JointSpec:
     """One joint as the user sets it. ``lower``/``upper`` bound a hinge's angle in
-    degrees or a prismatic joint's extension (link-length units); ``ball_limit`` is a
-    ball joint's largest rotation in degrees. ``limited=False`` switches the joint's
-    limit off. ``length`` is the link after the joint."""
+    degrees or a prismatic joint's extension (link-length units). A ball joint's limit
+    is of ``ball_kind`` "angle" (``ball_limit``, its largest rotation in degrees) or
+    "swing-twist" (``swing_limit``, the cone's half-angle about the link, and the twist
+    range ``twist_lower``…``twist_upper`` about it, in degrees). ``limited=False``
+    switches the joint's limit off. ``length`` is the link after the joint."""
 
     type: str = "H"
     limited: bool = True
@@ -58,6 +62,10 @@ class JointSpec:
     upper: float = round(math.degrees(DEFAULT_HINGE_LIMITS[1]), 9)
     ball_limit: float = round(math.degrees(DEFAULT_BALL_LIMIT), 9)
     length: float = 1.0
+    ball_kind: str = "angle"
+    swing_limit: float = 60.0
+    twist_lower: float = -90.0
+    twist_upper: float = 90.0
 
     @classmethod
     def default(cls, joint_type: str, length: float = 1.0, limited: bool = True) -> "JointSpec":
@@ -78,7 +86,20 @@ def arm_from_specs(specs: Sequence[JointSpec], dtype=None) -> Arm:
         if s.type not in JOINT_TYPES:
             raise ValueError(f"joint {i + 1}: type must be H, P or B, got {s.type!r}")
         checks.number(f"joint {i + 1} link length", s.length, positive=True)
-        if s.limited and s.type == "B":
+        if s.type == "B" and s.ball_kind not in BALL_KINDS:
+            raise ValueError(f"joint {i + 1}: ball limit kind must be one of {BALL_KINDS}")
+        if s.limited and s.type == "B" and s.ball_kind == "swing-twist":
+            cone = checks.number(f"joint {i + 1} swing limit", s.swing_limit, positive=True)
+            if cone > 180.0:
+                raise ValueError(f"joint {i + 1}: a swing limit must be ≤ 180°, got {cone}°")
+            lo = checks.number(f"joint {i + 1} twist lower limit", s.twist_lower)
+            hi = checks.number(f"joint {i + 1} twist upper limit", s.twist_upper)
+            if not -180.0 <= lo < hi <= 180.0:
+                raise ValueError(
+                    f"joint {i + 1}: twist limits need −180° ≤ lower < upper ≤ 180°, "
+                    f"got {lo}° … {hi}°"
+                )
+        elif s.limited and s.type == "B":
             limit = checks.number(f"joint {i + 1} ball limit", s.ball_limit, positive=True)
             if limit > 180.0:
                 raise ValueError(f"joint {i + 1}: a ball limit must be ≤ 180°, got {limit}°")
@@ -91,10 +112,16 @@ def arm_from_specs(specs: Sequence[JointSpec], dtype=None) -> Arm:
     base = Arm.from_code(code, lengths=[s.length for s in specs], limits=False, dtype=dtype)
     lower, upper = np.array(base.lower, np.float64), np.array(base.upper, np.float64)
     ball = np.full(len(specs), np.inf)
+    swing = np.full(len(specs), np.inf)
+    twist_lo, twist_hi = np.full(len(specs), -np.inf), np.full(len(specs), np.inf)
     for i, s in enumerate(specs):
         if not s.limited:
             continue
-        if s.type == "B":
+        if s.type == "B" and s.ball_kind == "swing-twist":
+            swing[i] = min(math.radians(s.swing_limit), math.pi)
+            twist_lo[i] = max(math.radians(s.twist_lower), -math.pi)
+            twist_hi[i] = min(math.radians(s.twist_upper), math.pi)
+        elif s.type == "B":
             ball[i] = min(math.radians(s.ball_limit), math.pi)
         else:
             scale = math.pi / 180.0 if s.type == "H" else 1.0
@@ -106,6 +133,10 @@ def arm_from_specs(specs: Sequence[JointSpec], dtype=None) -> Arm:
         lower=jnp.asarray(lower, base.dtype),
         upper=jnp.asarray(upper, base.dtype),
         ball_limit=jnp.asarray(ball, base.dtype),
+        swing_limit=jnp.asarray(swing, base.dtype),
+        twist_lower=jnp.asarray(twist_lo, base.dtype),
+        twist_upper=jnp.asarray(twist_hi, base.dtype),
+        has_swing_twist=True,  # one compiled frame whatever kind of limit a ball has
     )
 
 
@@ -197,6 +228,10 @@ class Session:
         upper: float | None = None,
         ball_limit: float | None = None,
         length: float | None = None,
+        ball_kind: str | None = None,
+        swing_limit: float | None = None,
+        twist_lower: float | None = None,
+        twist_upper: float | None = None,
     ) -> None:
         """Change joint ``index`` (0-based). A new type starts from that type's default
         limits (unless given) and its default start value; the pose is projected onto
@@ -212,7 +247,14 @@ class Session:
             if joint_type != old.type:
                 spec = JointSpec.default(joint_type, old.length, old.limited)
         changes: dict[str, Any] = dict(
-            lower=lower, upper=upper, ball_limit=ball_limit, length=length
+            lower=lower,
+            upper=upper,
+            ball_limit=ball_limit,
+            length=length,
+            ball_kind=ball_kind,
+            swing_limit=swing_limit,
+            twist_lower=twist_lower,
+            twist_upper=twist_upper,
         )
         spec = dataclasses.replace(spec, **{k: v for k, v in changes.items() if v is not None})
         if limited is not None:
