@@ -125,3 +125,16 @@ def test_projection_is_inside_a_ball_limit_in_float32_near_the_sphere():
     assert bool(
         jnp.all(jax.vmap(jk.within_limits, in_axes=(None, 0))(arm, jnp.asarray(p, jnp.float32)))
     )
+
+
+def test_concat_arms_joins_batches_with_and_without_swing_twist_limits():
+    plain = jk.stack_arms([jk.Arm.from_code(c) for c in ("HHH", "BPB")])
+    cone = jk.Arm.from_code("BHB", swing_limit=1.0)
+    both = jk.concat_arms([plain, cone])
+    assert both.joint_types.shape == (3, 3) and both.has_swing_twist
+    np.testing.assert_array_equal(both.swing_limit[2], cone.swing_limit)
+    assert not jk.concat_arms([plain, plain]).has_swing_twist
+    with pytest.raises(ValueError, match="one joint count"):
+        jk.concat_arms([plain, jk.Arm.from_code("HH")])
+    with pytest.raises(ValueError, match="at least one"):
+        jk.concat_arms([])

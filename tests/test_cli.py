@@ -110,6 +110,7 @@ def test_same_seed_same_results(sweep_dir, tmp_path):
     [
         (["sweep", "--solvers", "newton"], "unknown solver"),
         (["sweep", "--codes", "HXH"], "unknown joint letter"),
+        (["sweep", "--ball-limits", "cone"], "invalid choice"),
         (["sweep", "--targets", "0"], "must be ≥ 1"),
         (["sweep", "--targets", "many"], "expected an integer"),
         (["sweep", "--out", "/proc/jaxik-cannot-write/x"], "cannot write"),
@@ -132,3 +133,25 @@ def test_failed_run_leaves_no_results_folder(tmp_path, monkeypatch):
     assert main(["sweep", *TINY, "--solvers", "dls", "--out", str(out)]) == 130
     assert not out.exists()
     assert os.listdir(tmp_path) == []
+
+
+def test_sweep_ball_limit_variant_uses_swing_twist_arms(tmp_path):
+    import jax
+    import jax.numpy as jnp
+
+    import jaxik as jk
+    from jaxik._jobs.sweep import SweepConfig, make_problems
+
+    config = SweepConfig(codes=("BPB",), targets=50, unreachable=0, ball_limits="swing-twist")
+    arms, goals, _, _ = make_problems(config, jnp.float64)
+    assert np.isfinite(np.asarray(arms.swing_limit)[:, [0, 2]]).all()
+    assert np.isinf(np.asarray(arms.ball_limit)).all()
+    # its goals are reachable inside the cone: dls reaches them all, within the limits
+    sol = jk.solve_batch(arms, goals, solver="dls")
+    assert bool(jnp.all(sol.converged)) and bool(jnp.all(jax.vmap(jk.within_limits)(arms, sol.q)))
+    out = tmp_path / "st"
+    args = [*TINY, "--solvers", "dls", "--ball-limits", "swing-twist", "--out", str(out)]
+    assert main(["sweep", *args]) == 0
+    results = json.loads((out / "results.json").read_text())
+    assert results["provenance"]["config"]["ball_limits"] == "swing-twist"
+    assert all(r["success_1e-6"] == 1.0 for r in results["rows"])

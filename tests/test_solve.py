@@ -4,8 +4,6 @@ solver), and the behaviour of `solve` / `solve_batch` around it.
 Every number checked here comes from outside the solver: an FK written in NumPy
 (`helpers.numpy_effector`), distances worked out by hand, or a dense sampling."""
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -46,12 +44,8 @@ def catalogue():
     ]
     cone_q = jnp.stack([jk.random_pose(key(17, i), a) for i, a in enumerate(cones)])
     cone_goals = jnp.stack([jk.end_effector(a, q) for a, q in zip(cones, cone_q, strict=True)])
-    # batches concatenate when their static `has_swing_twist` agrees: all True here
-    batches = [
-        dataclasses.replace(b, has_swing_twist=True)
-        for b in (arms_r, arms_r, extra, jk.stack_arms(cones))
-    ]
-    arms = jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *batches)
+    arms = jk.concat_arms([arms_r, arms_r, extra, jk.stack_arms(cones)])
+    assert arms.has_swing_twist and not arms_r.has_swing_twist
     goals = jnp.concatenate([goals_r, goals_r, jnp.asarray(extra_goals), cone_goals])
     q0 = jnp.concatenate([q_in, q_out, jax.vmap(jk.Arm.default_pose)(extra), 3.0 * cone_q[::-1]])
     dist = np.concatenate([np.zeros(2 * len(CODES)), [2.0] * 4, [0.6], [1.0], [0.0] * 4])

@@ -27,6 +27,7 @@ if TYPE_CHECKING:
         PRISMATIC as PRISMATIC,
         Arm as Arm,
         all_codes as all_codes,
+        concat_arms as concat_arms,
         repeat_arms as repeat_arms,
         stack_arms as stack_arms,
     )
@@ -93,6 +94,7 @@ _MODULES = {  # where each public name lives
         "HINGE",
         "PRISMATIC",
         "all_codes",
+        "concat_arms",
         "repeat_arms",
         "stack_arms",
     ),

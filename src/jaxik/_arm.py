@@ -421,6 +421,24 @@ def stack_arms(arms: Sequence[Arm]) -> Arm:
     return jax.tree_util.tree_map(stack, *arms)
 
 
+def concat_arms(batches: Sequence[Arm]) -> Arm:
+    """Stacked batches (or single arms) of one joint count and dtype, one after the
+    other: a batch whose members have no swing–twist limits joins one with them (its
+    static `Arm.has_swing_twist` becomes True), which a plain ``tree_map`` of
+    ``concatenate`` refuses."""
+    batches = [stack_arms([b]) if b.joint_types.ndim == 1 else b for b in batches]
+    if not batches:
+        raise ValueError("concat_arms needs at least one batch")
+    if len({b.n_joints for b in batches}) != 1 or len({b.dtype for b in batches}) != 1:
+        raise ValueError(
+            "concat_arms needs batches of one joint count and dtype, got "
+            f"{sorted({(b.n_joints, str(b.dtype)) for b in batches})}"
+        )
+    flag = any(b.has_swing_twist for b in batches)
+    batches = [dataclasses.replace(b, has_swing_twist=flag) for b in batches]
+    return jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *batches)
+
+
 def repeat_arms(arms: Sequence[Arm], counts: Sequence[int]) -> Arm:
     """Stack ``arms`` and repeat row i ``counts[i]`` times (cheap: one stack, one repeat)."""
     stacked = stack_arms(arms)

@@ -78,6 +78,12 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--solvers", type=_csv, default=None, help="comma-separated short names")
     sw.add_argument("--codes", type=_csv, default=None, help="comma-separated arm codes")
     sw.add_argument(
+        "--ball-limits",
+        choices=["angle", "swing-twist"],
+        default="angle",
+        help="a ball joint's limit: |ω| ≤ 120° (default), or a 60° swing cone and ±90° twist",
+    )
+    sw.add_argument(
         "--max-steps",
         type=_positive_int,
         default=None,
@@ -180,6 +186,7 @@ def _sweep(args) -> int:
         seed=args.seed,
         dtype=args.dtype,
         max_steps=args.max_steps,
+        ball_limits=args.ball_limits,
         **kwargs,
     )
     results = run_sweep(

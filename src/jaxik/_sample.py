@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, PRNGKeyArray
 
-from ._arm import BALL, HINGE, Arm, stack_arms
+from ._arm import BALL, HINGE, Arm, concat_arms, stack_arms
 from ._kinematics import Lanes, end_effector
 from ._limits import (
     from_swing_twist,
@@ -128,5 +128,5 @@ def mixed_batch(
         goals.append(jax.vmap(end_effector)(stacked, poses))
         rows.append(stacked)
         labels.extend([code] * per_code)
-    arms = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *rows)
+    arms = concat_arms(rows)
     return arms, jnp.concatenate(goals), labels

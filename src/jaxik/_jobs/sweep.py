@@ -48,6 +48,15 @@ COLUMNS = [
 ]
 
 
+#: A ball joint's limits in each sweep variant (`--ball-limits`): the seed's |ω| ≤ 120°
+#: (`Arm.from_code`'s default), or a swing cone of 60° about the link and a twist of
+#: ±90° about it, the kind of limit animators set on a shoulder or a hip.
+BALL_LIMITS: dict[str, dict] = {
+    "angle": {},
+    "swing-twist": {"swing_limit": math.pi / 3, "twist_limits": (-math.pi / 2, math.pi / 2)},
+}
+
+
 @dataclass(frozen=True)
 class SweepConfig:
     targets: int = 20  # reachable goals per code
@@ -58,6 +67,11 @@ class SweepConfig:
     codes: tuple[str, ...] = tuple(all_codes())
     max_steps: int | None = None  # None: each solver's default
     reference_samples: int = 4096  # poses per code for the closest-point reference
+    ball_limits: str = "angle"  # a key of BALL_LIMITS
+
+    def arm(self, code: str, dtype) -> Arm:
+        """The sweep's arm for ``code``: the seed's, with this variant's ball limits."""
+        return Arm.from_code(code, dtype=dtype, **BALL_LIMITS[self.ball_limits])
 
     def validate(self) -> None:
         if self.targets < 1:
@@ -80,6 +94,10 @@ class SweepConfig:
             raise ValueError(f"--codes must all have one length, got {sorted(self.codes)}")
         for c in self.codes:
             Arm.from_code(c)  # raises on unknown letters
+        if self.ball_limits not in BALL_LIMITS:
+            raise ValueError(
+                f"--ball-limits must be one of {sorted(BALL_LIMITS)}, got {self.ball_limits!r}"
+            )
         if self.max_steps is not None and self.max_steps < 1:
             raise ValueError(f"--max-steps must be ≥ 1, got {self.max_steps}")
 
@@ -101,7 +119,7 @@ def _row_keys(seed: int, per_code: int, n_codes: int):
 def make_problems(config: SweepConfig, dtype):
     """The batch: per code, reachable goals (FK of random in-limit poses) then goals at
     1.25–2× the arm's largest reach in random directions (unreachable)."""
-    singles = [Arm.from_code(c, dtype=dtype) for c in config.codes]
+    singles = [config.arm(c, dtype) for c in config.codes]
     per_code = config.targets + config.unreachable
     arms = repeat_arms(singles, [per_code] * len(singles))
     _, effectors = _sample_effectors(arms, _row_keys(config.seed, per_code, len(singles)))
@@ -122,7 +140,7 @@ def reference_distances(config: SweepConfig, goals, codes, reachable, dtype) -> 
     ref = np.full(len(goals), np.nan)
     if reachable.all():
         return ref
-    singles = [Arm.from_code(c, dtype=dtype) for c in config.codes]
+    singles = [config.arm(c, dtype) for c in config.codes]
     m = config.reference_samples
     arms = repeat_arms(singles, [m] * len(singles))
     _, E = _sample_effectors(arms, _row_keys(config.seed + 1, m, len(singles)))
