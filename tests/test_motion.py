@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import jaxik as jk
-from helpers import poses
+from helpers import key, poses
 from jaxik import _so3
 from jaxik._jobs.render import save_animation
 from jaxik._kinematics import lanes
@@ -140,6 +140,24 @@ def test_follow_batch_matches_a_step_by_step_reference():
         np.testing.assert_allclose(m.error[i], e_ref, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(m.q[i, -1], q_ref, atol=1e-10)
         assert int(m.steps[i].max()) <= int(ks[i])
+
+
+def test_nearby_batch_sizes_share_a_tracking_compilation():
+    """follow_batch pads to `_solve.bucket` sizes (padding runs take no steps): 13 and
+    14 runs share one program, with the same results for the runs they share."""
+    from jaxik._solve import compile_count
+
+    arms, starts, _ = jk.mixed_batch(key(40), ["BHH", "PHB"], 7)
+    t = jnp.linspace(0, 1, 5)[None, :, None]
+    goals = starts[:, None, :] + 0.2 * t
+    before = compile_count("follow_batch")
+    full = follow_batch(arms, goals, solver="sdls", steps=3)
+    part = follow_batch(jax.tree_util.tree_map(lambda x: x[:13], arms), goals[:13],
+                        solver="sdls", steps=3)  # fmt: skip
+    assert compile_count("follow_batch") - before == 1
+    assert part.q.shape == (13, 5, 3, 3) and part.steps.shape == (13, 5)
+    np.testing.assert_allclose(part.error, full.error[:13], rtol=1e-9, atol=1e-12)
+    assert int(full.steps.sum()) > 0
 
 
 def test_more_steps_track_closer_and_jt_lags_dls():

@@ -184,8 +184,8 @@ def project(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]) -> Float[Array, "n 3
     safe_lim = jnp.where(jnp.isfinite(lim), lim, 1.0)  # no inf/n: its gradient is NaN
     scale = jnp.where(keep, 1.0, inside * safe_lim / n)
     q = jnp.where(_ball_mask(arm), q * scale[:, None], q)
-    # swing–twist limits cost a decomposition per joint: skipped (a real branch in the
-    # driver's lanes-last loop; both sides under vmap) when no joint of the batch has one
+    # swing–twist limits cost a decomposition per joint: not traced at all for an arm
+    # or batch without them (`Arm.has_swing_twist` is static)
     return _project_swing_twist(arm, q) if arm.has_swing_twist else q
 
 

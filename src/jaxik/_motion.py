@@ -17,6 +17,7 @@
   chunking), in one ``lax.scan`` over frames; no restarts (a restart would jump).
 """
 
+import functools
 import warnings
 from collections.abc import Callable
 from typing import Literal
@@ -40,7 +41,7 @@ from ._limits import (
     within_limits,
     wrap_angle,
 )
-from ._solve import DEFAULT_TOL, get_solver, solve
+from ._solve import _TRACES, DEFAULT_TOL, bucket, get_solver, solve
 from ._solver import AbstractSolver
 
 TIMINGS: dict[str, Callable] = {
@@ -186,6 +187,8 @@ def frame(solver: AbstractSolver, arm: Arm, goal, q, steps, tol):
 
 @eqx.filter_jit
 def _follow_batch_jit(solver, arms, goals, q0, steps, tol, devices):
+    _TRACES["follow_batch"] = _TRACES.get("follow_batch", 0) + 1
+
     def chunk_fn(arm, args, tol):
         goals, q0, steps = args
         return follow_lanes(solver, arm, goals, q0, steps, tol)
@@ -277,7 +280,30 @@ def follow_batch(
     k = jnp.broadcast_to(jnp.asarray(steps, jnp.int32), (batch,))
     tol_arr = jnp.asarray(tol, arms.dtype)
     devices = tuple(jax.devices()) if solver.shardable else (jax.devices()[0],)
-    return _follow_batch_jit(solver, arms, goals, q0, k, tol_arr, devices)
+    size = bucket(batch, _CHUNK)  # nearby batch sizes share one compilation
+    if size != batch:
+        arms, goals, q0, k = _grow_runs(arms, goals, q0, k, size)
+    motion = _follow_batch_jit(solver, arms, goals, q0, k, tol_arr, devices)
+    return motion if size == batch else _first_runs(motion, batch)
+
+
+@functools.partial(jax.jit, static_argnums=4)
+def _grow_runs(arms: Arm, goals, q0, steps, size: int):
+    """``size`` runs: copies of the last run with no steps a frame, so that a padding
+    run costs its frames' evaluations only (as `solve_batch` pads, `_solve.bucket`)."""
+    extra = size - goals.shape[0]
+
+    def grow(x, row):
+        return jnp.concatenate([x, jnp.broadcast_to(row, (extra,) + row.shape)])
+
+    if arms.joint_types.ndim == 2:
+        arms = jax.tree_util.tree_map(lambda x: grow(x, x[-1]), arms)
+    return arms, grow(goals, goals[-1]), grow(q0, q0[-1]), grow(steps, jnp.zeros_like(steps[-1]))
+
+
+@functools.partial(jax.jit, static_argnums=1)
+def _first_runs(motion: Motion, batch: int) -> Motion:
+    return jax.tree_util.tree_map(lambda x: x[:batch], motion)
 
 
 def animate(
