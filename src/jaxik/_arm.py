@@ -192,6 +192,8 @@ class Arm(eqx.Module):
         if (lo[finite] < -math.pi - 1e-6).any() or (hi[finite] > math.pi + 1e-6).any():
             raise ValueError(f"twist limits must lie in [−π, π], got {lo.tolist()}, {hi.tolist()}")
         st = np.isfinite(sw) | finite
+        if st.any() and not self.has_swing_twist:
+            raise ValueError("has_swing_twist=False, but a joint has swing–twist limits")
         for i in np.flatnonzero(st):
             kind = "HPB"[t[i]]
             if t[i] != BALL:
