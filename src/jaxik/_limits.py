@@ -110,18 +110,23 @@ def ball_bounds(arm: "Arm", q: Float[Array, "n 3"]):
     ball = arm.joint_types == BALL
     _, _, r = _safe_norm(q)
     r = r[:, 0]
+    lim = jnp.where(jnp.isfinite(arm.ball_limit), arm.ball_limit, 1.0)
+    radial = ball & jnp.isfinite(arm.ball_limit) & (r >= lim * (1 - 16 * eps))
+    if not arm.has_swing_twist:  # the angle limit only (and no swing–twist code traced)
+        zero = jnp.zeros_like(r)
+        no = jnp.zeros_like(radial)
+        return jnp.stack([r - lim, zero, zero], axis=1), jnp.stack([radial, no, no], axis=1)
     s, tau = swing_twist(arm, q)
     _, _, sigma = _safe_norm(s)
     sigma = sigma[:, 0]
     smax, twisted, _, half = _swing_twist_bounds(arm, q.dtype)
     d = jnp.abs(twist_from_middle(arm, tau))
-    lim = jnp.where(jnp.isfinite(arm.ball_limit), arm.ball_limit, 1.0)
     g = jnp.stack([r - lim, sigma - smax, d - half], axis=1)
     cos_half = jnp.maximum(jnp.cos(0.5 * jnp.minimum(sigma, smax)), 0.05)
     st = swing_twist_limited(arm)
     active = jnp.stack(
         [
-            ball & jnp.isfinite(arm.ball_limit) & (r >= lim * (1 - 16 * eps)),
+            radial,
             st & jnp.isfinite(arm.swing_limit) & (sigma >= smax - 4 * _hair(q.dtype)),
             st & twisted & (d >= half - 4 * _hair(q.dtype) / cos_half),
         ],
