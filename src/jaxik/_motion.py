@@ -41,7 +41,7 @@ from ._limits import (
     within_limits,
     wrap_angle,
 )
-from ._solve import _TRACES, DEFAULT_TOL, bucket, get_solver, solve
+from ._solve import _TRACES, DEFAULT_TOL, _first, append_copies, bucket, get_solver, solve
 from ._solver import AbstractSolver
 
 TIMINGS: dict[str, Callable] = {
@@ -116,20 +116,21 @@ def _check_frames(frames) -> int:
 def _interpolate(arm: Arm, q0, q1, s):
     ball = (arm.joint_types == BALL)[:, None]
 
-    st = swing_twist_limited(arm)[:, None]
-    s0, tau0 = swing_twist(arm, q0)
-    s1, tau1 = swing_twist(arm, q1)
-    # each key's twist as the representative inside its range (no seam at ±π); a free
-    # twist goes the short way round
-    free = ~jnp.isfinite(arm.twist_lower)
-    tau0 = twist_in_range(arm, tau0)
-    tau1 = jnp.where(free, tau0 + wrap_angle(tau1 - tau0), twist_in_range(arm, tau1))
+    if arm.has_swing_twist:
+        s0, tau0 = swing_twist(arm, q0)
+        s1, tau1 = swing_twist(arm, q1)
+        # each key's twist as the representative inside its range (no seam at ±π); a
+        # free twist goes the short way round
+        free = ~jnp.isfinite(arm.twist_lower)
+        tau0 = twist_in_range(arm, tau0)
+        tau1 = jnp.where(free, tau0 + wrap_angle(tau1 - tau0), twist_in_range(arm, tau1))
 
     def at(si):
         lin = (1.0 - si) * q0 + si * q1
         rot = jax.vmap(slerp_rotvec, in_axes=(0, 0, None))(q0, q1, si)
         if arm.has_swing_twist:
             s, tau = (1.0 - si) * s0 + si * s1, (1.0 - si) * tau0 + si * tau1
+            st = swing_twist_limited(arm)[:, None]
             rot = jnp.where(st, from_swing_twist(arm, s, tau), rot)
         return project(arm, jnp.where(ball, rot, lin))
 
@@ -284,7 +285,7 @@ def follow_batch(
     if size != batch:
         arms, goals, q0, k = _grow_runs(arms, goals, q0, k, size)
     motion = _follow_batch_jit(solver, arms, goals, q0, k, tol_arr, devices)
-    return motion if size == batch else _first_runs(motion, batch)
+    return motion if size == batch else _first(motion, batch)
 
 
 @functools.partial(jax.jit, static_argnums=4)
@@ -292,18 +293,12 @@ def _grow_runs(arms: Arm, goals, q0, steps, size: int):
     """``size`` runs: copies of the last run with no steps a frame, so that a padding
     run costs its frames' evaluations only (as `solve_batch` pads, `_solve.bucket`)."""
     extra = size - goals.shape[0]
-
-    def grow(x, row):
-        return jnp.concatenate([x, jnp.broadcast_to(row, (extra,) + row.shape)])
-
     if arms.joint_types.ndim == 2:
-        arms = jax.tree_util.tree_map(lambda x: grow(x, x[-1]), arms)
-    return arms, grow(goals, goals[-1]), grow(q0, q0[-1]), grow(steps, jnp.zeros_like(steps[-1]))
-
-
-@functools.partial(jax.jit, static_argnums=1)
-def _first_runs(motion: Motion, batch: int) -> Motion:
-    return jax.tree_util.tree_map(lambda x: x[:batch], motion)
+        arms = jax.tree_util.tree_map(lambda x: append_copies(x, x[-1], extra), arms)
+    rows = (goals[-1], q0[-1], jnp.zeros_like(steps[-1]))
+    return arms, *(
+        append_copies(x, r, extra) for x, r in zip((goals, q0, steps), rows, strict=True)
+    )
 
 
 def animate(

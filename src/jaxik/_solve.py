@@ -383,9 +383,9 @@ def solve_batch(arms: Arm, goals: Float[Array, "batch 3"], q0=None, **kwargs) ->
 
 
 @functools.partial(jax.jit, static_argnums=1)
-def _first(sol: Solution, batch: int) -> Solution:
-    """The first ``batch`` rows of a padded batch's solution (compiled: eager slicing
-    of its fields cost milliseconds)."""
+def _first(sol, batch: int):
+    """The first ``batch`` rows of a padded batch's result — a `Solution`, or any pytree
+    of batch-first arrays (compiled: eager slicing of its fields cost milliseconds)."""
     return jax.tree_util.tree_map(lambda x: x[:batch], sol)
 
 
@@ -422,13 +422,14 @@ def _grow(arms: Arm, goals, q0, size: int):
     last = jax.tree_util.tree_map(lambda x: x[-1], arms) if batched else arms
     q_last = project(last, q0[-1])
     g_last = effector(last, q_last)
-
-    def grow(x, row):
-        return jnp.concatenate([x, jnp.broadcast_to(row, (extra,) + row.shape)])
-
     if batched:
-        arms = jax.tree_util.tree_map(lambda x: grow(x, x[-1]), arms)
-    return arms, grow(goals, g_last), grow(q0, q_last)
+        arms = jax.tree_util.tree_map(lambda x: append_copies(x, x[-1], extra), arms)
+    return arms, append_copies(goals, g_last, extra), append_copies(q0, q_last, extra)
+
+
+def append_copies(x, row, extra: int):
+    """``x`` (batch first) with ``extra`` copies of ``row`` after it: batch padding."""
+    return jnp.concatenate([x, jnp.broadcast_to(row, (extra,) + row.shape)])
 
 
 def compile_batch(arms: Arm, goals: Float[Array, "batch 3"], q0=None, **kwargs):
