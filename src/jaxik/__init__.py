@@ -30,6 +30,7 @@ if TYPE_CHECKING:
         concat_arms as concat_arms,
         repeat_arms as repeat_arms,
         stack_arms as stack_arms,
+        urdf_joints as urdf_joints,
     )
     from ._jacobian import (
         ball_jacobian_map as ball_jacobian_map,
@@ -39,6 +40,7 @@ if TYPE_CHECKING:
     from ._kinematics import (
         Frames as Frames,
         end_effector as end_effector,
+        end_pose as end_pose,
         forward as forward,
         frames as frames,
     )
@@ -83,6 +85,7 @@ if TYPE_CHECKING:
     )
     from ._viewer.server import Viewer as Viewer
     from ._viewer.session import JointSpec as JointSpec, Session as Session
+    from .robots import PANDA_URDF as PANDA_URDF
 
 _MODULES = {  # where each public name lives
     "._arm": (
@@ -97,9 +100,10 @@ _MODULES = {  # where each public name lives
         "concat_arms",
         "repeat_arms",
         "stack_arms",
+        "urdf_joints",
     ),
     "._jacobian": ("ball_jacobian_map", "heuristic_ball_axis", "jacobian"),
-    "._kinematics": ("Frames", "end_effector", "forward", "frames"),
+    "._kinematics": ("Frames", "end_effector", "end_pose", "forward", "frames"),
     "._limits": ("from_unconstrained", "project", "to_unconstrained", "within_limits"),
     "._motion": ("Motion", "animate", "follow", "follow_batch", "interpolate"),
     "._sample": ("mixed_batch", "random_pose", "reachable_goals"),
@@ -119,6 +123,7 @@ _MODULES = {  # where each public name lives
     ),
     "._viewer.server": ("Viewer",),
     "._viewer.session": ("JointSpec", "Session"),
+    ".robots": ("PANDA_URDF",),
 }
 _WHERE = {name: module for module, names in _MODULES.items() for name in names}
 

@@ -81,9 +81,15 @@ def _per_joint(value, n: int, name: str, width: int | None = None) -> np.ndarray
 class Arm(eqx.Module):
     """A serial chain of n joints; joint i is followed by a link offset.
 
-    Kinematics (R₀ = I, p₀ = 0): hinge Rᵢ = Rᵢ₋₁·exp(θ[aᵢ]×); prismatic Rᵢ = Rᵢ₋₁;
+    Kinematics (R₀ = I, p₀ = ``base``): hinge Rᵢ = Rᵢ₋₁·exp(θ[aᵢ]×); prismatic Rᵢ = Rᵢ₋₁;
     ball Rᵢ = Rᵢ₋₁·exp([ωᵢ]×); then pᵢ = pᵢ₋₁ + Rᵢ·(linkᵢ + dᵢ·aᵢ) with dᵢ the prismatic
-    extension (0 for other joints). The end effector is E = pₙ.
+    extension (0 for other joints). The end effector is E = pₙ, and the tip's frame
+    (its orientation, for pose goals) Rₙ·``tip``. ``base`` (default 0) places joint 1;
+    ``tip`` (default I) is a fixed rotation of the tip after the last joint. A chain
+    with fixed rotations between its joints (a URDF's joint origins) needs no more: a
+    fixed rotation O moves through a joint, O·exp(θ[a]×) = exp(θ[Oa]×)·O, so
+    `from_urdf` carries every origin rotation on to the tip, rotating the axes and
+    offsets after it (exact, and the kernel pays nothing for it).
 
     Limits live in padded form: a box ``[lower, upper]`` per slot (hinge θ, prismatic d;
     ±inf means off; unused slots [0, 0]) and, for a ball joint, one of two kinds (inf
@@ -108,8 +114,15 @@ class Arm(eqx.Module):
     #: from concrete data (`stack_arms` gives a batch the members' "any"); True when
     #: built from traced arrays.
     has_swing_twist: bool | None = eqx.field(static=True, default=None)
+    base: Float[Array, "3"] = None  # type: ignore[assignment]  # (filled in: 0)
+    tip: Float[Array, "3 3"] = None  # type: ignore[assignment]  # (filled in: I)
 
     def __post_init__(self):
+        batch = self.links.shape[:-2]
+        if self.base is None:
+            self.base = jnp.zeros(batch + (3,), self.links.dtype)
+        if self.tip is None:
+            self.tip = jnp.broadcast_to(jnp.eye(3, dtype=self.links.dtype), batch + (3, 3))
         if self.has_swing_twist is None:
             limits = (self.joint_types, self.swing_limit, self.twist_lower)
             concrete = all(_is_concrete(x) for x in limits)
@@ -139,6 +152,8 @@ class Arm(eqx.Module):
             ("swing_limit", self.swing_limit, (n,)),
             ("twist_lower", self.twist_lower, (n,)),
             ("twist_upper", self.twist_upper, (n,)),
+            ("base", self.base, (3,)),
+            ("tip", self.tip, (3, 3)),
         ]:
             if tuple(x.shape) != shape:
                 raise ValueError(f"Arm.{name} must have shape {shape}, got {tuple(x.shape)}")
@@ -149,6 +164,13 @@ class Arm(eqx.Module):
             raise ValueError(f"link offsets must be finite, got {links.tolist()}")
         if not np.isfinite(axes).all():
             raise ValueError(f"joint axes must be finite, got {axes.tolist()}")
+        if not np.isfinite(np.asarray(self.base)).all():
+            raise ValueError(f"the base position must be finite, got {np.asarray(self.base)}")
+        tip = np.asarray(self.tip, np.float64)
+        if not np.isfinite(tip).all() or not np.allclose(tip @ tip.T, np.eye(3), atol=1e-5):
+            raise ValueError(f"the tip rotation must be a rotation matrix, got {tip.tolist()}")
+        if np.linalg.det(tip) < 0:
+            raise ValueError(f"the tip rotation must have determinant +1, got {tip.tolist()}")
         norms = np.linalg.norm(axes, axis=1)
         if not np.allclose(norms[t != BALL], 1.0, atol=1e-5):
             raise ValueError(f"hinge and prismatic axes must be unit vectors, norms {norms}")
@@ -304,6 +326,43 @@ class Arm(eqx.Module):
             code=code.upper(),
         )
 
+    @classmethod
+    def from_urdf(cls, source, *, tip: str, base: str | None = None, dtype=None) -> "Arm":
+        """The serial chain from link ``base`` (default: the URDF's root link) to link
+        ``tip`` of a URDF (a file path or the XML text).
+
+        Revolute joints become hinges with their limits, continuous joints unlimited
+        hinges, prismatic joints slides; fixed joints and every joint origin (xyz, rpy)
+        fold into the offsets, ``base`` and ``tip`` (see `_urdf`), so `end_pose` is
+        the URDF's pose of ``tip``. q follows the moving joints from base to tip
+        (`urdf_joints` names them). A mimic, floating or planar joint on the path, a
+        link that is the child of two joints, or a missing link is a ``ValueError``.
+        """
+        from ._urdf import parse
+
+        chain = parse(source, tip=tip, base=base)
+        n = len(chain.code)
+        lower, upper = np.zeros((n, 3)), np.zeros((n, 3))
+        lower[:, 0], upper[:, 0] = chain.lower, chain.upper
+        dtype = default_float() if dtype is None else dtype
+        if jnp.dtype(dtype) not in (jnp.dtype(jnp.float32), jnp.dtype(jnp.float64)):
+            raise ValueError(f"dtype must be float32 or float64, got {jnp.dtype(dtype)}")
+        f = lambda x: jnp.asarray(x, dtype=dtype)  # noqa: E731
+        return cls(
+            joint_types=jnp.asarray(_check_code(chain.code), dtype=jnp.int32),
+            axes=f(chain.axes),
+            links=f(chain.links),
+            lower=f(lower),
+            upper=f(upper),
+            ball_limit=f(np.full(n, np.inf)),
+            swing_limit=f(np.full(n, np.inf)),
+            twist_lower=f(np.full(n, -np.inf)),
+            twist_upper=f(np.full(n, np.inf)),
+            code=chain.code,
+            base=f(chain.base),
+            tip=f(chain.tip),
+        )
+
     # -- layout -----------------------------------------------------------------
     @property
     def n_joints(self) -> int:
@@ -362,7 +421,9 @@ class Arm(eqx.Module):
         """The solvers' default start pose (padded): bent, within limits, non-singular.
 
         Hinges at 0.4 rad, prismatic joints at +0.1, ball joints at ω = (0.3, 0.2, 0.3);
-        projected onto the limits.
+        a hinge or slide whose range does not contain that value starts at its range's
+        middle (a Panda's elbow, in [−3.07, −0.07], would otherwise start straight at its
+        limit); then projected onto the limits.
         """
         t = self.joint_types[..., None]
         slot0 = jnp.arange(3) == 0
@@ -370,6 +431,10 @@ class Arm(eqx.Module):
         hinge = jnp.where(slot0, _START_HINGE, 0.0).astype(self.dtype)
         pris = jnp.where(slot0, _START_PRISMATIC, 0.0).astype(self.dtype)
         q = jnp.where(t == BALL, ball, jnp.where(t == HINGE, hinge, pris))
+        inside = (q >= self.lower) & (q <= self.upper)
+        finite = jnp.isfinite(self.lower) & jnp.isfinite(self.upper)
+        middle = 0.5 * (jnp.where(finite, self.lower, 0.0) + jnp.where(finite, self.upper, 0.0))
+        q = jnp.where((t != BALL) & ~inside & finite, middle, q)
         return project(self, q)
 
 
@@ -384,6 +449,8 @@ ARRAY_FIELDS = (
     "swing_limit",
     "twist_lower",
     "twist_upper",
+    "base",
+    "tip",
 )
 
 
@@ -446,6 +513,14 @@ def repeat_arms(arms: Sequence[Arm], counts: Sequence[int]) -> Arm:
     stacked = stack_arms(arms)
     reps = np.asarray(counts)
     return jax.tree_util.tree_map(lambda x: jnp.repeat(x, reps, axis=0), stacked)
+
+
+def urdf_joints(source, *, tip: str, base: str | None = None) -> list[str]:
+    """The names of the moving joints of `Arm.from_urdf`'s chain, base to tip: the
+    order of its joint vector q."""
+    from ._urdf import parse
+
+    return list(parse(source, tip=tip, base=base).names)
 
 
 def all_codes(n: int = 3) -> list[str]:

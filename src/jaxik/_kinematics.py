@@ -7,6 +7,8 @@ vmapped call can mix codes. Per joint i, with slots s = q[i]:
     translation      t_local = d·a  (prismatic), 0 otherwise
     R_i = R_{i-1} · exp([ω_local]×),   p_i = p_{i-1} + R_i · (link_i + t_local)
 
+from R_0 = I and p_0 = ``arm.base``; the tip's orientation is R_n · ``arm.tip``.
+
 The kernel (`chain`) is written components-first (see `_so3`): a pose is (n, 3, *lanes)
 and the arm's fields carry the same trailing lane axes (`Lanes`; a lane axis of size 1
 broadcasts one shared arm over every lane). With no lane axes it is the plain (n, 3)
@@ -38,6 +40,8 @@ class Lanes(eqx.Module):
     swing_limit: Float[Array, "n ..."]
     twist_lower: Float[Array, "n ..."]
     twist_upper: Float[Array, "n ..."]
+    base: Float[Array, "3 ..."]
+    tip: Float[Array, "3 3 ..."]
     has_swing_twist: bool = eqx.field(static=True, default=True)  # see `Arm`
 
 
@@ -85,7 +89,7 @@ def chain(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]):
     rot, trans = local_motion(arm, q)
     lanes_shape = q.shape[2:]
     R = _so3.eye(q.dtype, lanes_shape)
-    p = jnp.zeros((3,) + lanes_shape, q.dtype)
+    p = jnp.broadcast_to(arm.base, (3,) + lanes_shape).astype(q.dtype)
     Rs, ps = [R], [p]
     for i in range(q.shape[0]):
         R = _so3.mm(R, _so3.exp(rot[i]))
@@ -98,6 +102,11 @@ def chain(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]):
 def effector(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]) -> Float[Array, "3 *lanes"]:
     """E(q), lanes-last (the kernel's end effector)."""
     return chain(arm, q)[0][-1]
+
+
+def tip_rotation(arm: "Arm | Lanes", Rs: list) -> Float[Array, "3 3 *lanes"]:
+    """The tip's orientation Rₙ·tip from the kernel's rotations."""
+    return _so3.mm(Rs[-1], jnp.broadcast_to(arm.tip, Rs[-1].shape))
 
 
 def frames(arm: Arm, q) -> Frames:
@@ -114,3 +123,13 @@ def forward(arm: Arm, q) -> Float[Array, "n+1 3"]:
 def end_effector(arm: Arm, q) -> Float[Array, "3"]:
     """The end-effector position E(q), shape (3,)."""
     return effector(arm, _check_q(arm, q))
+
+
+def end_pose(arm: Arm, q) -> Float[Array, "4 4"]:
+    """The tip's pose as a homogeneous transform [[R, E], [0, 1]], shape (4, 4): its
+    orientation Rₙ·``arm.tip`` and its position E(q) (the target form of a pose goal)."""
+    ps, Rs = chain(arm, _check_q(arm, q))
+    R = tip_rotation(arm, Rs)
+    top = jnp.concatenate([R, ps[-1][:, None]], axis=1)
+    bottom = jnp.asarray([[0, 0, 0, 1]], top.dtype)
+    return jnp.concatenate([top, bottom], axis=0)

@@ -1,0 +1,7 @@
+"""Robot files shipped with jaxik (kinematics only)."""
+
+from pathlib import Path
+
+#: The Franka Emika Panda's URDF (from pybullet_data, Apache-2.0: ``LICENSE.txt`` here);
+#: ``jaxik.Arm.from_urdf(jaxik.PANDA_URDF, tip="panda_hand")`` is its 7-joint arm.
+PANDA_URDF = str(Path(__file__).with_name("panda.urdf"))

@@ -1,0 +1,201 @@
+"""URDF chains: the parser's joint kinds and errors, and forward kinematics against
+Pinocchio (an independent implementation reading the same file)."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import jaxik as jk
+
+# a chain with every joint kind the parser takes: revolute, continuous, prismatic and
+# fixed joints, origins with rpy, a non-unit axis, a fixed joint before the first moving
+# joint and two after the last, and an off-path branch with a mimic joint
+SAMPLE = """<robot name="sample">
+  <link name="world"/> <link name="base"/> <link name="a"/> <link name="b"/>
+  <link name="c"/> <link name="d"/> <link name="flange"/> <link name="tool"/>
+  <link name="finger"/>
+  <joint name="mount" type="fixed">
+    <parent link="world"/><child link="base"/>
+    <origin xyz="0.1 -0.2 0.3" rpy="0.3 -0.2 0.5"/>
+  </joint>
+  <joint name="j1" type="revolute">
+    <parent link="base"/><child link="a"/>
+    <origin xyz="0 0 0.2" rpy="0 0 0"/><axis xyz="0 0 2"/>
+    <limit lower="-2.5" upper="2.5" effort="1" velocity="1"/>
+  </joint>
+  <joint name="j2" type="prismatic">
+    <parent link="a"/><child link="b"/>
+    <origin xyz="0.05 0 0.3" rpy="1.2 0.1 -0.4"/><axis xyz="0.6 0 0.8"/>
+    <limit lower="-0.1" upper="0.25" effort="1" velocity="1"/>
+  </joint>
+  <joint name="j3" type="continuous">
+    <parent link="b"/><child link="c"/>
+    <origin xyz="0.2 0.1 0" rpy="-0.7 0.4 2.0"/><axis xyz="1 0 0"/>
+  </joint>
+  <joint name="j4" type="revolute">
+    <parent link="c"/><child link="d"/>
+    <origin xyz="0 0.25 0.05" rpy="0 1.5707963267948966 0"/><axis xyz="0 1 0"/>
+    <limit lower="-1.0" upper="2.0" effort="1" velocity="1"/>
+  </joint>
+  <joint name="flange_joint" type="fixed">
+    <parent link="d"/><child link="flange"/><origin xyz="0 0 0.1" rpy="0 0 0.785"/>
+  </joint>
+  <joint name="tool_joint" type="fixed">
+    <parent link="flange"/><child link="tool"/><origin xyz="0.03 0 0.12" rpy="0.2 0.3 0"/>
+  </joint>
+  <joint name="finger_joint" type="prismatic">
+    <parent link="d"/><child link="finger"/><axis xyz="0 1 0"/>
+    <limit lower="0" upper="0.04" effort="1" velocity="1"/><mimic joint="j4"/>
+  </joint>
+</robot>"""
+
+
+def _pinocchio_pose(urdf: str, names, q, tip: str, base: str | None = None) -> np.ndarray:
+    """The 4×4 pose of ``tip`` (relative to ``base``) for the joints ``names`` at q,
+    every other joint at 0 — computed by Pinocchio."""
+    model = pin.buildModelFromXML(urdf)
+    data = model.createData()
+    x = pin.neutral(model)
+    for name, value in zip(names, q, strict=True):
+        jid = model.getJointId(name)
+        joint = model.joints[jid]
+        if joint.nq == 2:  # a continuous joint: (cos, sin)
+            x[joint.idx_q : joint.idx_q + 2] = np.cos(value), np.sin(value)
+        else:
+            x[joint.idx_q] = value
+    pin.forwardKinematics(model, data, x)
+    pin.updateFramePlacements(model, data)
+    pose = data.oMf[model.getFrameId(tip)]
+    if base is not None:
+        pose = data.oMf[model.getFrameId(base)].inverse() * pose
+    return np.asarray(pose.homogeneous)
+
+
+def _random_in_limits(arm: jk.Arm, rng, count: int) -> np.ndarray:
+    lo, hi = np.asarray(arm.lower[:, 0]), np.asarray(arm.upper[:, 0])
+    lo, hi = np.where(np.isfinite(lo), lo, -np.pi), np.where(np.isfinite(hi), hi, np.pi)
+    return rng.uniform(lo, hi, size=(count, arm.n_joints))
+
+
+def _urdf_text(path: str) -> str:
+    with open(path, encoding="utf-8") as f:
+        return f.read()
+
+
+def test_panda_pose_matches_pinocchio():
+    arm = jk.Arm.from_urdf(jk.PANDA_URDF, tip="panda_hand")
+    names = jk.urdf_joints(jk.PANDA_URDF, tip="panda_hand")
+    assert arm.code == "HHHHHHH"
+    assert names == [f"panda_joint{i}" for i in range(1, 8)]
+    rng = np.random.default_rng(7)
+    text = _urdf_text(jk.PANDA_URDF)
+    for q in _random_in_limits(arm, rng, 25):
+        ours = np.asarray(jk.end_pose(arm, q))
+        theirs = _pinocchio_pose(text, names, q, "panda_hand")
+        np.testing.assert_allclose(ours, theirs, atol=1e-9, rtol=0)
+        np.testing.assert_allclose(np.asarray(jk.end_effector(arm, q)), theirs[:3, 3], atol=1e-9)
+
+
+def test_panda_chain_from_an_inner_base_matches_pinocchio():
+    arm = jk.Arm.from_urdf(jk.PANDA_URDF, tip="panda_link8", base="panda_link2")
+    names = jk.urdf_joints(jk.PANDA_URDF, tip="panda_link8", base="panda_link2")
+    assert names == [f"panda_joint{i}" for i in range(3, 8)]
+    rng = np.random.default_rng(8)
+    text = _urdf_text(jk.PANDA_URDF)
+    for q in _random_in_limits(arm, rng, 10):
+        theirs = _pinocchio_pose(text, names, q, "panda_link8", base="panda_link2")
+        np.testing.assert_allclose(np.asarray(jk.end_pose(arm, q)), theirs, atol=1e-9)
+
+
+def test_every_joint_kind_matches_pinocchio():
+    arm = jk.Arm.from_urdf(SAMPLE, tip="tool")
+    assert arm.code == "HPHH"
+    assert jk.urdf_joints(SAMPLE, tip="tool") == ["j1", "j2", "j3", "j4"]
+    np.testing.assert_allclose(np.asarray(arm.lower[:, 0]), [-2.5, -0.1, -np.inf, -1.0])
+    np.testing.assert_allclose(np.asarray(arm.upper[:, 0]), [2.5, 0.25, np.inf, 2.0])
+    rng = np.random.default_rng(9)
+    for q in _random_in_limits(arm, rng, 25):
+        theirs = _pinocchio_pose(SAMPLE, ["j1", "j2", "j3", "j4"], q, "tool")
+        np.testing.assert_allclose(np.asarray(jk.end_pose(arm, q)), theirs, atol=1e-12)
+
+
+def test_a_hand_worked_chain():
+    # base at (0, 0, 1); a hinge about z, then 1 m along x to a slide along x, then a
+    # fixed quarter turn about z to the tip: at θ = 90°, d = 0.5 the tip is at
+    # (0, 1.5, 1) and faces +x rotated twice by a quarter turn (a half turn about z)
+    urdf = """<robot name="hand">
+      <link name="l0"/><link name="l1"/><link name="l2"/><link name="tip"/>
+      <joint name="h" type="continuous"><parent link="l0"/><child link="l1"/>
+        <origin xyz="0 0 1"/><axis xyz="0 0 1"/></joint>
+      <joint name="s" type="prismatic"><parent link="l1"/><child link="l2"/>
+        <origin xyz="1 0 0"/><axis xyz="1 0 0"/><limit lower="0" upper="1"/></joint>
+      <joint name="f" type="fixed"><parent link="l2"/><child link="tip"/>
+        <origin rpy="0 0 1.5707963267948966"/></joint>
+    </robot>"""
+    arm = jk.Arm.from_urdf(urdf, tip="tip", dtype=np.float32)
+    assert arm.dtype == np.float32
+    pose = np.asarray(jk.end_pose(arm, np.array([np.pi / 2, 0.5], np.float32)))
+    np.testing.assert_allclose(pose[:3, 3], [0.0, 1.5, 1.0], atol=1e-6)
+    np.testing.assert_allclose(pose[:3, :3], np.diag([-1.0, -1.0, 1.0]), atol=1e-6)
+
+
+def test_the_panda_default_pose_is_inside_its_limits_and_bent():
+    arm = jk.Arm.from_urdf(jk.PANDA_URDF, tip="panda_hand")
+    q = np.asarray(arm.default_pose()[:, 0])
+    lo, hi = np.asarray(arm.lower[:, 0]), np.asarray(arm.upper[:, 0])
+    assert np.all((q > lo) & (q < hi)), (q, lo, hi)  # strictly inside: the elbow is bent
+    assert q[3] < -1.0  # joint 4's range is [−3.07, −0.07]: its middle, not 0.4
+
+
+def _replace(old: str, new: str) -> str:
+    assert old in SAMPLE
+    return SAMPLE.replace(old, new)
+
+
+@pytest.mark.parametrize(
+    ("source", "tip", "base", "message"),
+    [
+        (SAMPLE, "nowhere", None, "tip link 'nowhere' is not in the URDF"),
+        (SAMPLE, "tool", "nowhere", "base link 'nowhere' is not in the URDF"),
+        (SAMPLE, "c", "finger", "link 'finger' is not on the path"),
+        (SAMPLE, "finger", None, "mimics another joint"),
+        (SAMPLE, "base", None, "no revolute, continuous or prismatic joint"),
+        (_replace('name="j3" type="continuous"', 'name="j3" type="floating"'), "tool", None,
+         "floating joints are not supported"),
+        (_replace('name="j3" type="continuous"', 'name="j3" type="planar"'), "tool", None,
+         "planar joints are not supported"),
+        (_replace('name="j3" type="continuous"', 'name="j3" type="screw"'), "tool", None,
+         "unknown joint type 'screw'"),
+        (_replace('<parent link="flange"/>', '<parent link="ghost"/>'), "tool", None,
+         "its parent link 'ghost' is not a link"),
+        (_replace('<child link="finger"/>', '<child link="d"/>'), "tool", None,
+         "link 'd' is the child of joints"),
+        (_replace('<limit lower="-1.0" upper="2.0"', '<limit upper="2.0"'), "tool", None,
+         "needs <limit lower=...>"),
+        (_replace('lower="-1.0" upper="2.0"', 'lower="2.5" upper="2.0"'), "tool", None,
+         "lower limit 2.5 > upper limit 2.0"),
+        (_replace('<axis xyz="1 0 0"/>', '<axis xyz="0 0 0"/>'), "tool", None,
+         "its axis must be non-zero"),
+        (_replace('xyz="0.2 0.1 0"', 'xyz="0.2 0.1"'), "tool", None,
+         "xyz needs 3 finite numbers"),
+        (_replace('xyz="0.2 0.1 0"', 'xyz="0.2 one 0"'), "tool", None, "is not numbers"),
+        (SAMPLE.replace('<link name="c"/>', '<link name="c"/><link name="c"/>'), "tool", None,
+         "names link(s) ['c'] more than once"),
+        ("<robot><link", "tool", None, "not valid XML"),
+        ("<model/>", "tool", None, "root element is <robot>"),
+        ("/no/such/file.urdf", "tool", None, "no URDF file at '/no/such/file.urdf'"),
+        (3.0, "tool", None, "a file path or an XML string"),
+    ],
+)  # fmt: skip
+def test_urdf_errors_name_the_problem(source, tip, base, message):
+    with pytest.raises(ValueError, match=None) as err:
+        jk.Arm.from_urdf(source, tip=tip, base=base)
+    assert message in str(err.value)
+
+
+def test_a_urdf_file_path_and_bad_dtype(tmp_path):
+    path = tmp_path / "sample.urdf"
+    path.write_text(SAMPLE)
+    assert jk.Arm.from_urdf(path, tip="tool").code == "HPHH"
+    with pytest.raises(ValueError, match="dtype must be float32 or float64"):
+        jk.Arm.from_urdf(path, tip="tool", dtype=np.int32)
