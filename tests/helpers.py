@@ -104,14 +104,16 @@ def numpy_frames(arm: jk.Arm, q) -> tuple[np.ndarray, np.ndarray]:
     """Joint positions p_0 … p_n and rotations R_0 … R_n by an FK written here in NumPy
     float64, independent of jaxik's kernel: per joint a 4×4 homogeneous transform (hinge:
     Rodrigues about the unit axis; prismatic: a slide along it; ball: Rodrigues of ω),
-    then the link offset. ``arm`` one Arm or a stacked batch; ``q`` padded, (n, 3) or
-    (batch, n, 3); the results (…, n+1, 3) and (…, n+1, 3, 3)."""
+    then the link offset, from the arm's base position. ``arm`` one Arm or a stacked
+    batch; ``q`` padded, (n, 3) or (batch, n, 3); the results (…, n+1, 3) and
+    (…, n+1, 3, 3)."""
     q = np.asarray(q, np.float64)
     single = q.ndim == 2
     q = q[None] if single else q
     types = np.broadcast_to(np.asarray(arm.joint_types), q.shape[:2])
     axes = np.broadcast_to(np.asarray(arm.axes, np.float64), q.shape)
     links = np.broadcast_to(np.asarray(arm.links, np.float64), q.shape)
+    base = np.broadcast_to(np.asarray(arm.base, np.float64), (q.shape[0], 3))
 
     rot = numpy_rotation
     n = q.shape[1]
@@ -119,6 +121,8 @@ def numpy_frames(arm: jk.Arm, q) -> tuple[np.ndarray, np.ndarray]:
     rotations = np.zeros((q.shape[0], n + 1, 3, 3))
     for b in range(q.shape[0]):
         T = np.eye(4)
+        T[:3, 3] = base[b]
+        points[b, 0] = base[b]
         rotations[b, 0] = T[:3, :3]
         for i in range(n):
             J = np.eye(4)
@@ -136,6 +140,15 @@ def numpy_frames(arm: jk.Arm, q) -> tuple[np.ndarray, np.ndarray]:
             points[b, i + 1] = T[:3, 3]
             rotations[b, i + 1] = T[:3, :3]
     return (points[0], rotations[0]) if single else (points, rotations)
+
+
+def numpy_tip_pose(arm: jk.Arm, q) -> np.ndarray:
+    """One arm's tip pose (4, 4) by `numpy_frames`: the last frame turned by ``arm.tip``."""
+    points, rotations = numpy_frames(arm, q)
+    T = np.eye(4)
+    T[:3, :3] = rotations[-1] @ np.asarray(arm.tip, np.float64)
+    T[:3, 3] = points[-1]
+    return T
 
 
 def numpy_effector(arm: jk.Arm, q) -> np.ndarray:

@@ -75,3 +75,33 @@ def test_sdls_direction_is_buss_and_kims_from_the_svd():
             gamma = min(1.0, 1.0 / M) * sdls.max_step
             ref += phi * min(1.0, gamma / np.abs(phi).max())
         np.testing.assert_allclose(dq[..., b].reshape(9), ref, atol=1e-9 * (1 + abs(ref).max()))
+
+
+def test_six_by_six_eigh_and_cholesky_match_lapack():
+    """A pose goal's 6×6 Gram matrix (7 joints, 21 slots): the Jacobi eigenpairs (a loop
+    of sweeps) and the unrolled Cholesky solve, against NumPy."""
+    from jaxik._solver._gram import spd_solve
+
+    rng = np.random.default_rng(14)
+    lanes = 200
+    C = rng.normal(size=(7, 3, 6, lanes))
+    C[:, 1:] = 0.0  # hinges: one slot each
+    C[:5, :, :, :50] = 0.0  # two joints: rank 2 of 6
+    C[:, :, 3:, 50:100] *= 1e-5  # orientation rows nearly flat
+    A = gram(jnp.asarray(C))
+    w, U = eigh(A)
+    w = np.stack([np.asarray(x) for x in w])
+    U = np.array([[np.asarray(U[i][k]) for k in range(6)] for i in range(6)])
+    lam2 = 0.3
+    damped = [[A[r][s] + lam2 if r == s else A[r][s] for s in range(6)] for r in range(6)]
+    e = rng.normal(size=(6, lanes))
+    x = np.asarray(spd_solve(damped, jnp.asarray(e)))
+    for b in range(lanes):
+        J = C[..., b].reshape(21, 6).T
+        G = J @ J.T
+        ref = np.linalg.eigvalsh(G)
+        np.testing.assert_allclose(np.sort(w[:, b]), ref, rtol=0, atol=1e-12 * ref.max())
+        np.testing.assert_allclose(U[:, :, b].T @ U[:, :, b], np.eye(6), atol=1e-12)
+        np.testing.assert_allclose(G @ U[:, :, b], U[:, :, b] * w[:, b], atol=1e-11 * ref.max())
+        ref_x = np.linalg.solve(G + lam2 * np.eye(6), e[:, b])
+        np.testing.assert_allclose(x[:, b], ref_x, rtol=1e-10, atol=1e-12)

@@ -1,7 +1,8 @@
 """Derivatives of an IK solution q*(G, arm) by the implicit function theorem.
 
-At a solution returned by `solve`, q* minimises L(q) = ½‖G − E(q; arm)‖² over the limit
-set, so its free coordinates satisfy ∇_q L = 0. Differentiating that condition,
+At a solution returned by `solve`, q* minimises L(q) = ½‖r(q; arm, G)‖² over the limit
+set (r the goal's residual, `_goal`: G − E for a position, 6 rows for a pose), so its
+free coordinates satisfy ∇_q L = 0. Differentiating that condition,
 
     H dq = −(∂∇_q L/∂arm · d arm + ∂∇_q L/∂G · dG),      H = ∇²_q L,
 
@@ -29,13 +30,14 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from . import _goal
 from ._arm import BALL, Arm
-from ._kinematics import end_effector
+from ._kinematics import chain
 from ._limits import ball_bounds
 
 
 def _loss(arm: Arm, goal, q):
-    r = goal - end_effector(arm, q)
+    r = _goal.residual(arm, goal, *chain(arm, q))
     return 0.5 * jnp.sum(r * r)
 
 
@@ -49,7 +51,7 @@ def _zeros_like_tree(tree):
 
 @eqx.filter_custom_jvp
 def implicit_solution(
-    q_star: Float[Array, "n 3"], arm: Arm, goal: Float[Array, "3"], rcond: float
+    q_star: Float[Array, "n 3"], arm: Arm, goal: Float[Array, " k"], rcond: float
 ) -> Float[Array, "n 3"]:
     """q* itself, with the implicit derivative with respect to ``arm`` and ``goal``
     (see the module docstring). ``q_star`` must be a solution (padded); its own

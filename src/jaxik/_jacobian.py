@@ -27,7 +27,7 @@ from jaxtyping import Array, Float
 
 from . import _so3
 from ._arm import BALL, HINGE, PRISMATIC, Arm
-from ._kinematics import Frames, Lanes, _check_q, chain, effector
+from ._kinematics import Frames, Lanes, _check_q, chain, tip_rotation
 
 JacobianMethod = Literal["autodiff", "analytic", "heuristic", "tangent"]
 _METHODS = ("autodiff", "analytic", "heuristic", "tangent")
@@ -55,11 +55,18 @@ def heuristic_ball_axis(fr: Frames, goal: Float[Array, "3"]) -> Float[Array, "n 
 
 
 def columns(
-    arm: "Arm | Lanes", ps: list, Rs: list, ball_axis: Float[Array, "n 3 ..."] | None = None
-) -> Float[Array, "n 3 3 ..."]:
-    """Jacobian columns per joint and slot, (n, 3 slots, 3, *lanes). A ball joint's
-    slots rotate about the world axes, or (``ball_axis``, the heuristic) slot 0 about
-    that axis and the other two not at all."""
+    arm: "Arm | Lanes",
+    ps: list,
+    Rs: list,
+    ball_axis: Float[Array, "n 3 ..."] | None = None,
+    weight: Float[Array, "..."] | None = None,
+) -> Float[Array, "n 3 k ..."]:
+    """Jacobian columns per joint and slot, (n, 3 slots, k, *lanes): k = 3 position
+    rows, or with ``weight`` (a pose goal's orientation weight w) k = 6, the world
+    angular velocity rows times w after them (hinge: its axis; slide: 0; ball: the
+    world axes, or about ``ball_axis``). A ball joint's slots rotate about the world
+    axes, or (``ball_axis``, the heuristic) slot 0 about that axis and the other two
+    not at all."""
     E = ps[-1]
     cols = []
     for i in range(len(Rs) - 1):
@@ -73,21 +80,30 @@ def columns(
         else:
             ball = jnp.stack([_so3.cross(ball_axis[i], lever), zero, zero])
         is_ball = t == BALL
-        cols.append(
-            jnp.stack(
-                [
-                    jnp.where(is_ball, ball[0], slot0),
-                    jnp.where(is_ball, ball[1], zero),
-                    jnp.where(is_ball, ball[2], zero),
-                ]
-            )
-        )
+        slots = [
+            jnp.where(is_ball, ball[0], slot0),
+            jnp.where(is_ball, ball[1], zero),
+            jnp.where(is_ball, ball[2], zero),
+        ]
+        if weight is not None:
+            if ball_axis is None:
+                turn = _so3.eye(lever.dtype, lever.shape[1:])  # row k: e_k
+            else:
+                turn = jnp.stack([ball_axis[i], zero, zero])
+            spin0 = jnp.where(t == HINGE, w, 0.0)
+            spins = [
+                jnp.where(is_ball, turn[0], spin0),
+                jnp.where(is_ball, turn[1], zero),
+                jnp.where(is_ball, turn[2], zero),
+            ]
+            slots = [jnp.concatenate([a, weight * b]) for a, b in zip(slots, spins, strict=True)]
+        cols.append(jnp.stack(slots))
     return jnp.stack(cols)
 
 
-def as_matrix(cols: Float[Array, "n 3 3"]) -> Float[Array, "3 n*3"]:
-    """One arm's columns as the (3, 3n) padded Jacobian."""
-    return cols.reshape(-1, 3).T
+def as_matrix(cols: Float[Array, "n 3 k"]) -> Float[Array, "k n*3"]:
+    """One arm's columns as the (k, 3n) padded Jacobian."""
+    return cols.reshape(-1, cols.shape[-1]).T
 
 
 def retract(
@@ -132,37 +148,60 @@ def ball_jacobian_map(arm: Arm, q) -> Float[Array, "m m"]:
     return M
 
 
+def _world_spin(dR: Float[Array, "3 3 m"], R: Float[Array, "3 3"]) -> Float[Array, "3 m"]:
+    """The world angular velocities ω_j of a rotation's derivatives: [ω_j]× = dR_j·Rᵀ."""
+    W = jnp.einsum("abm,cb->acm", dR, R)
+    return jnp.stack([W[2, 1], W[0, 2], W[1, 0]])
+
+
 def jacobian(
     arm: Arm,
     q,
     method: JacobianMethod = "autodiff",
     goal: Float[Array, "3"] | None = None,
-) -> Float[Array, "3 m"]:
-    """∂E/∂q, shape (3, n_dof) for flat q or (3, 3n) for padded q (a column per slot).
+    pose: bool = False,
+) -> Float[Array, "k m"]:
+    """∂E/∂q, shape (3, n_dof) for flat q or (3, 3n) for padded q (a column per slot);
+    with ``pose=True`` the tip's 6×m Jacobian: below the position rows, the tip's world
+    angular velocity per unit of each coordinate (hinge: its axis; slide: 0; ball: the
+    world axes, for the analytic columns).
 
-    ``"autodiff"``: `jax.jacfwd` of `end_effector`, any joint mix. ``"analytic"``: the
-    seed's cross-product columns, world axes for ball joints. ``"heuristic"``: analytic,
-    but a ball joint has the single seed column about A = V × (G − p) (needs ``goal``).
-    ``"tangent"``: autodiff of E along `retract` at a zero step; equals ``"analytic"``.
+    ``"autodiff"``: `jax.jacfwd` of `end_effector` (and of the tip's rotation R, the
+    angular rows from dR·Rᵀ), any joint mix. ``"analytic"``: the seed's cross-product
+    columns, world axes for ball joints. ``"heuristic"``: analytic, but a ball joint has
+    the single seed column about A = V × (G − p) (needs ``goal``). ``"tangent"``:
+    autodiff along `retract` at a zero step; equals ``"analytic"``.
     """
     if method not in _METHODS:
         raise ValueError(f"unknown Jacobian method {method!r}; choose one of {_METHODS}")
+    if not isinstance(pose, bool):
+        raise ValueError(f"pose must be True or False, got {pose!r}")
     flat = jnp.ndim(q) == 1
     qp = _check_q(arm, q)
     if goal is not None:
         goal = jnp.asarray(goal, qp.dtype)
         if goal.shape != (3,):
-            raise ValueError(f"goal must have shape (3,), got {goal.shape}")
+            raise ValueError(f"goal must have shape (3,) (the position), got {goal.shape}")
     if method == "heuristic" and goal is None:
         raise ValueError("method='heuristic' needs the goal (the seed's ball axis uses it)")
-    if method == "autodiff":
-        J = jax.jacfwd(lambda x: effector(arm, x))(qp).reshape(3, -1)
-    elif method == "tangent":
-        _, Rs = chain(arm, qp)
-        J = jax.jacfwd(lambda s: effector(arm, retract(arm, qp, s, Rs)))(jnp.zeros_like(qp))
-        J = J.reshape(3, -1)
+
+    def tip(x):
+        ps, Rs = chain(arm, x)
+        return ps[-1], tip_rotation(arm, Rs)
+
+    if method in ("autodiff", "tangent"):
+        if method == "autodiff":
+            f, at = tip, qp
+        else:
+            _, Rs = chain(arm, qp)
+            f, at = (lambda s: tip(retract(arm, qp, s, Rs))), jnp.zeros_like(qp)
+        dE, dR = jax.jacfwd(f)(at)
+        J = dE.reshape(3, -1)
+        if pose:
+            J = jnp.concatenate([J, _world_spin(dR.reshape(3, 3, -1), tip(qp)[1])])
     else:
         ps, Rs = chain(arm, qp)
         axis = None if goal is None or method != "heuristic" else heuristic_axes(ps, goal)
-        J = as_matrix(columns(arm, ps, Rs, axis))
+        weight = jnp.ones((), qp.dtype) if pose else None
+        J = as_matrix(columns(arm, ps, Rs, axis, weight))
     return J[:, arm._flat_index()] if flat else J

@@ -18,11 +18,11 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float
 
-from . import _checks as checks
+from . import _checks as checks, _goal
 from ._arm import Arm, default_poses
 from ._driver import Policy, map_arms, solve_lanes
 from ._implicit import implicit_solution
-from ._kinematics import effector
+from ._kinematics import chain
 from ._limits import project
 from ._solution import Result, Solution
 from ._solver import (
@@ -92,7 +92,9 @@ class Options(eqx.Module):
       stalled (default: the solver's own);
     - ``history``: record attempt 0's error after every step (`Solution.history`);
     - ``chunk``: lanes per compiled chunk; ``devices``: the devices a batch is split
-      over (default: all of ``jax.devices()``); ``seed``: the random restart poses.
+      over (default: all of ``jax.devices()``); ``seed``: the random restart poses;
+    - ``orientation_weight``: w in a pose goal's residual [G − E; w·log(R_G R_Eᵀ)]
+      (metres per radian; data: changing it does not recompile). Pose goals only.
     """
 
     max_steps: int | None = None
@@ -104,6 +106,7 @@ class Options(eqx.Module):
     chunk: int = 16384
     seed: int = 0
     devices: Sequence | None = None
+    orientation_weight: float = 1.0
 
     def __check_init__(self):
         if self.max_steps is not None:
@@ -119,6 +122,8 @@ class Options(eqx.Module):
         checks.integer("seed", self.seed, least=0)
         if self.devices is not None and len(self.devices) == 0:
             raise ValueError("devices must name at least one device (or None for all)")
+        if not isinstance(self.orientation_weight, jax.core.Tracer):
+            checks.number("orientation_weight", self.orientation_weight, positive=True)
 
     def policy(self, solver: AbstractSolver) -> Policy:
         """The driver's static settings, the solver's defaults filled in."""
@@ -201,13 +206,42 @@ def _check_arm(arm) -> None:
         raise ValueError(f"arm must be a jaxik.Arm, got {type(arm).__name__}")
 
 
-def _prepare(arm: Arm, goal, q0):
+def goal_input(name: str, x, solver: AbstractSolver, opts: Options, dtype, batch: bool) -> Array:
+    """Checked goals in the driver's form: positions (…, 3) as they are, pose goals
+    (…, 4, 4) packed with the orientation weight (…, 13) (`_goal`)."""
+    if batch:
+        shapes = "(batch, 3) (positions) or (batch, 4, 4) (poses)"
+    else:
+        shapes = "(3,) (a position) or (4, 4) (a pose)"
+    nd = x.ndim if isinstance(x, jax.core.Tracer) else np.ndim(x)
+    if nd == (3 if batch else 2):  # pose goals
+        arr = _float_input(name, x, dtype, shapes, nd)
+        if arr.shape[-2:] != (4, 4):
+            raise ValueError(f"{name} must have shape {shapes}, got {tuple(arr.shape)}")
+        if not solver.pose_goals:
+            raise ValueError(
+                f"{type(solver).__name__} solves position goals only (shape "
+                f"{'(batch, 3)' if batch else '(3,)'}); "
+                "for pose goals use one of lm, dls, pinv, sdls, jt, jt-buss or optx-*"
+            )
+        _goal.check_pose(name, arr, dtype)
+        return _goal.pack(jnp.asarray(arr), opts.orientation_weight)
+    arr = _float_input(name, x, dtype, shapes, 2 if batch else 1)
+    if arr.shape[-1] != 3:
+        raise ValueError(f"{name} must have shape {shapes}, got {tuple(arr.shape)}")
+    if not isinstance(opts.orientation_weight, jax.core.Tracer) and opts.orientation_weight != 1:
+        raise ValueError(
+            "orientation_weight weighs a pose goal's orientation error; these goals are "
+            f"positions (shape {tuple(arr.shape)})"
+        )
+    return arr
+
+
+def _prepare(arm: Arm, goal, q0, solver: AbstractSolver, opts: Options):
     _check_arm(arm)
     if arm.joint_types.ndim != 1:
         raise ValueError("solve takes one arm; use solve_batch for a stacked arm batch")
-    goal = _float_input("goal", goal, arm.dtype, "(3,)", 1)
-    if goal.shape != (3,):
-        raise ValueError(f"goal must have shape (3,), got {goal.shape}")
+    goal = goal_input("goal", goal, solver, opts, arm.dtype, batch=False)
     if q0 is None:  # the default pose is made inside the compiled call
         return goal, None, arm.code is not None
     flat = jnp.ndim(q0) == 1
@@ -236,9 +270,7 @@ def prepare_batch(arms: Arm, goals, q0=None, *, solver="lm", **kwargs) -> tuple:
     solver = get_solver(solver)
     opts = options(**kwargs)
     _check_arm(arms)
-    goals = _float_input("goals", goals, arms.dtype, "(batch, 3)", 2)
-    if goals.shape[1] != 3:
-        raise ValueError(f"goals must have shape (batch, 3), got {goals.shape}")
+    goals = goal_input("goals", goals, solver, opts, arms.dtype, batch=True)
     batch = goals.shape[0]
     arm_batched = arms.joint_types.ndim == 2
     if arm_batched and arms.joint_types.shape[0] != batch:
@@ -289,7 +321,9 @@ def _solutions(solver, arms, goals, q0, tol, policy, chunk, devices) -> Solution
     rcond = float(np.sqrt(np.finfo(q.dtype).eps))
     arm_axis = 0 if batched else None
     q = jax.vmap(implicit_solution, in_axes=(0, arm_axis, 0, None))(q, arms, goals, rcond)
-    r = goals - jax.vmap(effector, in_axes=(arm_axis, 0))(arms, q)
+    r = jax.vmap(lambda a, g, x: _goal.residual(a, g, *chain(a, x)), in_axes=(arm_axis, 0, 0))(
+        arms, goals, q
+    )
     sq = jnp.sum(r * r, axis=-1)
     e = jnp.where(sq > 0, jnp.sqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)  # finite at 0
     # the driver's value with the solution's derivative; where the squared error
@@ -330,19 +364,22 @@ _solve_static = jax.jit(_solve_one, static_argnums=(0, 5, 6, 7))
 
 def solve(
     arm: Arm,
-    goal: Float[Array, "3"],
+    goal: Float[Array, "3"] | Float[Array, "4 4"],
     q0: Float[Array, "..."] | None = None,
     *,
     solver: "str | AbstractSolver" = "lm",
     **kwargs,
 ) -> Solution:
-    """Position IK: q within the joint limits minimising ‖G − E(q)‖.
+    """IK: q within the joint limits minimising ‖r(q)‖ — for a position goal G (3,)
+    r = G − E(q); for a pose goal, a (4, 4) transform [[R_G, G], [0, 1]] of the tip,
+    r = [G − E(q); w·log(R_G·R_Eᵀ)] (the orientation error in the world frame, radians,
+    weighted by ``orientation_weight`` w; see `_goal`).
 
     ``q0`` (flat or padded) defaults to `Arm.default_pose` (a bent, non-singular pose);
     a ``q0`` outside the limits is projected onto them. ``solver`` is a solver object
     or a short name (`SOLVERS`; default ``"lm"``, jaxik's Levenberg–Marquardt). The
     keywords are `Options`: ``max_steps``, ``tol``, ``restarts``, ``copies``,
-    ``patience``, ``history``, ``seed``.
+    ``patience``, ``history``, ``seed``, ``orientation_weight``.
 
     The driver (`_driver`) runs attempt 0 from q0 and, while the error is above tol,
     up to ``restarts`` rounds of restarts; the returned q is the best iterate seen and
@@ -355,7 +392,7 @@ def solve(
     """
     solver = get_solver(solver)
     opts = options(**kwargs)
-    goal, qp0, flat = _prepare(arm, goal, q0)
+    goal, qp0, flat = _prepare(arm, goal, q0, solver, opts)
     tol = np.asarray(opts.tol, arm.dtype)
     # (through the class: an equinox Module's bound method is a Module built per access)
     device = Options.device_tuple(opts, solver)[0]
@@ -367,9 +404,10 @@ def solve(
     return _solve_static(solver, arm, goal, qp0, tol, policy, device, flat)
 
 
-def solve_batch(arms: Arm, goals: Float[Array, "batch 3"], q0=None, **kwargs) -> Solution:
+def solve_batch(arms: Arm, goals: Float[Array, "batch ..."], q0=None, **kwargs) -> Solution:
     """Solve a batch in one compiled call: ``arms`` is one Arm (shared) or a stacked
-    batch from `stack_arms` (any code mix; padded q). ``q0`` (batch, n, 3), or flat
+    batch from `stack_arms` (any code mix; padded q); ``goals`` positions (batch, 3) or
+    tip poses (batch, 4, 4), as in `solve`. ``q0`` (batch, n, 3), or flat
     (batch, n_dof) for one arm with a code. Keywords: ``solver`` and the `Options`, as
     in `solve`. Returns a batched `Solution` (q padded). Compiles once per (solver,
     options, `bucket` of the batch size); arm codes and ``tol`` never recompile."""
@@ -414,14 +452,15 @@ def _padded(args: tuple, size: int) -> tuple:
 @functools.partial(jax.jit, static_argnums=3)
 def _grow(arms: Arm, goals, q0, size: int):
     """Copies of the last arm, each at the last start pose with that pose's own end
-    effector as its goal, so that a padding lane converges at its first evaluation and
+    effector (or tip pose) as its goal, so that a padding lane converges at its first evaluation and
     costs no steps (one small compiled call: eager, its dozens of ops cost ~6 ms a
     call)."""
     extra = size - goals.shape[0]
     batched = arms.joint_types.ndim == 2
     last = jax.tree_util.tree_map(lambda x: x[-1], arms) if batched else arms
     q_last = project(last, q0[-1])
-    g_last = effector(last, q_last)
+    ps, Rs = chain(last, q_last)
+    g_last = _goal.of_pose(last, ps, Rs, goals[-1])
     if batched:
         arms = jax.tree_util.tree_map(lambda x: append_copies(x, x[-1], extra), arms)
     return arms, append_copies(goals, g_last, extra), append_copies(q0, q_last, extra)

@@ -5,7 +5,9 @@ optimistix: unconstrained variables, see `_limits`) and maps it to and from q. I
 runs a loop: the driver counts steps, keeps the best iterate, applies the one stopping
 rule (error ≤ tol, the step budget, stalled, non-finite) and restarts.
 
-Everything is **lanes-last**: the arm is a `Lanes` view, the goal (3, B), q (n, 3, B),
+Everything is **lanes-last**: the arm is a `Lanes` view, the goal (3, B) — or a pose
+goal packed as (13, B) (`_goal`; a solver takes those if its ``pose_goals`` says so) —
+q (n, 3, B),
 and every array leaf of ``y`` and of the state ends in the lane axis B. jaxik's own
 solvers are written on that layout directly (the kernel's `chain`, `columns`, …), so a
 step is fused loops over the batch; a method without a lanes-last form (an SVD, an
@@ -21,8 +23,9 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
+from .. import _goal
 from .._jacobian import columns, heuristic_axes, retract
-from .._kinematics import Lanes, chain, effector
+from .._kinematics import Lanes, chain
 from .._limits import project
 
 _JACOBIANS = ("analytic", "autodiff", "heuristic")
@@ -59,6 +62,9 @@ class AbstractSolver(eqx.Module):
     default_patience: ClassVar[int] = 20
     #: Whether the driver may split a batch over several devices (`shard_map`).
     shardable: ClassVar[bool] = True
+    #: Whether the method takes pose goals (a packed (13, B) goal, `_goal`; its error
+    #: then has 6 rows): off unless a solver says so.
+    pose_goals: ClassVar[bool] = False
 
     def from_q(self, arm: Lanes, q: Float[Array, "n 3 B"]) -> Any:
         return q
@@ -91,11 +97,12 @@ class AbstractSolver(eqx.Module):
         return self.init(arm, goal, y)
 
     def evaluate_and_step(self, arm: Lanes, goal: Float[Array, "3 B"], y: Any, state: Any):
-        """(‖G − E(q(y))‖, next y, next state): what the driver calls each iteration. A
-        solver whose step computes E(q) anyway overrides this to reuse it."""
-        e = goal - effector(arm, self.to_q(arm, y))
+        """(‖r(q(y))‖, next y, next state), r the goal's residual (`_goal.residual`):
+        what the driver calls each iteration. A solver whose step computes the FK anyway
+        overrides this to reuse it."""
+        e = _goal.residual(arm, goal, *chain(arm, self.to_q(arm, y)))
         y1, state1 = self.step(arm, goal, y, state)
-        return jnp.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]), y1, state1
+        return _goal.norm(e), y1, state1
 
 
 def unmoved(change: Float[Array, " B"], y: Float[Array, "n 3 B"]) -> Bool[Array, " B"]:
@@ -111,14 +118,18 @@ def _check_jacobian(method: str) -> None:
 
 
 def transpose_times(
-    C: Float[Array, "n 3 3 ..."], v: Float[Array, "3 ..."]
+    C: Float[Array, "n 3 k ..."], v: Float[Array, "k ..."]
 ) -> Float[Array, "n 3 ..."]:
-    """Jᵀ v, with J given by its columns C (n, 3 slots, 3, …)."""
-    return C[:, :, 0] * v[0] + C[:, :, 1] * v[1] + C[:, :, 2] * v[2]
+    """Jᵀ v, with J given by its columns C (n, 3 slots, k, …)."""
+    out = C[:, :, 0] * v[0]
+    for i in range(1, v.shape[0]):
+        out = out + C[:, :, i] * v[i]
+    return out
 
 
 class AbstractDifferentialSolver(AbstractSolver):
-    """Solvers of the form Δq = D(J, e) with e = G − E(q), then q ← project(q ⊕ Δq).
+    """Solvers of the form Δq = D(J, e) with e the goal's residual (G − E(q) for a
+    position goal, 6 rows for a pose goal: `_goal`), then q ← project(q ⊕ Δq).
 
     ``⊕`` is `retract`: additive for hinge and prismatic joints, a rotation composed
     exactly on the manifold for ball joints (additive in ω with ``jacobian="autodiff"``).
@@ -133,11 +144,14 @@ class AbstractDifferentialSolver(AbstractSolver):
     max_step: eqx.AbstractVar[float | None]
     clamp: eqx.AbstractVar[float | None]
 
+    pose_goals: ClassVar[bool] = True
+
     @abc.abstractmethod
     def direction(
-        self, C: Float[Array, "n 3 3 B"], e: Float[Array, "3 B"]
+        self, C: Float[Array, "n 3 k B"], e: Float[Array, "k B"]
     ) -> Float[Array, "n 3 B"]:
-        """The joint step Δq for the Jacobian's columns C and the (clamped) error e."""
+        """The joint step Δq for the Jacobian's columns C and the (clamped) error e
+        (k = 3 rows, or 6 for a pose goal)."""
 
     def init(self, arm, goal, y):
         return jnp.full(goal.shape[1:], jnp.inf, y.dtype)
@@ -149,20 +163,22 @@ class AbstractDifferentialSolver(AbstractSolver):
         # The barriers keep XLA from fusing (and so recomputing) the chain's
         # trigonometry into each of its many consumers.
         ps, Rs = _barrier(chain(arm, y))
-        e = goal - ps[-1]
-        err = jnp.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        e = _goal.residual(arm, goal, ps, Rs)
+        err = _goal.norm(e)
         if self.clamp is not None:
             e = e * jnp.minimum(1.0, self.clamp / jnp.where(err > 0, err, 1.0))
         axis = None
         if self.jacobian == "autodiff":
 
-            def one(a, q):  # ∂E/∂q of one lane, as columns (n, 3 slots, 3)
-                return jnp.moveaxis(jax.jacfwd(lambda x: effector(a, x))(q), 0, -1)
+            def one(a, g, q):  # −∂r/∂q of one lane, as columns (n, 3 slots, k)
+                r = jax.jacfwd(lambda x: _goal.residual(a, g, *chain(a, x)))(q)
+                return -jnp.moveaxis(r, 0, -1)
 
-            C = per_lane(one, y, arm=arm)
+            C = per_lane(one, goal, y, arm=arm)
         else:
-            axis = heuristic_axes(ps, goal) if self.jacobian == "heuristic" else None
-            C = _barrier(columns(arm, ps, Rs, axis))
+            axis = heuristic_axes(ps, goal[:3]) if self.jacobian == "heuristic" else None
+            weight = _goal.weight(goal) if _goal.is_pose(goal) else None
+            C = _barrier(columns(arm, ps, Rs, axis, weight))
         dq = self.direction(C, e)
         # Active set, one pass: a joint at a box limit that the step pushes outward is
         # frozen (its column removed) and the step recomputed, so the other joints take

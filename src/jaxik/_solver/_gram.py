@@ -1,4 +1,5 @@
-"""The 3×3 Gram matrix JJᵀ of a position Jacobian, lanes-last, and its eigen-decomposition:
+"""The Gram matrix JJᵀ of a Jacobian (3×3 for a position goal, 6×6 for a pose goal),
+lanes-last, and its eigen-decomposition:
 the small symmetric solves every differential step is made of (DLS and LM solve with it,
 the pseudo-inverse and SDLS take J's singular triplets from it), elementwise over the
 batch instead of one LAPACK call per lane.
@@ -8,34 +9,37 @@ the eigenvectors uₖ, its right ones vₖ = Jᵀuₖ/σₖ. Squaring J squares 
 number: a σₖ below about √eps·σ_max is not resolved (`resolved`).
 """
 
+import functools
+
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-_SWEEPS = 4  # cyclic Jacobi on 3×3 converges quadratically: at rounding in float64 after 4
+# cyclic Jacobi converges quadratically: at rounding in float64 after 4 sweeps on 3×3,
+# after 7 on 6×6 (tests/test_gram.py checks both against LAPACK)
+_SWEEPS = {3: 4, 6: 7}
 
 
-def gram(C: Float[Array, "n 3 3 ..."]) -> list[list[Float[Array, "..."]]]:
-    """JJᵀ for J given by its columns C (n, 3 slots, 3, …), as a nested 3×3 list.
+def gram(C: Float[Array, "n 3 k ..."]) -> list[list[Float[Array, "..."]]]:
+    """JJᵀ for J given by its columns C (n, 3 slots, k, …), as a nested k×k list.
     The entries are reductions: XLA keeps a reduction a fusion of its own, while a chain
     of adds is fused into (and recomputed in) each of its uses — measured 3.5× slower per
     step once the damping depends on e (LM)."""
-    cols = C.reshape((-1,) + C.shape[2:])  # (m, 3, …)
+    cols = C.reshape((-1,) + C.shape[2:])  # (m, k, …)
+    k = cols.shape[1]
+    A: list[list] = [[None] * k for _ in range(k)]
+    for r in range(k):
+        for s in range(r, k):
+            A[r][s] = A[s][r] = jnp.sum(cols[:, r] * cols[:, s], axis=0)
+    return A
 
-    def entry(r, s):
-        return jnp.sum(cols[:, r] * cols[:, s], axis=0)
 
-    a, b, c, d, f, g = entry(0, 0), entry(0, 1), entry(0, 2), entry(1, 1), entry(1, 2), entry(2, 2)
-    return [[a, b, c], [b, d, f], [c, f, g]]
-
-
-def eigh(A: list[list[Float[Array, "..."]]]):
-    """Eigenvalues w (3 entries) and eigenvectors U (U[i][k]: component i of vector k) of
-    a symmetric 3×3 A, by cyclic Jacobi rotations, elementwise over the trailing axes."""
+def _sweep(k: int, A: list, U: list) -> tuple[list, list]:
+    """One cyclic sweep of Jacobi rotations over every pair (p, q)."""
     A = [row[:] for row in A]
-    U = [[jnp.ones_like(A[0][0]) if i == k else jnp.zeros_like(A[0][0]) for k in range(3)]
-         for i in range(3)]  # fmt: skip
-    for _ in range(_SWEEPS):
-        for p, q in ((0, 1), (0, 2), (1, 2)):
+    U = [row[:] for row in U]
+    for p in range(k):
+        for q in range(p + 1, k):
             apq = A[p][q]
             zero = apq == 0
             theta = (A[q][q] - A[p][p]) / jnp.where(zero, 1.0, 2 * apq)
@@ -43,16 +47,59 @@ def eigh(A: list[list[Float[Array, "..."]]]):
             t = jnp.where(zero, 0.0, jnp.where(theta == 0, 1.0, t))
             c = 1 / jnp.sqrt(t * t + 1)
             s = t * c
-            r = 3 - p - q  # the third index
-            arp, arq = A[r][p], A[r][q]
             A[p][p], A[q][q] = A[p][p] - t * apq, A[q][q] + t * apq
             A[p][q] = A[q][p] = jnp.zeros_like(apq)
-            A[r][p] = A[p][r] = c * arp - s * arq
-            A[r][q] = A[q][r] = s * arp + c * arq
-            for i in range(3):
+            for r in range(k):
+                if r in (p, q):
+                    continue
+                arp, arq = A[r][p], A[r][q]
+                A[r][p] = A[p][r] = c * arp - s * arq
+                A[r][q] = A[q][r] = s * arp + c * arq
+            for i in range(k):
                 up, uq = U[i][p], U[i][q]
                 U[i][p], U[i][q] = c * up - s * uq, s * up + c * uq
-    return [A[k][k] for k in range(3)], U
+    return A, U
+
+
+def eigh(A: list[list[Float[Array, "..."]]]):
+    """Eigenvalues w (k entries) and eigenvectors U (U[i][j]: component i of vector j)
+    of a symmetric k×k A, by cyclic Jacobi rotations, elementwise over the trailing
+    axes. The 3×3 sweeps are unrolled (fused into one kernel); larger ones run as a
+    loop of sweeps, whose body compiles once (unrolled, a 6×6 took minutes to
+    compile)."""
+    k = len(A)
+    U = [[jnp.ones_like(A[0][0]) if i == j else jnp.zeros_like(A[0][0]) for j in range(k)]
+         for i in range(k)]  # fmt: skip
+    sweeps = _SWEEPS.get(k, 8)
+    if k == 3:
+        for _ in range(sweeps):
+            A, U = _sweep(k, A, U)
+    else:
+        A, U = jax.lax.fori_loop(0, sweeps, lambda _, c: _sweep(k, *c), (A, U))
+    return [A[j][j] for j in range(k)], U
+
+
+def spd_solve(A: list[list[Float[Array, "..."]]], b: Float[Array, "k ..."]):
+    """x = A⁻¹b for a symmetric positive-definite k×k A (Cholesky, unrolled,
+    elementwise over the trailing axes); x = 0 where a pivot is not positive."""
+    k = len(A)
+    L: list[list] = [[None] * k for _ in range(k)]
+    ok = jnp.ones(b.shape[1:], bool)
+    for j in range(k):
+        d = A[j][j] - sum((L[j][p] * L[j][p] for p in range(j)), jnp.zeros_like(A[j][j]))
+        ok = ok & (d > 0)
+        L[j][j] = jnp.sqrt(jnp.where(d > 0, d, 1.0))
+        for i in range(j + 1, k):
+            off = A[i][j] - sum((L[i][p] * L[j][p] for p in range(j)), jnp.zeros_like(A[i][j]))
+            L[i][j] = off / L[j][j]
+    y: list = []
+    for i in range(k):  # L y = b
+        y.append((b[i] - sum((L[i][p] * y[p] for p in range(i)), jnp.zeros_like(b[i]))) / L[i][i])
+    x: list = [None] * k
+    for i in reversed(range(k)):  # Lᵀ x = y
+        rest = sum((L[p][i] * x[p] for p in range(i + 1, k)), jnp.zeros_like(b[i]))
+        x[i] = (y[i] - rest) / L[i][i]
+    return jnp.where(ok, jnp.stack(x), 0.0)
 
 
 def combine(
@@ -62,13 +109,14 @@ def combine(
     reduction a fusion of its own, so the Jacobi rotations are computed once, where a
     sum of adds would be inlined into (and the rotations recomputed in) every use of the
     result — measured 3.8× slower per pseudo-inverse step."""
-    terms = [jnp.stack([coef[k] * U[i][k] for i in range(3)]) for k in range(3)]
+    k = len(U)
+    terms = [jnp.stack([coef[j] * U[i][j] for i in range(k)]) for j in range(k)]
     return jnp.sum(jnp.stack(terms), axis=0)
 
 
 def resolved(w: list[Float[Array, "..."]], rcond: float) -> list[Float[Array, "..."]]:
     """Which singular values σₖ = √wₖ count: σₖ > rcond·σ_max, and above what JJᵀ's
     rounding resolves (wₖ > 16·eps·w_max)."""
-    w_max = jnp.maximum(jnp.maximum(w[0], w[1]), w[2])
+    w_max = functools.reduce(jnp.maximum, w)
     cut = jnp.maximum(rcond * rcond, 16 * jnp.finfo(w_max.dtype).eps) * w_max
     return [(wk > cut) & (wk > 0) for wk in w]

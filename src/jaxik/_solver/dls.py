@@ -8,16 +8,21 @@ from jaxtyping import Array, Float
 
 from .. import _checks as checks
 from ._base import AbstractDifferentialSolver, _check_jacobian, transpose_times
-from ._gram import gram
+from ._gram import gram, spd_solve
 
 
 def damped_step(
-    C: Float[Array, "n 3 3 ..."], e: Float[Array, "3 ..."], lam2: Float[Array, "..."]
+    C: Float[Array, "n 3 k ..."], e: Float[Array, "k ..."], lam2: Float[Array, "..."]
 ) -> Float[Array, "n 3 ..."]:
-    """Δq = Jᵀ (JJᵀ + λ²I)⁻¹ e, lanes-last. The 3×3 system is symmetric positive definite
-    for λ² > 0 and solved in closed form (the adjugate); a lane whose determinant
+    """Δq = Jᵀ (JJᵀ + λ²I)⁻¹ e, lanes-last. The k×k system is symmetric positive definite
+    for λ² > 0: solved in closed form (the adjugate) for a position goal's 3×3, by an
+    unrolled Cholesky for a pose goal's 6×6; a lane whose determinant (or a pivot)
     underflows takes no step."""
-    (a, b, c), (_, d, f), (_, _, g) = gram(C)
+    A = gram(C)
+    if len(A) != 3:
+        A = [[A[r][s] + lam2 if r == s else A[r][s] for s in range(len(A))] for r in range(len(A))]
+        return transpose_times(C, spd_solve(A, e))
+    (a, b, c), (_, d, f), (_, _, g) = A
     a, d, g = a + lam2, d + lam2, g + lam2
     c00, c01, c02 = d * g - f * f, c * f - b * g, b * f - c * d
     c11, c12, c22 = a * g - c * c, b * c - a * f, a * d - b * b

@@ -42,8 +42,9 @@ class JacobianTranspose(AbstractDifferentialSolver):
         if not isinstance(self.alpha, str):
             return jnp.asarray(self.alpha, e.dtype) * g
         A = gram(C)  # JJᵀe from the Gram matrix's reductions (once, not per use of g)
-        Jg = [A[i][0] * e[0] + A[i][1] * e[1] + A[i][2] * e[2] for i in range(3)]
-        denom = Jg[0] * Jg[0] + Jg[1] * Jg[1] + Jg[2] * Jg[2]
-        num = e[0] * Jg[0] + e[1] * Jg[1] + e[2] * Jg[2]
+        k = len(A)
+        Jg = [sum((A[i][j] * e[j] for j in range(1, k)), A[i][0] * e[0]) for i in range(k)]
+        denom = sum((Jg[i] * Jg[i] for i in range(1, k)), Jg[0] * Jg[0])
+        num = sum((e[i] * Jg[i] for i in range(1, k)), e[0] * Jg[0])
         alpha = num / jnp.where(denom > 0, denom, 1.0)
         return jnp.where(denom > 0, alpha, 0.0) * g

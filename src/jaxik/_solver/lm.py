@@ -33,6 +33,6 @@ class LevenbergMarquardt(AbstractDifferentialSolver):
             checks.number("mu (λ² = μ‖e‖²)", self.mu, positive=True)
 
     def direction(self, C, e):
-        sq = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
+        sq = sum((e[i] * e[i] for i in range(1, e.shape[0])), e[0] * e[0])
         lam2 = jnp.asarray(self.mu, e.dtype) * sq + jnp.finfo(e.dtype).tiny ** 0.5
         return damped_step(C, e, lam2)

@@ -1,9 +1,10 @@
 """An adapter that runs optimistix's own solvers under jaxik's driver.
 
-The residual is r(u) = G − E(q(u)), with q(u) the smooth bijective reparameterisation
-of the joint limits (`_limits.from_unconstrained`): optimistix has no bounds for least
-squares. The adapter calls the optimistix solver's ``init``/``step``/``terminate``
-— optimistix's own algorithm, step for step — so that jaxik can record the error after
+The residual is r(u) = G − E(q(u)) (or a pose goal's 6 rows, `_goal`), with q(u) the
+smooth bijective reparameterisation of the joint limits (`_limits.from_unconstrained`):
+optimistix has no bounds for least squares. The adapter calls the optimistix solver's
+``init``/``step``/``terminate`` — optimistix's own algorithm, step for step — so that
+jaxik can record the error after
 every step and apply its own success test. (optimistix's rtol/atol test detects a
 *stall*, not a small residual: a stalled solve of an unreachable goal reports
 "successful". jaxik reports ``converged`` only for error ≤ tol.)
@@ -19,14 +20,15 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
-from .._kinematics import effector
+from .. import _goal
+from .._kinematics import chain
 from .._limits import from_unconstrained, project, to_unconstrained
 from ._base import AbstractSolver, per_lane
 
 
 def _residual(u, args):
     arm, goal = args
-    return goal - effector(arm, from_unconstrained(arm, u)), None
+    return _goal.residual(arm, goal, *chain(arm, from_unconstrained(arm, u))), None
 
 
 def _half_squared(u, args):
@@ -44,6 +46,7 @@ class Optimistix(AbstractSolver):
     # lineax (inside optimistix) compares its operator's and vector's structures, and
     # under shard_map the vector's carries the mesh (JAX 0.10, lineax 0.1.1): one device
     shardable: ClassVar[bool] = False
+    pose_goals: ClassVar[bool] = True
 
     def __check_init__(self):
         if not isinstance(self.solver, optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser):

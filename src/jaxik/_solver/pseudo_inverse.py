@@ -33,7 +33,8 @@ class PseudoInverse(AbstractDifferentialSolver):
         w, U = eigh(gram(C))
         keep = resolved(w, self.rcond)
         coef = []
-        for k in range(3):
-            uk_e = U[0][k] * e[0] + U[1][k] * e[1] + U[2][k] * e[2]
+        rows = range(1, len(w))
+        for k in range(len(w)):
+            uk_e = sum((U[i][k] * e[i] for i in rows), U[0][k] * e[0])
             coef.append(jnp.where(keep[k], uk_e / jnp.where(keep[k], w[k], 1.0), 0.0))
         return transpose_times(C, combine(U, coef))

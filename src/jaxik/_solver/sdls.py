@@ -12,9 +12,11 @@ class SelectivelyDampedLeastSquares(AbstractDifferentialSolver):
     """Buss & Kim's SDLS: each singular direction of J gets its own step cap.
 
     With J = Σ σᵢ uᵢ vᵢᵀ, the pseudo-inverse term φᵢ = σᵢ⁻¹ (uᵢᵀe) vᵢ is clipped to a
-    largest joint change γᵢ = min(1, Nᵢ/Mᵢ)·γ_max, where Nᵢ = ‖uᵢ‖ (one end effector:
-    1) and Mᵢ = σᵢ⁻¹ Σⱼ |vⱼᵢ| ‖Jⱼ‖, the joint-space motion that moving the effector by
-    one unit along uᵢ costs. The sum is clipped again to γ_max (``max_step``, 45°).
+    largest joint change γᵢ = min(1, Nᵢ/Mᵢ)·γ_max, where Nᵢ = Σ_ℓ ‖uᵢ,ℓ‖ and
+    Mᵢ = σᵢ⁻¹ Σⱼ |vⱼᵢ| Σ_ℓ ‖Jⱼ,ℓ‖ over the error's 3-row blocks ℓ (a position goal: one,
+    Nᵢ = 1; a pose goal: position and orientation, Buss & Kim's several "end effectors"),
+    the joint-space motion that moving the effector by one unit along uᵢ costs. The sum
+    is clipped again to γ_max (``max_step``, 45°).
     The singular triplets come from JJᵀ's eigen-decomposition (`_gram`), elementwise
     over the batch; σᵢ below ``rcond``·σ_max or below what JJᵀ resolves are dropped.
     """
@@ -37,15 +39,20 @@ class SelectivelyDampedLeastSquares(AbstractDifferentialSolver):
             raise ValueError("SDLS needs a positive max_step (its γ_max)")
         w, U = eigh(gram(C))
         keep = resolved(w, self.rcond)
-        col_norms = jnp.sqrt(jnp.sum(C * C, axis=2))  # ‖J_j‖, (n, 3 slots, …)
+        rows = len(w)
+        blocks = [slice(b, b + 3) for b in range(0, rows, 3)]
+        # ρⱼ = Σ_ℓ ‖J_{j,ℓ}‖ over the 3-row blocks ℓ, (n, 3 slots, …)
+        col_norms = sum(jnp.sqrt(jnp.sum(C[:, :, b] * C[:, :, b], axis=2)) for b in blocks)
         coef = []  # the step is Jᵀ Σₖ coefₖ uₖ: φₖ = (uₖᵀe / σₖ²) Jᵀuₖ, each clipped
-        for k in range(3):
-            uk = jnp.stack([U[i][k] for i in range(3)])
+        for k in range(rows):
+            uk = jnp.stack([U[i][k] for i in range(rows)])
             Ju = transpose_times(C, uk)  # Jᵀuₖ = σₖ vₖ
             safe_w = jnp.where(keep[k], w[k], 1.0)
-            alpha = uk[0] * e[0] + uk[1] * e[1] + uk[2] * e[2]  # uₖᵀ e
-            M = jnp.sum(jnp.abs(Ju) * col_norms, axis=(0, 1)) / safe_w  # Σⱼ |vⱼₖ| ‖Jⱼ‖ / σₖ
-            gamma = jnp.minimum(1.0, 1.0 / jnp.where(M > 0, M, 1.0)) * gamma_max  # Nₖ = 1
+            alpha = sum((uk[i] * e[i] for i in range(1, rows)), uk[0] * e[0])  # uₖᵀ e
+            M = jnp.sum(jnp.abs(Ju) * col_norms, axis=(0, 1)) / safe_w  # Σⱼ |vⱼₖ| ρⱼ / σₖ
+            # Nₖ: 1 for one block (uₖ is a unit vector)
+            N = 1.0 if rows == 3 else sum(jnp.sqrt(jnp.sum(uk[b] ** 2, axis=0)) for b in blocks)
+            gamma = jnp.minimum(1.0, N / jnp.where(M > 0, M, 1.0)) * gamma_max
             biggest = jnp.abs(alpha / safe_w) * max_leading(jnp.abs(Ju))  # max |φₖ|
             scale = jnp.minimum(1.0, gamma / jnp.where(biggest > 0, biggest, 1.0))
             coef.append(jnp.where(keep[k], scale * alpha / safe_w, 0.0))
