@@ -199,3 +199,41 @@ def test_a_urdf_file_path_and_bad_dtype(tmp_path):
     assert jk.Arm.from_urdf(path, tip="tool").code == "HPHH"
     with pytest.raises(ValueError, match="dtype must be float32 or float64"):
         jk.Arm.from_urdf(path, tip="tool", dtype=np.int32)
+
+
+def test_the_benchmarks_urdf_fk_and_scoring_are_pinocchios():
+    """`jaxik bench` scores URDF problems with its own NumPy FK (the file's transforms
+    composed joint by joint): it must agree with Pinocchio, and its errors with a hand
+    perturbation of the goal."""
+    from jaxik._jobs.peers import UrdfChain
+
+    chain = UrdfChain(jk.PANDA_URDF, "panda_hand")
+    poses, q = chain.goals(seed=3, count=20)
+    text = _urdf_text(jk.PANDA_URDF)
+    names = [f"panda_joint{i}" for i in range(1, 8)]
+    for T, x in zip(poses, q, strict=True):
+        np.testing.assert_allclose(T, _pinocchio_pose(text, names, x, "panda_hand"), atol=1e-12)
+    assert np.all(chain.within(q))
+    moved = poses.copy()
+    moved[:, :3, 3] += [3e-6, 0.0, 4e-6]  # 5e-6 m away
+    c, s = np.cos(2e-6), np.sin(2e-6)
+    moved[:, :3, :3] = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ moved[:, :3, :3]
+    pos, ang = chain.errors(q, moved)
+    np.testing.assert_allclose(pos, 5e-6, rtol=1e-6)
+    np.testing.assert_allclose(ang, 2e-6, rtol=1e-4)
+    pos_only, zero = chain.errors(q, moved[:, :3, 3])
+    np.testing.assert_allclose(pos_only, 5e-6, rtol=1e-6)
+    assert np.all(zero == 0)
+
+
+def test_the_benchmarks_pruned_chain_keeps_the_tip_pose(tmp_path):
+    from jaxik._jobs.peers import UrdfChain
+
+    chain = UrdfChain(jk.PANDA_URDF, "panda_hand")
+    path = tmp_path / "chain.urdf"
+    chain.write_chain(str(path))
+    pruned = jk.Arm.from_urdf(path, tip="panda_hand")
+    text = path.read_text()
+    assert "finger" not in text and text.count("<joint") == 9  # 7 moving, 2 fixed
+    q = chain.goals(seed=4, count=1)[1][0]
+    np.testing.assert_allclose(np.asarray(jk.end_pose(pruned, q)), chain.fk(q[None])[0], atol=1e-12)

@@ -118,8 +118,12 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--dtypes", type=_csv, default=None, help="float32,float64")
     be.add_argument("--solvers", type=_csv, default=None, help="lm,dls,optimistix,…")
     be.add_argument("--sizes", type=_ints, default=None, help="batch sizes, e.g. 1,100,10000")
-    be.add_argument("--problems", type=_csv, default=None, help="HHH,mixed")
+    be.add_argument(
+        "--problems", type=_csv, default=None, help="HHH,mixed,panda-position,panda-pose"
+    )
     be.add_argument("--peers", type=_csv, default=None, help="ikpy,rtb or none")
+    be.add_argument("--urdf", default=None, help="a URDF file: problems urdf-position,urdf-pose")
+    be.add_argument("--tip", default=None, help="the --urdf chain's tip link")
     be.add_argument("--out", default=os.path.join("results", "bench"))
     _overwrite(be)
 
@@ -285,6 +289,10 @@ def _bench(args) -> int:
     }
     if args.peers is not None:
         changes["peers"] = () if args.peers == ("none",) else args.peers
+    if args.urdf is not None or args.tip is not None:
+        changes.update(urdf=args.urdf, tip=args.tip)
+        if args.problems is None:
+            changes["problems"] = ("urdf-position", "urdf-pose")
     config = dataclasses.replace(config, **changes)
     results = run_bench(config, args.out, overwrite=args.overwrite)
     print(
@@ -306,7 +314,8 @@ def _bench(args) -> int:
         else:
             print(
                 f"peer {p['peer']} {p['version']}: {p['solves_per_s']:,.0f} solves/s, "
-                f"success@1e-6 {p['success_1e6']:.4f} ({p['goals']} HHH goals, one at a time)"
+                f"success@1e-6 {p['success_1e6']:.4f} ({p['goals']} {p['problem']} goals, "
+                "one at a time)"
             )
     for key, v in results.items():
         if key.startswith("speedups_vs_optimistix"):

@@ -21,7 +21,9 @@ class Solution(eqx.Module):
 
     - ``q``: the best joint vector seen (flat for a single arm given a flat or no ``q0``,
       padded (n, 3) otherwise); always within the joint limits.
-    - ``error``: ‖G − E(q)‖ at that q.
+    - ``error``: ‖r(q)‖ at that q — ‖G − E(q)‖ for a position goal; for a pose goal
+      √(‖G − E(q)‖² + w²·θ²), θ the angle between the goal's and the tip's orientation
+      and w the ``orientation_weight`` (see `_goal`).
     - ``converged``: ``error ≤ tol``; ``result``: a `Result` code saying why the last
       attempt stopped (``CONVERGED`` exactly when ``converged``).
     - ``steps``: the solver steps spent, summed over every attempt and copy.

@@ -4,11 +4,14 @@ peer libraries and against the machine.
 One child process per dtype (float32 needs x64 off, float64 on; each child gets as
 many CPU devices as the machine has cores, so the driver shards every batch over them)
 measures every solver on the same goals: FK of random in-limit poses with a fixed seed, for the
-standard "HHH" arm alone and for a batch mixing all 27 codes. Success is scored by an
-independent float64 NumPy FK (`numpy_fk`), not by the solver's own error. The parent
-runs the peers (ikpy, roboticstoolbox-python, optional ``bench`` extra) one target at a
-time on the same HHH goals, reading a URDF written for the arm, and merges everything
-into ``bench.json`` and ``throughput.png``.
+standard "HHH" arm alone, for a batch mixing all 27 codes, and for the Franka Panda
+(its URDF, tip ``panda_hand``) with position goals ("panda-position") and full tip poses
+("panda-pose"). Success is scored by an independent float64 NumPy FK (`numpy_fk`; for
+URDF problems `peers.UrdfChain`, which composes the file's transforms joint by joint),
+not by the solver's own error; a pose counts when both its position (m) and angle (rad)
+errors are within the tolerance. The parent runs the peers (ikpy, roboticstoolbox-python,
+optional ``bench`` extra) one target at a time on the same goals, reading the same URDF,
+and merges everything into ``bench.json`` and ``throughput.png``.
 
 Timing: ``first`` is the first call (compilation + run), ``steady`` the best of the
 repeated calls after it; compile_s = first − steady. solves/s = batch / steady.
@@ -21,6 +24,7 @@ import sys
 from dataclasses import asdict, dataclass
 
 from .._solve import SOLVERS
+from ..robots import PANDA_URDF
 
 SIZES = (1, 100, 10_000, 1_000_000)
 QUICK_SIZES = (100, 10_000)
@@ -28,13 +32,25 @@ QUICK_SIZES = (100, 10_000)
 # own least_squares with its LevenbergMarquardt, vmapped (the baseline)
 GENERAL = tuple(SOLVERS)
 BASELINE = "optimistix"
+#: Problems on a URDF chain: (file, tip link, whether goals are full tip poses).
+URDF_PROBLEMS = {
+    "panda-position": (PANDA_URDF, "panda_hand", False),
+    "panda-pose": (PANDA_URDF, "panda_hand", True),
+}
+#: With ``--urdf FILE --tip LINK``: the user's chain, positions and tip poses.
+USER_PROBLEMS = ("urdf-position", "urdf-pose")
+PROBLEMS = ("HHH", "mixed", *URDF_PROBLEMS)
+#: Solvers that take pose goals (the others are skipped on pose problems).
+POSE_SOLVERS = ("lm", "jt", "jt-buss", "pinv", "dls", "sdls") + tuple(
+    s for s in SOLVERS if s.startswith("optx-")
+)
 
 
 @dataclass(frozen=True)
 class BenchConfig:
     quick: bool = False
     dtypes: tuple[str, ...] = ("float32", "float64")
-    problems: tuple[str, ...] = ("HHH", "mixed")
+    problems: tuple[str, ...] = PROBLEMS
     solvers: tuple[str, ...] = GENERAL + (BASELINE,)
     sizes: tuple[int, ...] = SIZES
     peers: tuple[str, ...] = ("ikpy", "rtb")
@@ -42,6 +58,8 @@ class BenchConfig:
     seed: int = 0
     time_cap: float = 30.0  # skip a solver's larger batches once a call takes longer
     devices: int = 0  # CPU devices per child; 0: one per core
+    urdf: str | None = None  # a user's URDF: the problems urdf-position, urdf-pose
+    tip: str | None = None
 
     @classmethod
     def quick_config(cls) -> "BenchConfig":
@@ -52,6 +70,7 @@ class BenchConfig:
             sizes=QUICK_SIZES,
             peer_goals=200,
             time_cap=8.0,
+            problems=("HHH", "mixed"),
         )
 
     def validate(self) -> None:
@@ -72,9 +91,27 @@ class BenchConfig:
         bad = [p for p in self.peers if p not in ("ikpy", "rtb")]
         if bad:
             raise ValueError(f"unknown peer(s) {bad}; choose from ikpy, rtb")
-        bad = [p for p in self.problems if p not in ("HHH", "mixed")]
+        known = PROBLEMS + (USER_PROBLEMS if self.urdf else ())
+        bad = [p for p in self.problems if p not in known]
         if bad or not self.problems:
-            raise ValueError(f"--problems must be HHH and/or mixed, got {list(self.problems)}")
+            more = "" if self.urdf else " (urdf-position, urdf-pose need --urdf FILE --tip LINK)"
+            raise ValueError(
+                f"--problems must be some of {', '.join(known)}{more}; got {list(self.problems)}"
+            )
+        if (self.urdf is None) != (self.tip is None):
+            raise ValueError("--urdf FILE and --tip LINK go together")
+        if self.urdf is not None:
+            import jaxik as jk
+
+            jk.Arm.from_urdf(self.urdf, tip=self.tip or "")  # a clear error now, not in a child
+
+    def urdf_problem(self, problem: str) -> tuple[str, str, bool] | None:
+        """(file, tip, pose goals?) of a URDF problem, or None for a coded one."""
+        if problem in URDF_PROBLEMS:
+            return URDF_PROBLEMS[problem]
+        if problem in USER_PROBLEMS and self.urdf and self.tip:
+            return self.urdf, self.tip, problem == "urdf-pose"
+        return None
 
 
 def _best(rows, **match):
@@ -110,10 +147,12 @@ def _ratios(rows, peers) -> dict:
                 }
         if ratios:
             out["speedups_vs_optimistix" + ("" if problem == "mixed" else "_hhh")] = ratios
-    lm = _best(rows, solver="lm", dtype="float32", problem="HHH")
     for p in peers:
+        problem = p.get("problem", "HHH")
+        lm = _best(rows, solver="lm", dtype="float32", problem=problem)
         if lm and "solves_per_s" in p:
-            out[f"speedup_vs_{p['peer']}"] = {
+            suffix = "" if problem == "HHH" else f"_{problem}"
+            out[f"speedup_vs_{p['peer']}{suffix}"] = {
                 "ratio": lm["solves_per_s"] / p["solves_per_s"],
                 "lm": {k: lm[k] for k in keep},
                 p["peer"]: {k: p[k] for k in ("solves_per_s", "success_1e6")},
@@ -121,9 +160,20 @@ def _ratios(rows, peers) -> dict:
     return out
 
 
+def _start_pose(path: str, tip: str):
+    """jaxik's start pose of a URDF problem's arm (`Arm.default_pose`), flat: the peers
+    start there too."""
+    import numpy as np
+
+    import jaxik as jk
+
+    arm = jk.Arm.from_urdf(path, tip=tip)
+    return np.asarray(arm.to_flat(arm.default_pose()), np.float64)
+
+
 def run_bench(config: BenchConfig, out: str, *, overwrite: bool = False) -> dict:
     """Run the children and the peers; write ``out``/bench.json and throughput.png."""
-    from .peers import hhh_goals, peer, write_urdf
+    from .peers import UrdfChain, hhh_goals, peer, urdf_peer, write_urdf
     from .plots import plot_bench
     from .results import provenance, results_folder
 
@@ -151,9 +201,23 @@ def run_bench(config: BenchConfig, out: str, *, overwrite: bool = False) -> dict
         urdf = os.path.join(tmp, "hhh.urdf")
         write_urdf(urdf)
         goals, _ = hhh_goals(config.seed, config.peer_goals)
+        urdf_runs = []
+        for problem in config.problems:
+            spec = config.urdf_problem(problem)
+            if spec is not None:
+                path, tip, pose = spec
+                chain = UrdfChain(path, tip)
+                pruned = os.path.join(tmp, f"{problem}.urdf")  # the chain alone (`write_chain`)
+                chain.write_chain(pruned)
+                poses, _ = chain.goals(config.seed, config.peer_goals)
+                goals_p = poses if pose else poses[:, :3, 3]
+                urdf_runs.append((problem, chain, pruned, goals_p, _start_pose(path, tip)))
         for name in config.peers:
             try:
-                peers.append(peer(name, urdf, goals))
+                if "HHH" in config.problems:
+                    peers.append(dict(problem="HHH") | peer(name, urdf, goals))
+                for problem, chain, pruned, g, start in urdf_runs:
+                    peers.append(dict(problem=problem) | urdf_peer(name, chain, pruned, g, start))
             except ImportError as exc:
                 why = f"not installed ({exc.name}); pip install -e '.[bench]'"
                 peers.append(dict(peer=name, skipped=why))

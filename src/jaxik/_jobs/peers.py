@@ -1,10 +1,13 @@
 """What ``jaxik bench`` scores and compares against, written without jaxik's kinematics:
-an independent float64 NumPy FK, the standard HHH arm's goals and URDF, and the peer
-libraries (ikpy, roboticstoolbox-python; the optional ``bench`` extra) solving one target
-at a time."""
+an independent float64 NumPy FK (jaxik's arms, and a URDF's chain composed joint by joint
+as the file gives it), the standard HHH arm's goals and URDF, the Panda's goals, and the
+peer libraries (ikpy, roboticstoolbox-python; the optional ``bench`` extra) solving one
+target at a time."""
 
+import math
 import resource
 import time
+import xml.etree.ElementTree as ET
 
 import numpy as np
 
@@ -54,6 +57,186 @@ def numpy_fk(types, axes, links, q) -> np.ndarray:
         R = R @ _rodrigues(rot)
         p = p + np.einsum("bij,bj->bi", R, links[:, i] + trans)
     return p
+
+
+def _rpy(r: float, p: float, y: float) -> np.ndarray:
+    """URDF's roll–pitch–yaw as a product of the three elementary rotations."""
+
+    def axis(k, a):
+        c, s = math.cos(a), math.sin(a)
+        i, j = [(1, 2), (2, 0), (0, 1)][k]
+        R = np.eye(3)
+        R[i, i], R[i, j], R[j, i], R[j, j] = c, -s, s, c
+        return R
+
+    return axis(2, y) @ axis(1, p) @ axis(0, r)
+
+
+class UrdfChain:
+    """A URDF's joints from the root to ``tip``, as the file gives them (origin, axis,
+    type, limits): the benchmark's FK and goal sampler for URDF problems, written apart
+    from jaxik's loader (which folds the origins into the axes; see `jaxik._urdf`)."""
+
+    def __init__(self, path: str, tip: str):
+        def attr(el, name: str, default: str) -> str:
+            value = None if el is None else el.get(name)
+            return default if value is None else value
+
+        def floats(el, name: str, default: str) -> list[float]:
+            return [float(v) for v in attr(el, name, default).split()]
+
+        self.tree = ET.parse(path)
+        root = self.tree.getroot()
+        by_child = {attr(j.find("child"), "link", ""): j for j in root.iter("joint")}
+        path_joints = []
+        link = tip
+        while link in by_child:
+            j = by_child[link]
+            path_joints.append(j)
+            link = attr(j.find("parent"), "link", "")
+        self.path = list(reversed(path_joints))
+        self.base = link
+        self.tip = tip
+        self.links = {tip} | {attr(j.find("parent"), "link", "") for j in self.path}
+        self.joints = []
+        for j in self.path:
+            origin, kind, lim = j.find("origin"), j.get("type"), j.find("limit")
+            axis = np.array(floats(j.find("axis"), "xyz", "1 0 0"))
+            lo, hi = (-math.pi, math.pi)
+            if kind in ("revolute", "prismatic"):
+                lo, hi = float(attr(lim, "lower", "0")), float(attr(lim, "upper", "0"))
+            T = np.eye(4)
+            T[:3, :3] = _rpy(*floats(origin, "rpy", "0 0 0"))
+            T[:3, 3] = floats(origin, "xyz", "0 0 0")
+            unit = axis if kind == "fixed" else axis / np.linalg.norm(axis)
+            self.joints.append((kind, T, unit, lo, hi))
+        moving = [j for j in self.joints if j[0] != "fixed"]
+        self.lower = np.array([j[3] for j in moving])
+        self.upper = np.array([j[4] for j in moving])
+
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        """The tip's poses (B, 4, 4) for joint vectors q (B, n) (float64)."""
+        q = np.asarray(q, np.float64)
+        T = np.broadcast_to(np.eye(4), (len(q), 4, 4)).copy()
+        i = 0
+        for kind, origin, axis, _, _ in self.joints:
+            T = T @ origin
+            if kind == "fixed":
+                continue
+            M = np.broadcast_to(np.eye(4), (len(q), 4, 4)).copy()
+            if kind == "prismatic":
+                M[:, :3, 3] = q[:, i, None] * axis
+            else:
+                M[:, :3, :3] = _rodrigues(q[:, i, None] * axis)
+            T = T @ M
+            i += 1
+        return T
+
+    def goals(self, seed: int, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """Tip poses (count, 4, 4) of uniform in-limit joint vectors, and those vectors."""
+        q = np.random.default_rng(seed).uniform(self.lower, self.upper, (count, len(self.lower)))
+        return self.fk(q), q
+
+    def errors(self, q: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Position error (m) and orientation error (rad) of joint vectors q against tip
+        goals (4, 4) — or positions (3,), then the orientation error is 0."""
+        T = self.fk(q)
+        goals = np.asarray(goals, np.float64)
+        if goals.ndim == 2:
+            return np.linalg.norm(T[:, :3, 3] - goals, axis=1), np.zeros(len(goals))
+        pos = np.linalg.norm(T[:, :3, 3] - goals[:, :3, 3], axis=1)
+        rel = goals[:, :3, :3] @ np.swapaxes(T[:, :3, :3], 1, 2)
+        skew = rel - np.swapaxes(rel, 1, 2)
+        sin = np.linalg.norm(skew[:, [2, 0, 1], [1, 2, 0]], axis=1) / 2
+        cos = (np.trace(rel, axis1=1, axis2=2) - 1) / 2
+        return pos, np.arctan2(sin, cos)
+
+    def within(self, q: np.ndarray) -> np.ndarray:
+        return np.all((q >= self.lower - 1e-9) & (q <= self.upper + 1e-9), axis=1)
+
+    def write_chain(self, path: str) -> None:
+        """The same URDF with only the chain's links and joints (other branches — a
+        hand's fingers — removed): ikpy follows a link's first child, not a named tip."""
+        keep = self.links
+        robot = ET.Element("robot", name=self.tree.getroot().get("name", "robot"))
+        for el in self.tree.getroot():
+            if el.tag == "link" and el.get("name") in keep:
+                robot.append(ET.Element("link", name=el.get("name", "")))
+            elif el.tag == "joint" and el in self.path:
+                robot.append(el)
+        ET.ElementTree(robot).write(path)
+
+
+def urdf_peer(name: str, chain: UrdfChain, urdf: str, goals: np.ndarray, q0) -> dict:
+    """A peer on a URDF problem, one target at a time from ``q0`` (jaxik's start pose),
+    after a warm-up: position goals (B, 3) or tip poses (B, 4, 4), scored by the
+    independent URDF FK (`UrdfChain`)."""
+    pose = goals.ndim == 3
+    n = len(chain.lower)
+    if name == "ikpy":
+        import warnings
+
+        from ikpy.chain import Chain
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            c = Chain.from_urdf_file(urdf, base_elements=[chain.base])
+            c.active_links_mask = [link.joint_type != "fixed" for link in c.links]
+        active = np.flatnonzero(c.active_links_mask)
+        init = np.zeros(len(c.links))
+        init[active] = q0
+
+        def solve(g):
+            if pose:
+                x = c.inverse_kinematics(
+                    target_position=g[:3, 3], target_orientation=g[:3, :3],
+                    orientation_mode="all", initial_position=init,
+                )  # fmt: skip
+            else:
+                x = c.inverse_kinematics(target_position=g, initial_position=init)
+            return x[active]
+
+        settings = "inverse_kinematics defaults (scipy least_squares)" + (
+            ", orientation_mode='all'" if pose else ""
+        )
+        version = __import__("ikpy").__version__
+    else:
+        import roboticstoolbox as rtb
+        from spatialmath import SE3
+
+        with __import__("warnings").catch_warnings():
+            __import__("warnings").simplefilter("ignore")
+            robot = rtb.Robot.URDF(urdf)
+        mask = np.ones(6) if pose else np.array([1, 1, 1, 0, 0, 0], float)
+
+        def solve(g):
+            T = SE3(g, check=False) if pose else SE3.Trans(*g)
+            return robot.ik_LM(T, q0=q0, tol=1e-12, mask=mask, joint_limits=True)[0]
+
+        settings = (
+            f"ik_LM (C++) tol=1e-12, {'full pose' if pose else 'position'} mask, "
+            "joint_limits=True, default restarts (slimit=100)"
+        )
+        version = __import__("roboticstoolbox").__version__
+    solve(goals[0])
+    c0, t0 = cpu_seconds(), time.perf_counter()
+    qs = np.stack([np.asarray(solve(g), np.float64)[:n] for g in goals])
+    wall = time.perf_counter() - t0
+    cpu = cpu_seconds() - c0
+    pos, ang = chain.errors(qs, goals)
+    err = np.maximum(pos, ang)
+    return dict(
+        peer=name,
+        version=version,
+        settings=settings,
+        goals=len(goals),
+        solves_per_s=len(goals) / wall,
+        cpu_per_wall=cpu / wall,
+        success_1e6=float(np.mean(err <= 1e-6)),
+        success_1e4=float(np.mean(err <= 1e-4)),
+        median_error=float(np.median(err)),
+        within_limits=float(np.mean(chain.within(qs))),
+    )
 
 
 def hhh_goals(seed: int, count: int) -> tuple[np.ndarray, np.ndarray]:

@@ -14,16 +14,23 @@ from typing import Any
 
 import numpy as np
 
-from .bench import BASELINE, BenchConfig
-from .peers import cpu_seconds, hhh_goals, numpy_fk
+from .bench import BASELINE, POSE_SOLVERS, BenchConfig
+from .peers import UrdfChain, cpu_seconds, hhh_goals, numpy_fk
 
 
-def _problem(name: str, size: int, seed: int, dtype):
+def _problem(config: BenchConfig, name: str, size: int, dtype):
     import jax
     import jax.numpy as jnp
 
     import jaxik as jk
 
+    seed = config.seed
+    spec = config.urdf_problem(name)
+    if spec is not None:  # FK of uniform in-limit poses, by the independent FK
+        urdf, tip, pose = spec
+        poses, _ = UrdfChain(urdf, tip).goals(seed, size)
+        target = poses if pose else poses[:, :3, 3]
+        return jk.Arm.from_urdf(urdf, tip=tip, dtype=dtype), jnp.asarray(target, dtype)
     if name == "HHH":
         hhh, _ = hhh_goals(seed, size)
         return jk.Arm.from_code("HHH", dtype=dtype), jnp.asarray(hhh, dtype)
@@ -38,13 +45,19 @@ def _problem(name: str, size: int, seed: int, dtype):
 def _optx_lm_fn(batched: bool):
     import equinox as eqx
     import jax
+    import jax.numpy as jnp
     import optimistix as optx
 
     import jaxik as jk
+    from jaxik._so3 import log
 
     def one(arm, goal):
         def residual(u, args):
-            return goal - jk.end_effector(arm, jk.from_unconstrained(arm, u))
+            q = jk.from_unconstrained(arm, u)
+            if goal.ndim == 1:
+                return goal - jk.end_effector(arm, q)
+            T = jk.end_pose(arm, q)  # a pose goal: position, then world rotation vector
+            return jnp.concatenate([goal[:3, 3] - T[:3, 3], log(goal[:3, :3] @ T[:3, :3].T)])
 
         u0 = jk.to_unconstrained(arm, arm.default_pose())
         sol: Any = optx.least_squares(
@@ -58,7 +71,8 @@ def _optx_lm_fn(batched: bool):
 
 def _optx_lm(arms, goals):
     """optimistix's LevenbergMarquardt through its own driver, defaults (max_steps 256),
-    on the unconstrained reparameterisation of the limits; vmapped, compiled once."""
+    on the unconstrained reparameterisation of the limits (a pose goal: its 6-row
+    residual, as jaxik's); vmapped, compiled once."""
     return _optx_lm_fn(arms.joint_types.ndim == 2)(arms, goals)
 
 
@@ -106,7 +120,7 @@ def _measure(solver, arms, goals, min_time: float):
     return q, steps, first, best, cpu_ratio
 
 
-def _flops_per_step(dtype, problem, seed) -> float:
+def _flops_per_step(config: BenchConfig, dtype, problem) -> float:
     """XLA's cost analysis of one step of the default solver ("lm") per lane, lanes-last
     as the driver runs it (XLA counts a loop body once, so the benchmark multiplies by
     the steps taken)."""
@@ -115,9 +129,12 @@ def _flops_per_step(dtype, problem, seed) -> float:
 
     import jaxik as jk
 
+    from .._goal import pack
     from .._kinematics import lanes
 
-    arms, goals = _problem(problem, 1024, seed, dtype)
+    arms, goals = _problem(config, problem, 1024, dtype)
+    if goals.ndim == 3:
+        goals = pack(goals, 1.0)
     B = goals.shape[0]
     if arms.joint_types.ndim == 1:
         arms = jk.stack_arms([arms] * B)
@@ -170,6 +187,12 @@ def child(config: BenchConfig, dtype_name: str) -> dict:
         for solver in config.solvers:
             for size in sorted(config.sizes):
                 row: dict = dict(problem=problem, solver=solver, dtype=dtype_name, batch=size)
+                spec = config.urdf_problem(problem)
+                pose = spec is not None and spec[2]
+                if pose and solver not in POSE_SOLVERS + (BASELINE,):
+                    row["skipped"] = "position goals only"
+                    rows.append(row)
+                    continue
                 done = [
                     r for r in rows
                     if (r["problem"], r["solver"]) == (problem, solver) and "steady_s" in r
@@ -179,15 +202,21 @@ def child(config: BenchConfig, dtype_name: str) -> dict:
                     row["skipped"] = f"projected > {config.time_cap:g} s per call"
                     rows.append(row)
                     continue
-                arms, goals = _problem(problem, size, config.seed, dtype)
+                arms, goals = _problem(config, problem, size, dtype)
                 min_time = 0.5 if config.quick else 2.0
                 q, steps, first, steady, cpu_ratio = _measure(solver, arms, goals, min_time)
-                types, axes, links = _arm_arrays(arms, size)
-                err = np.linalg.norm(
-                    numpy_fk(types, axes, links, np.asarray(q, np.float64))
-                    - np.asarray(goals, np.float64),
-                    axis=1,
-                )
+                if spec is not None:  # position and angle, both within tol
+                    urdf, tip, _ = spec
+                    flat = np.asarray(jax.vmap(arms.to_flat)(q), np.float64)
+                    pos, ang = UrdfChain(urdf, tip).errors(flat, np.asarray(goals, np.float64))
+                    err = np.maximum(pos, ang)
+                else:
+                    types, axes, links = _arm_arrays(arms, size)
+                    err = np.linalg.norm(
+                        numpy_fk(types, axes, links, np.asarray(q, np.float64))
+                        - np.asarray(goals, np.float64),
+                        axis=1,
+                    )
                 row.update(
                     first_s=first,
                     steady_s=steady,
@@ -202,7 +231,7 @@ def child(config: BenchConfig, dtype_name: str) -> dict:
                 )
                 rows.append(row)
                 print(json.dumps(row), flush=True)
-    flops = {p: _flops_per_step(dtype, p, config.seed) for p in config.problems}
+    flops = {p: _flops_per_step(config, dtype, p) for p in config.problems}
     return {
         "rows": rows,
         "lm_flops_per_step": flops,
