@@ -30,6 +30,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - The model: model.md
+  - Your own robot: robots.md
   - Solvers: solvers.md
   - Batching, devices and speed: performance.md
   - Differentiable IK: differentiable.md

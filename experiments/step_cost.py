@@ -1,7 +1,9 @@
 """What one solver step costs, alone: `evaluate_and_step` compiled on its own over a
-mixed 27-code batch, lanes-last as the driver runs it, float32, one device.
+benchmark problem (default: the mixed 27-code batch), lanes-last as the driver runs it,
+float32, one device.
 
 Run: python experiments/step_cost.py [--solvers lm,dls,jt-buss,pinv,sdls] [--lanes 128,8192]
+[--problem mixed|HHH|panda-position|panda-pose]
 Prints per solver and lane count: µs per lane-step (best of a few timed loops), the
 fusions and multiplies in XLA's optimised step, and XLA's flop count per lane. The
 driver steps 128 slots at a time (`_driver._SLOTS`); at that width each fusion's fixed
@@ -16,12 +18,18 @@ import jax
 import jax.numpy as jnp
 
 import jaxik as jk
+from jaxik._goal import pack
+from jaxik._jobs.bench import BenchConfig
 from jaxik._jobs.timing import _problem
 from jaxik._kinematics import lanes
 
 
-def measure(name: str, n: int) -> str:
-    arms, goals = _problem("mixed", n, 0, jnp.float32)
+def measure(name: str, n: int, problem: str) -> str:
+    arms, goals = _problem(BenchConfig(), problem, n, jnp.float32)
+    if goals.ndim == 3:  # pose goals, packed as the driver takes them
+        goals = pack(goals, 1.0)
+    if arms.joint_types.ndim == 1:
+        arms = jk.stack_arms([arms] * n)
     L = lanes(arms)
     q = jnp.moveaxis(jax.vmap(jk.Arm.default_pose)(arms), 0, -1)
     s = jk.get_solver(name)
@@ -54,11 +62,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--solvers", default="lm,dls,jt-buss,pinv,sdls")
     parser.add_argument("--lanes", default="128,8192")
+    parser.add_argument("--problem", default="mixed")
     args = parser.parse_args()
-    print(f"mixed 27-code batch, float32, {jax.devices()[0].device_kind}")
+    print(f"{args.problem}, float32, {jax.devices()[0].device_kind}")
     for n in (int(x) for x in args.lanes.split(",")):
         for name in args.solvers.split(","):
-            print(measure(name, n), flush=True)
+            print(measure(name, n, args.problem), flush=True)
 
 
 if __name__ == "__main__":

@@ -185,9 +185,9 @@ def jacobian(
     if method == "heuristic" and goal is None:
         raise ValueError("method='heuristic' needs the goal (the seed's ball axis uses it)")
 
-    def tip(x):
+    def tip(x):  # the position, and for a pose Jacobian the tip's rotation
         ps, Rs = chain(arm, x)
-        return ps[-1], tip_rotation(arm, Rs)
+        return (ps[-1], tip_rotation(arm, Rs)) if pose else (ps[-1],)
 
     if method in ("autodiff", "tangent"):
         if method == "autodiff":
@@ -195,10 +195,10 @@ def jacobian(
         else:
             _, Rs = chain(arm, qp)
             f, at = (lambda s: tip(retract(arm, qp, s, Rs))), jnp.zeros_like(qp)
-        dE, dR = jax.jacfwd(f)(at)
-        J = dE.reshape(3, -1)
+        d = jax.jacfwd(f)(at)
+        J = d[0].reshape(3, -1)
         if pose:
-            J = jnp.concatenate([J, _world_spin(dR.reshape(3, 3, -1), tip(qp)[1])])
+            J = jnp.concatenate([J, _world_spin(d[1].reshape(3, 3, -1), tip(qp)[1])])
     else:
         ps, Rs = chain(arm, qp)
         axis = None if goal is None or method != "heuristic" else heuristic_axes(ps, goal)
