@@ -173,7 +173,9 @@ def _start_pose(path: str, tip: str):
 
 def run_bench(config: BenchConfig, out: str, *, overwrite: bool = False) -> dict:
     """Run the children and the peers; write ``out``/bench.json and throughput.png."""
-    from .peers import UrdfChain, hhh_goals, peer, urdf_peer, write_urdf
+    import numpy as np
+
+    from .peers import UrdfChain, hhh_goals, urdf_peer, write_urdf
     from .plots import plot_bench
     from .results import provenance, results_folder
 
@@ -214,8 +216,10 @@ def run_bench(config: BenchConfig, out: str, *, overwrite: bool = False) -> dict
                 urdf_runs.append((problem, chain, pruned, goals_p, _start_pose(path, tip)))
         for name in config.peers:
             try:
-                if "HHH" in config.problems:
-                    peers.append(dict(problem="HHH") | peer(name, urdf, goals))
+                if "HHH" in config.problems:  # from 0.4 rad per hinge, jaxik's start
+                    hhh = UrdfChain(urdf, "tip")
+                    row = urdf_peer(name, hhh, urdf, goals, np.full(3, 0.4))
+                    peers.append(dict(problem="HHH") | row)
                 for problem, chain, pruned, g, start in urdf_runs:
                     peers.append(dict(problem=problem) | urdf_peer(name, chain, pruned, g, start))
             except ImportError as exc:

@@ -168,9 +168,9 @@ class UrdfChain:
 
 
 def urdf_peer(name: str, chain: UrdfChain, urdf: str, goals: np.ndarray, q0) -> dict:
-    """A peer on a URDF problem, one target at a time from ``q0`` (jaxik's start pose),
-    after a warm-up: position goals (B, 3) or tip poses (B, 4, 4), scored by the
-    independent URDF FK (`UrdfChain`)."""
+    """A peer on a URDF problem (the HHH arm's URDF too), one target at a time from
+    ``q0`` (jaxik's start pose), after a warm-up: position goals (B, 3) or tip poses
+    (B, 4, 4), scored by the independent URDF FK (`UrdfChain`)."""
     pose = goals.ndim == 3
     n = len(chain.lower)
     if name == "ikpy":
@@ -263,61 +263,3 @@ def write_urdf(path: str) -> None:
     )
     with open(path, "w") as f:
         f.write(URDF_HHH.format(joints=joints, l3=ys[2]))
-
-
-def peer(name: str, urdf: str, goals: np.ndarray) -> dict:
-    """One target at a time from the default start (0.4 rad per hinge), after a warm-up."""
-    start = np.full(3, 0.4)
-    if name == "ikpy":
-        import warnings
-
-        from ikpy.chain import Chain
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            chain = Chain.from_urdf_file(
-                urdf, base_elements=["base"], active_links_mask=[False, True, True, True, False]
-            )
-        init = np.concatenate([[0.0], start, [0.0]])
-
-        def solve(g):
-            return chain.inverse_kinematics(target_position=g, initial_position=init)[1:4]
-
-        settings = "inverse_kinematics defaults (scipy least_squares)"
-        version = __import__("ikpy").__version__
-    else:
-        import roboticstoolbox as rtb
-        from spatialmath import SE3
-
-        robot = rtb.Robot.URDF(urdf)
-        mask = np.array([1, 1, 1, 0, 0, 0], float)
-
-        def solve(g):
-            return robot.ik_LM(SE3.Trans(*g), q0=start, tol=1e-12, mask=mask, joint_limits=True)[0]
-
-        settings = "ik_LM (C++) tol=1e-12, position mask, joint_limits=True"
-        version = __import__("roboticstoolbox").__version__
-    solve(goals[0])
-    c0, t0 = cpu_seconds(), time.perf_counter()
-    qs = np.stack([solve(g) for g in goals])
-    wall = time.perf_counter() - t0
-    cpu = cpu_seconds() - c0
-    ones = np.ones((len(goals), 3))
-    links = np.broadcast_to(np.array([0.0, 1.0, 0.0]), (len(goals), 3, 3))
-    axes = np.broadcast_to(np.array([0.0, 0.0, 1.0]), (len(goals), 3, 3))
-    q_pad = np.zeros((len(goals), 3, 3))
-    q_pad[:, :, 0] = qs
-    err = np.linalg.norm(numpy_fk(0 * ones, axes, links, q_pad) - goals, axis=1)
-    lim = 5 * np.pi / 6 + 1e-9
-    return dict(
-        peer=name,
-        version=version,
-        settings=settings,
-        goals=len(goals),
-        solves_per_s=len(goals) / wall,
-        cpu_per_wall=cpu / wall,
-        success_1e6=float(np.mean(err <= 1e-6)),
-        success_1e4=float(np.mean(err <= 1e-4)),
-        median_error=float(np.median(err)),
-        within_limits=float(np.mean(np.all(np.abs(qs) <= lim, axis=1))),
-    )
