@@ -59,10 +59,13 @@ def norm(e: Float[Array, "k ..."]) -> Float[Array, "..."]:
 
 
 def pack(pose: Float[Array, "... 4 4"], w) -> Float[Array, "... 13"]:
-    """Pose goals (…, 4, 4) in the packed form (…, 13), batch first."""
+    """Pose goals (…, 4, 4) in the packed form (…, 13), batch first (in NumPy for a
+    NumPy input: no eager JAX ops per call)."""
+    concrete = isinstance(pose, np.ndarray) and not isinstance(w, jax.core.Tracer)
+    xp = np if concrete else jnp
     lead = pose.shape[:-2]
-    wcol = jnp.broadcast_to(jnp.asarray(w, pose.dtype), lead + (1,))
-    return jnp.concatenate([pose[..., :3, 3], pose[..., :3, :3].reshape(lead + (9,)), wcol], -1)
+    wcol = xp.broadcast_to(xp.asarray(w, pose.dtype), lead + (1,))
+    return xp.concatenate([pose[..., :3, 3], pose[..., :3, :3].reshape(lead + (9,)), wcol], -1)
 
 
 def of_pose(arm, ps: list, Rs: list, like: Float[Array, "k ..."]) -> Float[Array, "k ..."]:

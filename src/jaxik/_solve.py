@@ -225,7 +225,7 @@ def goal_input(name: str, x, solver: AbstractSolver, opts: Options, dtype, batch
                 "for pose goals use one of lm, dls, pinv, sdls, jt, jt-buss or optx-*"
             )
         _goal.check_pose(name, arr, dtype)
-        return _goal.pack(jnp.asarray(arr), opts.orientation_weight)
+        return _goal.pack(arr, opts.orientation_weight)
     arr = _float_input(name, x, dtype, shapes, 2 if batch else 1)
     if arr.shape[-1] != 3:
         raise ValueError(f"{name} must have shape {shapes}, got {tuple(arr.shape)}")
