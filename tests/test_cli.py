@@ -114,6 +114,10 @@ def test_same_seed_same_results(sweep_dir, tmp_path):
         (["sweep", "--targets", "0"], "must be ≥ 1"),
         (["sweep", "--targets", "many"], "expected an integer"),
         (["sweep", "--out", "/proc/jaxik-cannot-write/x"], "cannot write"),
+        (["sweep", "--urdf", "/no/such.urdf"], "--urdf FILE and --tip LINK go together"),
+        (["sweep", "--urdf", "/no/such.urdf", "--tip", "x"], "no URDF file at"),
+        (["bench", "--urdf", "/no/such.urdf", "--tip", "x"], "no URDF file at"),
+        (["bench", "--problems", "urdf-pose"], "need --urdf FILE --tip LINK"),
         (["plot", "/nonexistent-folder"], "not a sweep results folder"),
         (["frobnicate"], "invalid choice"),
     ],
@@ -155,3 +159,31 @@ def test_sweep_ball_limit_variant_uses_swing_twist_arms(tmp_path):
     results = json.loads((out / "results.json").read_text())
     assert results["provenance"]["config"]["ball_limits"] == "swing-twist"
     assert all(r["success_1e-6"] == 1.0 for r in results["rows"])
+
+
+def test_sweep_of_a_urdf_chain(tmp_path):
+    """`jaxik sweep --urdf FILE --tip LINK`: the chain is the one code, its goals and its
+    Jacobian check are the URDF arm's, and its unreachable goals lie beyond its reach
+    from its base (not from the origin)."""
+    import jax.numpy as jnp
+
+    import jaxik as jk
+    from jaxik._jobs.sweep import SweepConfig, make_problems
+
+    arm = jk.Arm.from_urdf(jk.PANDA_URDF, tip="panda_hand")
+    config = SweepConfig(codes=(arm.code,), targets=2, unreachable=20,
+                         urdf=jk.PANDA_URDF, tip="panda_hand")  # fmt: skip
+    _, goals, _, reachable = make_problems(config, jnp.float64)
+    far = np.linalg.norm(np.asarray(goals)[~reachable] - np.asarray(arm.base), axis=1)
+    assert np.all(far >= 1.25 * arm.reach() - 1e-9)
+    out = tmp_path / "panda"
+    argv = ["--urdf", jk.PANDA_URDF, "--tip", "panda_hand", "--targets", "3"]
+    argv += ["--unreachable", "1", "--solvers", "dls", "--max-steps", "30", "--no-progress"]
+    argv += ["--out", str(out)]
+    assert main(["sweep", *argv]) == 0
+    results = json.loads((out / "results.json").read_text())
+    assert [r["code"] for r in results["rows"]] == ["HHHHHHH"]
+    assert results["provenance"]["config"]["urdf"] == jk.PANDA_URDF
+    assert results["rows"][0]["success_1e-6"] == 1.0
+    check = results["jacobian_check"][0]
+    assert check["code"] == "HHHHHHH" and check["max_abs_autodiff_vs_analytic"] < 1e-10

@@ -28,16 +28,9 @@ def test_the_collector_finds_the_examples():
     assert expected | {"docs/differentiable.md"} <= names, names
 
 
-@pytest.fixture(scope="session")
-def compile_cache(tmp_path_factory) -> str:
-    """One persistent XLA compilation cache for every file's script: the pages solve
-    the same arms with the same shapes, and a program compiled for one is read back by
-    the next instead of compiled again (the test's time is compilation)."""
-    return str(tmp_path_factory.getbasetemp().parent / "jaxik-docs-compile-cache")
-
-
 # pages that run the same programs go to one worker, one after the other, so that the
-# second reads them from the compilation cache (the README's Panda example is the page's)
+# second reads them from the run's compilation cache (conftest.py; the README's Panda
+# example is the page's)
 SAME_PROGRAMS = {"README.md": "panda", "docs/robots.md": "panda"}
 
 
@@ -49,15 +42,10 @@ def _param(path: pathlib.Path):
 
 
 @pytest.mark.parametrize("path", [_param(p) for p in WITH_CODE])
-def test_the_code_blocks_run(path, tmp_path, compile_cache):
+def test_the_code_blocks_run(path, tmp_path):
     script = tmp_path / "blocks.py"
     script.write_text("\n\n".join(blocks(path)), encoding="utf-8")
     env = {**os.environ, "JAX_PLATFORMS": "cpu", "MPLBACKEND": "Agg"}
-    env.update(
-        JAX_COMPILATION_CACHE_DIR=compile_cache,
-        JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0.5",
-        JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0",
-    )
     env.pop("JAX_ENABLE_X64", None)  # the blocks choose their dtype themselves
     proc = subprocess.run(
         [sys.executable, str(script)],

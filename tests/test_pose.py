@@ -142,25 +142,9 @@ def jk_poses(arm, count, seed):
     return np.asarray(jax.vmap(lambda k: jk.random_pose(k, arm))(keys))
 
 
-def test_the_tip_follows_a_pose_goal_under_the_implicit_derivative():
-    """d(tip pose)/d(goal) at a solution is the goal's own change (the tip follows it),
-    by an FK outside the rule: for a goal moved along a translation and a world
-    rotation, jvp through solve then end_pose."""
-    arm = jk.Arm.from_code("BHB", lengths=[1.0, 0.8, 0.5])
-    q_true = jk_poses(arm, 1, seed=43)[0]
-    G = numpy_tip_pose(arm, q_true)
-
-    def tip_of(goal):
-        sol = jk.solve(arm, goal, arm.to_padded(arm.default_pose()))
-        return jk.end_pose(arm, sol.q)
-
-    omega = np.array([0.3, -0.5, 0.2])
-    dG = np.zeros((4, 4))
-    dG[:3, :3] = np.asarray(_so3.hat(jnp.asarray(omega))) @ G[:3, :3]
-    dG[:3, 3] = [0.2, 0.1, -0.4]
-    T, dT = jax.jvp(tip_of, (jnp.asarray(G),), (jnp.asarray(dG),))
-    np.testing.assert_allclose(np.asarray(T), G, atol=1e-6)
-    np.testing.assert_allclose(np.asarray(dT), dG, atol=1e-5)
+# The implicit derivative at a pose goal — the tip's pose tangent equals the goal's, for
+# a translation and a world rotation — is checked on the Panda by the README's example
+# (tests/test_docs.py runs it), which shares its compilation with docs/robots.md.
 
 
 def test_orientation_weight_is_data_and_trades_position_for_orientation():

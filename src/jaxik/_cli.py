@@ -77,6 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--dtype", choices=["float32", "float64"], default="float64")
     sw.add_argument("--solvers", type=_csv, default=None, help="comma-separated short names")
     sw.add_argument("--codes", type=_csv, default=None, help="comma-separated arm codes")
+    sw.add_argument("--urdf", default=None, help="sweep a URDF's chain instead (with --tip)")
+    sw.add_argument("--tip", default=None, help="the --urdf chain's tip link")
     sw.add_argument(
         "--ball-limits",
         choices=["angle", "swing-twist"],
@@ -184,6 +186,12 @@ def _sweep(args) -> int:
         kwargs["solvers"] = args.solvers
     if args.codes is not None:
         kwargs["codes"] = tuple(c.upper() for c in args.codes)
+    if args.urdf is not None or args.tip is not None:
+        kwargs.update(urdf=args.urdf, tip=args.tip)
+        if args.urdf is not None and args.tip is not None and args.codes is None:
+            from ._arm import Arm
+
+            kwargs["codes"] = (Arm.from_urdf(args.urdf, tip=args.tip).code,)
     config = SweepConfig(
         targets=targets,
         unreachable=unreachable,

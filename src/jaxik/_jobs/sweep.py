@@ -68,9 +68,14 @@ class SweepConfig:
     max_steps: int | None = None  # None: each solver's default
     reference_samples: int = 4096  # poses per code for the closest-point reference
     ball_limits: str = "angle"  # a key of BALL_LIMITS
+    urdf: str | None = None  # a URDF's chain instead of coded arms (its code is the one code)
+    tip: str | None = None
 
     def arm(self, code: str, dtype) -> Arm:
-        """The sweep's arm for ``code``: the seed's, with this variant's ball limits."""
+        """The sweep's arm for ``code``: the seed's, with this variant's ball limits — or,
+        with ``urdf``, the URDF's chain to ``tip``."""
+        if self.urdf is not None:
+            return Arm.from_urdf(self.urdf, tip=self.tip or "", dtype=dtype)
         return Arm.from_code(code, dtype=dtype, **BALL_LIMITS[self.ball_limits])
 
     def validate(self) -> None:
@@ -94,6 +99,18 @@ class SweepConfig:
             raise ValueError(f"--codes must all have one length, got {sorted(self.codes)}")
         for c in self.codes:
             Arm.from_code(c)  # raises on unknown letters
+        if (self.urdf is None) != (self.tip is None):
+            raise ValueError("--urdf FILE and --tip LINK go together")
+        if self.urdf is not None:
+            code = Arm.from_urdf(self.urdf, tip=self.tip or "").code
+            if self.codes != (code,):
+                raise ValueError(
+                    f"a --urdf sweep has the chain's one code {code!r}, got {self.codes}"
+                )
+            if self.ball_limits != "angle":
+                raise ValueError(
+                    "--ball-limits is for coded arms (a URDF chain has no ball joints)"
+                )
         if self.ball_limits not in BALL_LIMITS:
             raise ValueError(
                 f"--ball-limits must be one of {sorted(BALL_LIMITS)}, got {self.ball_limits!r}"
@@ -127,7 +144,8 @@ def make_problems(config: SweepConfig, dtype):
     direction = rng.normal(size=(len(effectors), 3))
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
     reach = np.repeat([a.reach() for a in singles], per_code)
-    far = direction * (reach * rng.uniform(1.25, 2.0, len(effectors)))[:, None]
+    base = np.repeat(np.stack([np.asarray(a.base) for a in singles]), per_code, axis=0)
+    far = base + direction * (reach * rng.uniform(1.25, 2.0, len(effectors)))[:, None]
     reachable = np.tile(np.arange(per_code) < config.targets, len(singles))
     goals = jnp.where(jnp.asarray(reachable)[:, None], effectors, jnp.asarray(far, dtype))
     codes = np.repeat(np.asarray(config.codes), per_code)
@@ -152,10 +170,12 @@ def reference_distances(config: SweepConfig, goals, codes, reachable, dtype) -> 
     return ref
 
 
-def jacobian_check(codes: Sequence[str], seed: int, poses: int = 100) -> list[dict]:
+def jacobian_check(codes: Sequence[str], seed: int, poses: int = 100, arm_of=None) -> list[dict]:
     """Per code: max |J_autodiff − J_analytic·M| and max |J_tangent − J_analytic| over
-    random in-limit poses (in the run's dtype); one compiled call for all codes."""
-    arms = repeat_arms([Arm.from_code(c) for c in codes], [poses] * len(codes))
+    random in-limit poses (in the run's dtype); one compiled call for all codes.
+    ``arm_of(code)`` gives each code's arm (default `Arm.from_code`)."""
+    arm_of = arm_of or Arm.from_code
+    arms = repeat_arms([arm_of(c) for c in codes], [poses] * len(codes))
     keys = jax.random.split(jax.random.key(seed + 2), len(codes) * poses)
 
     def diffs(arm, k):
@@ -330,7 +350,9 @@ def run_sweep(
             "timings": timings,
             "n_goals": int(len(goals)),
             "rows": rows,
-            "jacobian_check": jacobian_check(config.codes, config.seed),
+            "jacobian_check": jacobian_check(
+                config.codes, config.seed, arm_of=lambda c: config.arm(c, None)
+            ),
         }
         with open(os.path.join(tmp, "results.json"), "w") as f:
             json.dump(results, f, indent=1, allow_nan=True)
