@@ -117,3 +117,18 @@ def test_the_joint_before_a_hinge_turns_its_plane_onto_the_goal(name):
 
     assert np.median(off_plane(np.asarray(q0))) > 0.1  # the starts were off the plane
     assert off_plane(q1).max() < 1e-9, off_plane(q1).max()
+
+
+def test_a_chain_away_from_the_origin_reaches_the_same_goals_shifted():
+    """FABRIK's forward pass starts at the arm's base (`Arm.base`), not at the origin:
+    an arm moved by an offset reaches the goals moved by it (a URDF chain's first joint
+    is rarely at the origin)."""
+    arm = jk.Arm.from_code("HBH")
+    offset = jnp.asarray([0.3, -0.2, 0.5])
+    moved = dataclasses.replace(arm, base=offset)
+    goals, _ = jk.reachable_goals(key(61), arm, 12)
+    here = jk.solve_batch(arm, goals, solver="fabrik")
+    there = jk.solve_batch(moved, goals + offset, solver="fabrik")
+    assert bool(jnp.all(there.converged)) and bool(jnp.all(here.converged))
+    reached = numpy_effector(moved, there.q)
+    np.testing.assert_allclose(reached, np.asarray(goals + offset), atol=1e-6)

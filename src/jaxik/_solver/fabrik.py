@@ -182,7 +182,7 @@ class ForwardAndBackwardReaching(AbstractSolver):
             ahead[j - 1] = jnp.where((t[j] == PRISMATIC) | beyond, ahead[j], here)
 
         # forward: each joint brings its next pivot to that pivot's target
-        R, p = _so3.eye(y.dtype, y.shape[2:]), jnp.zeros_like(goal)
+        R, p = _so3.eye(y.dtype, y.shape[2:]), ps[0]  # from the base (`Arm.base`)
         for j in range(n):  # (segs[j:] still hold: joints j… have not moved yet)
             rot, _ = local_motion(arm, jnp.stack(rows))
             v = _so3.mv(_so3.mm(R, _so3.exp(rot[j])), segs[j])
