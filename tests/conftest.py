@@ -2,7 +2,6 @@
 subprocess with x64 off (tests/test_dtypes.py)."""
 
 import os
-import tempfile
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 # The suite's time is XLA compilation, not execution: the tests compile with LLVM's
@@ -13,16 +12,9 @@ os.environ.setdefault(
     "XLA_FLAGS", "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 )
 
-# One persistent XLA compilation cache per test run, shared by the xdist workers and the
-# subprocesses the tests start (CLI jobs, the docs' scripts, the float32 child): a
-# program that another process already compiled is read back instead of compiled again.
-# (A run's own directory: nothing carries over between runs.)
-_RUN = os.environ.get("PYTEST_XDIST_TESTRUNUID", str(os.getpid()))
-os.environ.setdefault(
-    "JAX_COMPILATION_CACHE_DIR", os.path.join(tempfile.gettempdir(), f"jaxik-tests-{_RUN}")
-)
-os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
-os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
+# No persistent compilation cache: sharing one across the workers made XLA's CPU
+# executable serialisation crash a worker (SIGSEGV in `executable.serialize()`, jax
+# 0.10.2, seen once in a full run here).
 
 import jax  # noqa: E402
 

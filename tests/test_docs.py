@@ -26,25 +26,31 @@ def test_the_collector_finds_the_examples():
     names = {p.relative_to(ROOT).as_posix() for p in WITH_CODE}
     expected = {"README.md", "docs/getting-started.md", "docs/custom-solver.md"}
     assert expected | {"docs/differentiable.md"} <= names, names
-
-
-# pages that run the same programs go to one worker, one after the other, so that the
-# second reads them from the run's compilation cache (conftest.py; the README's Panda
-# example is the page's)
-SAME_PROGRAMS = {"README.md": "panda", "docs/robots.md": "panda"}
+    # the shared example is still there, and the page keeps a block of its own
+    assert len(_own_blocks(ROOT / "docs/robots.md")) < len(blocks(ROOT / "docs/robots.md"))
+    assert _own_blocks(ROOT / "docs/robots.md")
 
 
 def _param(path: pathlib.Path):
-    name = path.relative_to(ROOT).as_posix()
-    group = SAME_PROGRAMS.get(name)
-    marks = [pytest.mark.xdist_group(f"docs-{group}")] if group else []
-    return pytest.param(path, id=name, marks=marks)
+    return pytest.param(path, id=path.relative_to(ROOT).as_posix())
+
+
+# A page whose example is another page's, verbatim: those blocks ran there, after the
+# same set-up (both pages' first block enables float64), so they are not compiled and
+# run twice (the Panda example, ~60 s of compilation).
+SAME_EXAMPLE = {"docs/robots.md": "README.md"}
+
+
+def _own_blocks(path: pathlib.Path) -> list[str]:
+    other = SAME_EXAMPLE.get(path.relative_to(ROOT).as_posix())
+    ran = blocks(ROOT / other) if other else []
+    return [b for b in blocks(path) if b not in ran]
 
 
 @pytest.mark.parametrize("path", [_param(p) for p in WITH_CODE])
 def test_the_code_blocks_run(path, tmp_path):
     script = tmp_path / "blocks.py"
-    script.write_text("\n\n".join(blocks(path)), encoding="utf-8")
+    script.write_text("\n\n".join(_own_blocks(path)), encoding="utf-8")
     env = {**os.environ, "JAX_PLATFORMS": "cpu", "MPLBACKEND": "Agg"}
     env.pop("JAX_ENABLE_X64", None)  # the blocks choose their dtype themselves
     proc = subprocess.run(

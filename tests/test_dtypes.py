@@ -3,6 +3,7 @@ x64 on: jaxik's solvers but jt (whose step shares dls's code path) and two of th
 optimistix solvers (one adapter serves all four) run, stay float32 and converge."""
 
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -57,6 +58,7 @@ GROUPS = {
 @pytest.mark.parametrize("group", sorted(GROUPS))
 def test_float32_with_x64_off(group):
     env = {"JAX_ENABLE_X64": "0", "JAX_PLATFORMS": "cpu", "PATH": "/usr/bin:/bin"}
+    env["XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "")  # conftest's cheaper compile passes
     script = f"NAMES = {GROUPS[group]!r}\n" + SCRIPT
     proc = subprocess.run(
         [sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=900
