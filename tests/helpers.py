@@ -154,3 +154,46 @@ def numpy_tip_pose(arm: jk.Arm, q) -> np.ndarray:
 def numpy_effector(arm: jk.Arm, q) -> np.ndarray:
     """End effectors by the NumPy FK of `numpy_frames` (independent of jaxik's kernel)."""
     return numpy_frames(arm, q)[0][..., -1, :]
+
+
+# a chain with every joint kind the parser takes: revolute, continuous, prismatic and
+# fixed joints, origins with rpy, a non-unit axis, a fixed joint before the first moving
+# joint and two after the last, and an off-path branch with a mimic joint
+URDF_SAMPLE = """<robot name="sample">
+  <link name="world"/> <link name="base"/> <link name="a"/> <link name="b"/>
+  <link name="c"/> <link name="d"/> <link name="flange"/> <link name="tool"/>
+  <link name="finger"/>
+  <joint name="mount" type="fixed">
+    <parent link="world"/><child link="base"/>
+    <origin xyz="0.1 -0.2 0.3" rpy="0.3 -0.2 0.5"/>
+  </joint>
+  <joint name="j1" type="revolute">
+    <parent link="base"/><child link="a"/>
+    <origin xyz="0 0 0.2" rpy="0 0 0"/><axis xyz="0 0 2"/>
+    <limit lower="-2.5" upper="2.5" effort="1" velocity="1"/>
+  </joint>
+  <joint name="j2" type="prismatic">
+    <parent link="a"/><child link="b"/>
+    <origin xyz="0.05 0 0.3" rpy="1.2 0.1 -0.4"/><axis xyz="0.6 0 0.8"/>
+    <limit lower="-0.1" upper="0.25" effort="1" velocity="1"/>
+  </joint>
+  <joint name="j3" type="continuous">
+    <parent link="b"/><child link="c"/>
+    <origin xyz="0.2 0.1 0" rpy="-0.7 0.4 2.0"/><axis xyz="1 0 0"/>
+  </joint>
+  <joint name="j4" type="revolute">
+    <parent link="c"/><child link="d"/>
+    <origin xyz="0 0.25 0.05" rpy="0 1.5707963267948966 0"/><axis xyz="0 1 0"/>
+    <limit lower="-1.0" upper="2.0" effort="1" velocity="1"/>
+  </joint>
+  <joint name="flange_joint" type="fixed">
+    <parent link="d"/><child link="flange"/><origin xyz="0 0 0.1" rpy="0 0 0.785"/>
+  </joint>
+  <joint name="tool_joint" type="fixed">
+    <parent link="flange"/><child link="tool"/><origin xyz="0.03 0 0.12" rpy="0.2 0.3 0"/>
+  </joint>
+  <joint name="finger_joint" type="prismatic">
+    <parent link="d"/><child link="finger"/><axis xyz="0 1 0"/>
+    <limit lower="0" upper="0.04" effort="1" velocity="1"/><mimic joint="j4"/>
+  </joint>
+</robot>"""

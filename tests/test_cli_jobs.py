@@ -30,6 +30,10 @@ from jaxik._cli import main
         (["view", "--host", "10.255.255.7", "--port", "0"], "cannot serve on host"),
         (["view", "--code", "HXH", "--port", "0"], "unknown joint letter"),
         (["view", "--damping", "-1", "--port", "0"], "λ (damping) must be a positive"),
+        (["view", "--urdf", "arm.urdf", "--port", "0"], "--urdf FILE and --tip LINK go together"),
+        (["view", "--urdf", "x", "--tip", "t", "--code", "HH"], "give --code or --urdf, not both"),
+        (["view", "--urdf", "missing.urdf", "--tip", "t", "--port", "0"], "missing.urdf"),
+        (["view", "--code", "HHH", "--pose", "--solver", "ccd"], "ccd solves position targets"),
     ],
 )
 def test_job_errors_are_one_line_with_nonzero_exit(args, fragment):

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import jaxik as jk
-from helpers import key, numpy_effector
+from helpers import URDF_SAMPLE, key, numpy_effector, numpy_tip_pose
 from jaxik._solve import compile_count
 from jaxik._viewer.session import JointSpec, Session, arm_from_specs
 
@@ -221,3 +221,68 @@ def test_a_swing_twist_ball_joint_is_the_arm_the_spec_says_and_shares_the_frame(
         s.step()
         assert bool(jk.within_limits(s.arm, s.q, slack=1e-9))
     assert _solve._TRACES == traces  # no new compile for the new kind of limit
+
+
+def _sample_session(**kwargs) -> Session:
+    """A fixed URDF arm (every joint kind of the parser) with a pose target."""
+    return Session(arm=jk.Arm.from_urdf(URDF_SAMPLE, tip="tool"), pose=True, solver="dls", **kwargs)
+
+
+def _sample_target(s: Session, seed: int) -> np.ndarray:
+    """A reachable tip pose a drag away: the NumPy FK (not jaxik's kernel) of the current
+    pose moved by up to 0.3 per joint, within limits (a 4-joint arm cannot reach most
+    poses: a far one may leave DLS in a local minimum of the pose error)."""
+    step = jax.random.uniform(key(seed), s.q.shape, s.dtype, -0.3, 0.3)
+    return numpy_tip_pose(s.arm, jk.project(s.arm, s.q + step.at[:, 1:].set(0.0)))
+
+
+def test_a_pose_target_on_a_urdf_arm_is_reached_in_an_independent_fk():
+    s = _sample_session(steps=20, frames=6)
+    assert not s.editable and s.code == "HPHH"
+    np.testing.assert_allclose(s.goal_rotation, s.tip_rotation)  # reset: the target on the tip
+    assert s.orientation_error == pytest.approx(0.0, abs=1e-7)
+    for seed in (11, 12):
+        T = _sample_target(s, seed)
+        s.move_target(T[:3, 3], T[:3, :3])
+        for _ in range(40):
+            if not s.step():
+                break
+        reached = numpy_tip_pose(s.arm, s.q)
+        assert np.linalg.norm(reached[:3, 3] - T[:3, 3]) <= 1e-6, seed
+        cos = (np.trace(T[:3, :3] @ reached[:3, :3].T) - 1.0) / 2.0
+        assert math.acos(min(cos, 1.0)) <= 2e-6, seed
+        assert s.orientation_error == pytest.approx(math.acos(min(cos, 1.0)), abs=1e-6)
+        assert bool(jk.within_limits(s.arm, s.q, slack=1e-9))
+        (s.store_start if seed == 11 else s.store_end)()
+    m = s.replay("task")  # the tip pose moves between the keys' (position and orientation)
+    assert m.goals.shape == (6, 4, 4) and m.effector.shape == (6, 4, 4)
+    np.testing.assert_allclose(m.goals[0], numpy_tip_pose(s.arm, s.start.q), atol=1e-9)
+    np.testing.assert_allclose(m.goals[-1], numpy_tip_pose(s.arm, s.end.q), atol=1e-9)
+    # a 4-joint arm cannot follow the interpolated poses exactly: each frame's error is
+    # the pose residual's norm √(d² + θ²) in the NumPy FK, and the last frame reaches the key
+    for q, goal, error in zip(m.q, np.asarray(m.goals), m.error, strict=True):
+        T = numpy_tip_pose(s.arm, q)
+        cos = (np.trace(goal[:3, :3] @ T[:3, :3].T) - 1.0) / 2.0
+        d, theta = np.linalg.norm(goal[:3, 3] - T[:3, 3]), math.acos(np.clip(cos, -1.0, 1.0))
+        assert float(error) == pytest.approx(math.hypot(d, theta), abs=1e-6)
+    assert float(m.error[-1]) <= 1e-6
+    s.show(3)
+    np.testing.assert_allclose(s.goal_rotation, np.asarray(m.goals[3, :3, :3]))
+    np.testing.assert_allclose(s.goal, np.asarray(m.goals[3, :3, 3]))
+
+
+def test_a_fixed_arm_and_a_pose_target_reject_what_does_not_apply():
+    s = _sample_session()
+    with pytest.raises(ValueError, match="joints come from its file"):
+        s.set_joint(0, type="P")
+    with pytest.raises(ValueError, match="ccd solves position targets only"):
+        s.set_solver("ccd")
+    with pytest.raises(ValueError, match="must be a rotation matrix"):
+        s.move_target(s.goal, np.diag([1.0, 1.0, -1.0]))
+    with pytest.raises(ValueError, match="3×3 matrix"):
+        s.move_target(s.goal, np.eye(4))
+    assert s.solver_name == "dls" and np.allclose(s.goal_rotation, s.tip_rotation)
+    with pytest.raises(ValueError, match="has no orientation"):
+        Session("HHH").move_target(np.zeros(3), np.eye(3))
+    with pytest.raises(ValueError, match="not a stacked batch"):
+        Session(arm=jk.stack_arms([jk.Arm.from_code("HH")] * 2))

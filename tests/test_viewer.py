@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import jaxik as jk
-from helpers import free_port, key, wait_for
+from helpers import URDF_SAMPLE, free_port, key, numpy_frames, numpy_tip_pose, wait_for
 from jaxik._so3 import exp
-from jaxik._viewer.server import Viewer, _wxyz
+from jaxik._viewer.server import Viewer, _matrix, _wxyz
 from jaxik._viewer.session import Session
 
 pytestmark = pytest.mark.xdist_group("viewer")
@@ -38,6 +38,7 @@ def test_wxyz_is_the_rotation():
         u, s = q[1:], q[0]
         rotated = 2 * np.dot(u, v) * u + (s * s - np.dot(u, u)) * v + 2 * s * np.cross(u, v)
         np.testing.assert_allclose(rotated, R @ v, atol=1e-12)
+        np.testing.assert_allclose(_matrix(-2.0 * q), R, atol=1e-12)  # back, any scale or sign
 
 
 def test_gui_edits_reach_the_session_and_errors_stay_in_the_gui(viewer):
@@ -125,3 +126,38 @@ def test_buttons_store_keys_and_play_the_replay(viewer):
     np.testing.assert_allclose(viewer.session.q, viewer.session.motion.q[2])
     viewer.joint_controls[0].type.value = "P — prismatic"  # the keys no longer fit: no ghosts
     assert viewer.keys == {}
+
+
+def test_a_urdf_arm_with_a_pose_target_turns_the_target_and_draws_the_joint_axes():
+    arm = jk.Arm.from_urdf(URDF_SAMPLE, tip="tool")
+    v = Viewer(Session(arm=arm, pose=True, solver="dls", steps=20), port=free_port())
+    try:
+        s = v.session
+        assert v.joint_controls == [] and "ccd" not in v.solver.options
+        assert v.solver.options == ("jt", "jt-buss", "pinv", "dls", "sdls", "lm")
+        # a target a drag away (a 4-joint arm reaches few poses): turned by the rings
+        nudge = jnp.asarray([[0.2, 0, 0], [0.05, 0, 0], [-0.2, 0, 0], [0.1, 0, 0]])
+        q = jk.project(arm, s.q + nudge)
+        T = numpy_tip_pose(arm, q)
+        v.set_target(T[:3, 3], T[:3, :3])
+        np.testing.assert_allclose(_matrix(v._target.wxyz), T[:3, :3], atol=1e-12)
+        assert v.wait_still(timeout=30) and v.last_error is None
+        assert s.error <= 1e-6 and s.orientation_error <= 2e-6
+        reached = numpy_tip_pose(arm, s.q)  # the tip's axes are drawn at the tip's pose
+        np.testing.assert_allclose(_matrix(v._effector.wxyz), reached[:3, :3], atol=1e-9)
+        assert "°" in v._label.text
+        # each joint's shape turns its own axis (a hinge's disc z, a slider's block y)
+        # onto the joint's world axis, as the NumPy FK has it
+        _, rotations = numpy_frames(arm, s.q)
+        for i, (node, t) in enumerate(zip(v._joints, s.code, strict=True)):
+            world = rotations[i + 1] @ np.asarray(arm.axes[i])
+            shape_axis = np.array([0.0, 0.0, 1.0]) if t == "H" else np.array([0.0, 1.0, 0.0])
+            np.testing.assert_allclose(_matrix(node.wxyz) @ shape_axis, world, atol=1e-9)
+        # the rings turn the target: the client sends a new orientation, the arm follows
+        turned = exp(jnp.asarray([0.0, 0.0, 0.15])) @ reached[:3, :3]
+        v._target.wxyz = _wxyz(np.asarray(turned))
+        v._guarded(v._on_drag)
+        np.testing.assert_allclose(s.goal_rotation, turned, atol=1e-12)
+        assert v.wait_still(timeout=30) and v.last_error is None
+    finally:
+        v.close()

@@ -141,7 +141,13 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--no-progress", action="store_true")
 
     vi = sub.add_parser("view", help="the interactive viewer in a web browser (viewer extra)")
-    vi.add_argument("--code", default="HHH", help="arm code over H/P/B (default HHH)")
+    vi.add_argument("--code", default=None, help="arm code over H/P/B (default HHH)")
+    vi.add_argument("--urdf", default=None, help="view a URDF's chain instead (with --tip)")
+    vi.add_argument("--tip", default=None, help="the --urdf chain's tip link")
+    vi.add_argument("--base", default=None, help="the --urdf chain's base (default: its root)")
+    vi.add_argument(
+        "--pose", action="store_true", help="the target is a full tip pose (turn it by its rings)"
+    )
     vi.add_argument("--solver", default="jt-buss", help="live solver (default jt-buss)")
     vi.add_argument("--steps", type=_positive_int, default=10, help="solver steps per frame")
     vi.add_argument("--alpha", type=float, default=0.05, help="Jᵀ's fixed step α (solver jt)")
@@ -161,8 +167,19 @@ def _view(args) -> int:
     from ._viewer.session import Session
 
     check_address(args.host, args.port)
+    arm = None
+    if args.urdf is not None or args.tip is not None or args.base is not None:
+        if args.urdf is None or args.tip is None:
+            raise ValueError("--urdf FILE and --tip LINK go together (--base is optional)")
+        if args.code is not None:
+            raise ValueError("give --code or --urdf, not both")
+        from ._arm import Arm
+
+        arm = Arm.from_urdf(args.urdf, tip=args.tip, base=args.base)
     session = Session(
-        args.code,
+        "HHH" if args.code is None else args.code,
+        arm=arm,
+        pose=args.pose,
         solver=args.solver,
         steps=args.steps,
         alpha=args.alpha,

@@ -68,6 +68,15 @@ def pack(pose: Float[Array, "... 4 4"], w) -> Float[Array, "... 13"]:
     return xp.concatenate([pose[..., :3, 3], pose[..., :3, :3].reshape(lead + (9,)), wcol], -1)
 
 
+def unpack(goals: Float[Array, "... 13"]) -> Float[Array, "... 4 4"]:
+    """Packed pose goals, batch first, back as homogeneous transforms (the weight
+    dropped): `pack`'s inverse for what a caller reads back."""
+    lead = goals.shape[:-1]
+    top = jnp.concatenate([goals[..., 3:12].reshape(lead + (3, 3)), goals[..., :3, None]], -1)
+    bottom = jnp.broadcast_to(jnp.asarray([0, 0, 0, 1], goals.dtype), lead + (1, 4))
+    return jnp.concatenate([top, bottom], -2)
+
+
 def of_pose(arm, ps: list, Rs: list, like: Float[Array, "k ..."]) -> Float[Array, "k ..."]:
     """The goal of the kind of ``like`` (and its weight) that the frames reach exactly:
     a padding lane's goal."""

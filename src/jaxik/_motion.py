@@ -14,7 +14,9 @@
   moves along a path, and each frame takes up to ``steps`` solver steps warm-started
   from the previous frame's pose (the seed's "continually solving"): each frame is one
   attempt of the one driver (`_driver.attempt`: its stopping rule, best iterate and
-  chunking), in one ``lax.scan`` over frames; no restarts (a restart would jump).
+  chunking), in one ``lax.scan`` over frames; no restarts (a restart would jump). A
+  path of positions (T, 3) or of tip poses (T, 4, 4) (`_goal`: the same packed goals as
+  `solve` takes).
 """
 
 import functools
@@ -28,10 +30,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from . import _checks as checks, _so3
+from . import _checks as checks, _goal, _so3
 from ._arm import BALL, Arm, default_poses
 from ._driver import attempt, map_arms
-from ._kinematics import Lanes, effector, end_effector, lanes
+from ._kinematics import Lanes, effector, end_effector, end_pose, lanes
 from ._limits import (
     from_swing_twist,
     project,
@@ -41,7 +43,16 @@ from ._limits import (
     within_limits,
     wrap_angle,
 )
-from ._solve import _TRACES, DEFAULT_TOL, _first, append_copies, bucket, get_solver, solve
+from ._solve import (
+    _TRACES,
+    DEFAULT_TOL,
+    _first,
+    append_copies,
+    bucket,
+    get_solver,
+    goal_input,
+    solve,
+)
 from ._solver import AbstractSolver
 
 TIMINGS: dict[str, Callable] = {
@@ -53,13 +64,15 @@ TIMINGS: dict[str, Callable] = {
 
 class Motion(eqx.Module):
     """Frames of a motion: padded poses ``q`` (T, n, 3) (`Arm.to_flat` for the flat
-    layout), the goal of each frame, the end effector reached, their distance, and
-    the solver steps each frame took (0 in joint space). From `animate`: each key's IK
-    error and whether it converged (key poses: 0 and True; goal keys: their solves)."""
+    layout), the goal of each frame, the tip reached — positions (T, 3), or tip poses
+    (T, 4, 4) when the goals are poses —, the goal's error (`Solution.error`: the norm
+    of the residual), and the solver steps each frame took (0 in joint space). From
+    `animate`: each key's IK error and whether it converged (key poses: 0 and True; goal
+    keys: their solves)."""
 
     q: Float[Array, "*batch T n 3"]
-    goals: Float[Array, "*batch T 3"]
-    effector: Float[Array, "*batch T 3"]
+    goals: Float[Array, "*batch T 3"] | Float[Array, "*batch T 4 4"]
+    effector: Float[Array, "*batch T 3"] | Float[Array, "*batch T 4 4"]
     error: Float[Array, "*batch T"]
     steps: Int[Array, "*batch T"]
     key_error: Float[Array, "2"] | None = None
@@ -155,7 +168,8 @@ def interpolate(
 
 
 def follow_lanes(solver: AbstractSolver, arm: Lanes, goals, q0, steps, tol):
-    """The kernel of tracking, lanes-last: goals (T, 3, B), q0 (n, 3, B), steps (B,).
+    """The kernel of tracking, lanes-last: goals (T, k, B) (k = 3 positions, 13 packed
+    poses), q0 (n, 3, B), steps (B,).
     Frame t is one driver `attempt` of up to ``steps`` steps from frame t−1's best
     pose, its solver state resumed from frame t−1's (`AbstractSolver.carry`: e.g.
     optimistix's trust-region size) — no patience: a frame is short; no restarts: a
@@ -196,8 +210,11 @@ def _follow_batch_jit(solver, arms, goals, q0, steps, tol, devices):
 
     q, e, k = map_arms(chunk_fn, arms, (goals, q0, steps), tol, _CHUNK, devices)
     arm_axis = 0 if arms.joint_types.ndim == 2 else None
-    eff = jax.vmap(jax.vmap(effector, in_axes=(None, 0)), in_axes=(arm_axis, 0))(arms, q)
-    return Motion(q=q, goals=goals, effector=eff, error=e, steps=k)
+    pose = goals.shape[-1] == _goal.POSE_ROWS
+    tip = end_pose if pose else effector
+    eff = jax.vmap(jax.vmap(tip, in_axes=(None, 0)), in_axes=(arm_axis, 0))(arms, q)
+    shown = _goal.unpack(goals) if pose else goals
+    return Motion(q=q, goals=shown, effector=eff, error=e, steps=k)
 
 
 _CHUNK = 4096  # tracking runs per chunk
@@ -213,35 +230,32 @@ def _check_tol(tol) -> None:
     checks.number("tol", tol, positive=True)
 
 
-def _check_goals(goals, dtype, shape_text: str, ndim: int) -> Array:
-    goals = jnp.asarray(goals)
-    if goals.ndim != ndim or goals.shape[-1] != 3 or goals.shape[-2] < 1:
-        raise ValueError(f"goals must have shape {shape_text}, got {goals.shape}")
-    if not jnp.issubdtype(goals.dtype, jnp.floating):
-        goals = goals.astype(dtype)
-    if goals.dtype != dtype:
-        raise ValueError(f"goals dtype {goals.dtype} does not match the arm's {dtype}")
-    if not bool(jnp.all(jnp.isfinite(goals))):
-        raise ValueError("goals must be finite")
-    return goals
+def _path_input(goals, solver, weight, dtype, lead) -> Array:
+    """A path of goals in the driver's packed form (`_solve.goal_input`), ≥ 1 frame."""
+    goals = goal_input("goals", goals, solver, weight, dtype, lead)
+    if goals.shape[len(lead) - 1] < 1:
+        raise ValueError("goals must have at least one frame")
+    return jnp.asarray(goals)
 
 
 def follow(
     arm: Arm,
-    goals: Float[Array, "T 3"],
+    goals: Float[Array, "T 3"] | Float[Array, "T 4 4"],
     q0: Float[Array, "..."] | None = None,
     *,
     solver: "str | AbstractSolver" = "dls",
     steps: int = 10,
     tol: float = DEFAULT_TOL,
+    orientation_weight: float = 1.0,
 ) -> Motion:
     """Track a moving goal: frame t takes up to ``steps`` solver steps from frame t−1's
-    pose (frame 0 from ``q0``, default `Arm.default_pose`). Compiled once per (solver,
-    arm code, T); ``steps`` and ``tol`` are data."""
+    pose (frame 0 from ``q0``, default `Arm.default_pose`). ``goals``: positions (T, 3)
+    or tip poses (T, 4, 4) (``orientation_weight`` as in `solve`). Compiled once per
+    (solver, arm code, goal kind, T); ``steps``, ``tol`` and the weight are data."""
     solver = get_solver(solver)
     _check_steps(steps)
     _check_tol(tol)
-    goals = _check_goals(goals, arm.dtype, "(T, 3)", 2)
+    goals = _path_input(goals, solver, orientation_weight, arm.dtype, ("T",))
     qp0 = arm.default_pose() if q0 is None else _key_pose(arm, q0, "q0")
     k = jnp.asarray(steps, jnp.int32)[None]
     tol_arr = jnp.asarray(tol, arm.dtype)
@@ -251,20 +265,22 @@ def follow(
 
 def follow_batch(
     arms: Arm,
-    goals: Float[Array, "batch T 3"],
+    goals: Float[Array, "batch T 3"] | Float[Array, "batch T 4 4"],
     q0: Float[Array, "batch n 3"] | None = None,
     *,
     solver: "str | AbstractSolver" = "dls",
     steps: "int | Int[Array, ' batch']" = 10,
     tol: float = DEFAULT_TOL,
+    orientation_weight: float = 1.0,
 ) -> Motion:
     """Many tracking runs in one compiled call: ``arms`` one Arm or a stacked batch
-    (any code mix), ``goals`` (batch, T, 3), ``steps`` one count or one per run (the
-    step counts are data: a sweep over them does not recompile). q0: padded poses."""
+    (any code mix), ``goals`` (batch, T, 3) positions or (batch, T, 4, 4) tip poses,
+    ``steps`` one count or one per run (the step counts are data: a sweep over them
+    does not recompile). q0: padded poses."""
     solver = get_solver(solver)
     _check_steps(steps)
     _check_tol(tol)
-    goals = _check_goals(goals, arms.dtype, "(batch, T, 3)", 3)
+    goals = _path_input(goals, solver, orientation_weight, arms.dtype, ("batch", "T"))
     batch = goals.shape[0]
     arm_batched = arms.joint_types.ndim == 2
     if arm_batched and arms.joint_types.shape[0] != batch:
@@ -309,28 +325,40 @@ def animate(
     *,
     mode: Literal["joint", "task"] = "joint",
     keys: Literal["pose", "goal"] = "pose",
+    pose: bool = False,
     timing: str = "minimum-jerk",
     solver: "str | AbstractSolver" = "dls",
     steps: int = 50,
     tol: float = DEFAULT_TOL,
+    orientation_weight: float = 1.0,
 ) -> Motion:
     """The motion between two keys, ``frames`` frames long.
 
     ``keys="pose"``: ``start``/``end`` are joint vectors within limits. ``keys="goal"``:
-    they are end-effector goals (3,), first solved by IK (`solve`, from the default
-    pose; the end key from the start key's solution) into key poses.
-    ``mode="joint"`` interpolates the key poses (`interpolate`); ``mode="task"`` moves
-    the goal along the straight segment between the keys' end effectors with
-    ``timing``, solving each frame from the previous one (`follow`).
+    they are tip goals — positions (3,), or tip poses (4, 4) with ``pose=True`` — first
+    solved by IK (`solve`, from the default pose; the end key from the start key's
+    solution) into key poses. ``mode="joint"`` interpolates the key poses
+    (`interpolate`); ``mode="task"`` moves the goal from the start key's tip to the end
+    key's with ``timing`` — the position along the straight segment and, with
+    ``pose=True``, the orientation along the geodesic between the keys' — solving each
+    frame from the previous one (`follow`; ``orientation_weight`` as in `solve`).
     """
     frames = _check_frames(frames)
     if mode not in ("joint", "task"):
         raise ValueError(f"mode must be 'joint' or 'task', got {mode!r}")
+    if not isinstance(pose, bool):
+        raise ValueError(f"pose must be True or False, got {pose!r}")
+    weight = orientation_weight if pose else 1.0
     if keys == "goal":
-        g0 = _check_goals(jnp.asarray(start)[None], arm.dtype, "(3,)", 2)[0]
-        g1 = _check_goals(jnp.asarray(end)[None], arm.dtype, "(3,)", 2)[0]
-        s0 = solve(arm, g0, arm.default_pose(), tol=tol)
-        s1 = solve(arm, g1, s0.q, tol=tol)
+        kind = "tip poses (4, 4)" if pose else "positions (3,)"
+        for name, g in (("start", start), ("end", end)):
+            if np.shape(g) != ((4, 4) if pose else (3,)):
+                raise ValueError(
+                    f"{name}: with keys='goal'{' and pose=True' if pose else ''} the keys "
+                    f"are {kind}, got shape {np.shape(g)}"
+                )
+        s0 = solve(arm, start, arm.default_pose(), tol=tol, orientation_weight=weight)
+        s1 = solve(arm, end, s0.q, tol=tol, orientation_weight=weight)
         q_start, q_end = arm.to_padded(s0.q), arm.to_padded(s1.q)
         key_error = jnp.stack([s0.error, s1.error])
         key_converged = jnp.stack([s0.converged, s1.converged])
@@ -344,19 +372,42 @@ def animate(
     s = _timing(timing, frames, arm.dtype)
     if mode == "joint":
         q = _interpolate(arm, q_start, q_end, s)
-        eff = jax.vmap(end_effector, in_axes=(None, 0))(arm, q)
+        tip = end_pose if pose else end_effector
+        eff = jax.vmap(tip, in_axes=(None, 0))(arm, q)
         zeros = jnp.zeros(frames, jnp.int32)
         m = Motion(q=q, goals=eff, effector=eff, error=jnp.zeros(frames, arm.dtype), steps=zeros)
     else:
-        e0, e1 = end_effector(arm, q_start), end_effector(arm, q_end)
-        goals = e0 + s[:, None] * (e1 - e0)
-        m = follow(arm, goals, q_start, solver=solver, steps=steps, tol=tol)
+        goals = _tip_path(arm, q_start, q_end, s, pose)
+        m = follow(
+            arm,
+            goals,
+            q_start,
+            solver=solver,
+            steps=steps,
+            tol=tol,
+            orientation_weight=weight,
+        )
     return eqx.tree_at(
         lambda m: (m.key_error, m.key_converged),
         m,
         (key_error, key_converged),
         is_leaf=lambda x: x is None,
     )
+
+
+@functools.partial(jax.jit, static_argnums=4)
+def _tip_path(arm: Arm, q0, q1, s, pose: bool):
+    """Goals from q0's tip to q1's at path fractions s: positions on the segment and,
+    for poses, R(s) = R₀·exp(s·log(R₀ᵀR₁)) (the geodesic; the short way round)."""
+    T0, T1 = end_pose(arm, q0), end_pose(arm, q1)
+    p = T0[:3, 3] + s[:, None] * (T1[:3, 3] - T0[:3, 3])
+    if not pose:
+        return p
+    w = _so3.log(T0[:3, :3].T @ T1[:3, :3])
+    R = jax.vmap(lambda si: T0[:3, :3] @ _so3.exp(si * w))(s)
+    top = jnp.concatenate([R, p[:, :, None]], axis=2)
+    bottom = jnp.broadcast_to(jnp.asarray([0, 0, 0, 1], p.dtype), (len(s), 1, 4))
+    return jnp.concatenate([top, bottom], axis=1)
 
 
 def unreached_keys(key_error, key_converged) -> str:

@@ -206,30 +206,30 @@ def _check_arm(arm) -> None:
         raise ValueError(f"arm must be a jaxik.Arm, got {type(arm).__name__}")
 
 
-def goal_input(name: str, x, solver: AbstractSolver, opts: Options, dtype, batch: bool) -> Array:
-    """Checked goals in the driver's form: positions (…, 3) as they are, pose goals
-    (…, 4, 4) packed with the orientation weight (…, 13) (`_goal`)."""
-    if batch:
-        shapes = "(batch, 3) (positions) or (batch, 4, 4) (poses)"
-    else:
-        shapes = "(3,) (a position) or (4, 4) (a pose)"
+def goal_input(name: str, x, solver: AbstractSolver, weight, dtype, lead=()) -> Array:
+    """Checked goals in the driver's form: positions (*lead, 3) as they are, pose goals
+    (*lead, 4, 4) packed with the orientation ``weight`` (*lead, 13) (`_goal`). ``lead``
+    names the leading axes: () for one goal, ("batch",) for a batch, ("T",) for a path."""
+    k = len(lead)
+    shape = ", ".join(lead)
+    shapes = f"({shape}, 3) or ({shape}, 4, 4)" if k else "(3,) (a position) or (4, 4) (a pose)"
     nd = x.ndim if isinstance(x, jax.core.Tracer) else np.ndim(x)
-    if nd == (3 if batch else 2):  # pose goals
+    if nd == k + 2:  # pose goals
         arr = _float_input(name, x, dtype, shapes, nd)
         if arr.shape[-2:] != (4, 4):
             raise ValueError(f"{name} must have shape {shapes}, got {tuple(arr.shape)}")
         if not solver.pose_goals:
             raise ValueError(
                 f"{type(solver).__name__} solves position goals only (shape "
-                f"{'(batch, 3)' if batch else '(3,)'}); "
+                f"{f'({shape}, 3)' if k else '(3,)'}); "
                 "for pose goals use one of lm, dls, pinv, sdls, jt, jt-buss or optx-*"
             )
         _goal.check_pose(name, arr, dtype)
-        return _goal.pack(arr, opts.orientation_weight)
-    arr = _float_input(name, x, dtype, shapes, 2 if batch else 1)
+        return _goal.pack(arr, weight)
+    arr = _float_input(name, x, dtype, shapes, k + 1)
     if arr.shape[-1] != 3:
         raise ValueError(f"{name} must have shape {shapes}, got {tuple(arr.shape)}")
-    if not isinstance(opts.orientation_weight, jax.core.Tracer) and opts.orientation_weight != 1:
+    if not isinstance(weight, jax.core.Tracer) and weight != 1:
         raise ValueError(
             "orientation_weight weighs a pose goal's orientation error; these goals are "
             f"positions (shape {tuple(arr.shape)})"
@@ -241,7 +241,7 @@ def _prepare(arm: Arm, goal, q0, solver: AbstractSolver, opts: Options):
     _check_arm(arm)
     if arm.joint_types.ndim != 1:
         raise ValueError("solve takes one arm; use solve_batch for a stacked arm batch")
-    goal = goal_input("goal", goal, solver, opts, arm.dtype, batch=False)
+    goal = goal_input("goal", goal, solver, opts.orientation_weight, arm.dtype)
     if q0 is None:  # the default pose is made inside the compiled call
         return goal, None, arm.code is not None
     flat = jnp.ndim(q0) == 1
@@ -270,7 +270,7 @@ def prepare_batch(arms: Arm, goals, q0=None, *, solver="lm", **kwargs) -> tuple:
     solver = get_solver(solver)
     opts = options(**kwargs)
     _check_arm(arms)
-    goals = goal_input("goals", goals, solver, opts, arms.dtype, batch=True)
+    goals = goal_input("goals", goals, solver, opts.orientation_weight, arms.dtype, ("batch",))
     batch = goals.shape[0]
     arm_batched = arms.joint_types.ndim == 2
     if arm_batched and arms.joint_types.shape[0] != batch:

@@ -1,7 +1,8 @@
 """`jaxik view`: the seed's interactive arm in a web browser, drawn with viser.
 
 The viewer owns no IK logic: it draws a `Session` (`session.py`) and forwards the
-user's edits to it. The target is a drag gizmo; each move solves one frame from the
+user's edits to it. The target is a drag gizmo (with rotation rings for a pose target,
+its orientation drawn as a frame beside the tip's); each move solves one frame from the
 current pose, and a background loop keeps solving (30 frames a second) while the arm is
 still moving, so a Jacobian-transpose arm closes its gap once the target stops.
 
@@ -22,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from .. import _checks as checks
-from .session import BALL_KINDS, LIVE_SOLVERS, Session
+from .session import BALL_KINDS, Session, live_solvers
 
 #: Joint colours by type (hinge, prismatic, ball) — the legend in the GUI says the same.
 COLORS = {"H": (52, 120, 230), "P": (40, 170, 80), "B": (240, 130, 40)}
@@ -57,6 +58,37 @@ def _wxyz(R: np.ndarray) -> np.ndarray:
         q[1 + k] = (R[k, i] + R[i, k]) / s
     out = np.asarray(q)
     return out / np.linalg.norm(out)
+
+
+def _matrix(wxyz) -> np.ndarray:
+    """The rotation matrix of a quaternion (w, x, y, z) (normalised first)."""
+    w, x, y, z = np.asarray(wxyz, np.float64) / np.linalg.norm(wxyz)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _align(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking unit vector u to unit vector v."""
+    c, axis = float(np.dot(u, v)), np.cross(u, v)
+    s = float(np.linalg.norm(axis))
+    if s < 1e-12:  # parallel, or opposite: a half turn about any axis normal to u
+        if c > 0:
+            return np.eye(3)
+        n = np.cross(u, np.eye(3)[int(np.argmin(np.abs(u)))])
+        n /= np.linalg.norm(n)
+        return 2.0 * np.outer(n, n) - np.eye(3)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]]) / s
+    return np.eye(3) + s * K + (1 - c) * K @ K
+
+
+#: The axis of each joint shape as viser draws it: a hinge's disc about z, a slider's
+#: block along y (the seed's axes, so the seed's arm needs no extra turn).
+_SHAPE_AXIS = {"H": np.array([0.0, 0.0, 1.0]), "P": np.array([0.0, 1.0, 0.0])}
 
 
 def check_address(host: str, port: int) -> None:
@@ -191,12 +223,23 @@ class Viewer:
 
     # -- scene -----------------------------------------------------------------------
     def _build_scene(self) -> None:
-        scene = self.server.scene
-        scene.set_up_direction("+y")
-        reach = sum(x.length + max(x.upper, 0.0) * (x.type == "P") for x in self.session.specs)
-        scene.add_grid("/grid", width=2 * reach, height=2 * reach, plane="xz", cell_size=0.25)
-        self.server.initial_camera.position = (0.5 * reach, 0.8 * reach, 1.3 * reach)
-        self.server.initial_camera.look_at = (0.0, 0.35 * reach, 0.0)
+        scene, s = self.server.scene, self.session
+        if s.specs is not None:  # the seed's arm, y up
+            reach = sum(x.length + max(x.upper, 0.0) * (x.type == "P") for x in s.specs)
+            self._size = 1.0
+            scene.set_up_direction("+y")
+            scene.add_grid("/grid", width=2 * reach, height=2 * reach, plane="xz", cell_size=0.25)
+            self.server.initial_camera.position = (0.5 * reach, 0.8 * reach, 1.3 * reach)
+            self.server.initial_camera.look_at = (0.0, 0.35 * reach, 0.0)
+        else:  # a URDF arm: z up (REP 103); shapes scaled to its reach (the seed's is 3)
+            reach = s.arm.reach()
+            self._size = reach / 3.0
+            scene.set_up_direction("+z")
+            cell = 10.0 ** math.floor(math.log10(reach / 4.0))
+            scene.add_grid("/grid", width=2 * reach, height=2 * reach, plane="xy", cell_size=cell)
+            self.server.initial_camera.position = (1.3 * reach, 0.6 * reach, 0.8 * reach)
+            self.server.initial_camera.look_at = (0.0, 0.0, 0.35 * reach)
+        size = self._size
         self._links = scene.add_line_segments(
             "/arm/links", self._segments(), colors=(70, 70, 80), thickness=0.06
         )
@@ -206,13 +249,24 @@ class Viewer:
         self.keys: dict[str, Any] = {}  # ghost line segments of the stored keys
         self._key_shown: dict[str, Any] = {}
         self._effector = scene.add_icosphere(
-            "/arm/effector", radius=0.07, color=(30, 30, 30), position=self.session.effector
+            "/arm/effector", radius=0.07 * size, color=(30, 30, 30), position=s.effector
         )
-        self._label = scene.add_label("/arm/effector/error", "", position=(0.08, 0.08, 0.0))
+        self._label = scene.add_label(
+            "/arm/effector/error", "", position=(0.08 * size, 0.08 * size, 0.0)
+        )
+        pose = s.goal_rotation is not None
         self._target = scene.add_transform_controls(
-            "/target", scale=0.35, disable_rotations=True, position=self.session.goal
+            "/target",
+            scale=0.35 * size,
+            disable_rotations=not pose,
+            position=s.goal,
+            wxyz=(1.0, 0.0, 0.0, 0.0) if s.goal_rotation is None else _wxyz(s.goal_rotation),
         )
-        scene.add_icosphere("/target/ball", radius=0.09, color=(220, 30, 40))
+        scene.add_icosphere("/target/ball", radius=0.09 * size, color=(220, 30, 40))
+        if pose:  # the target's axes and the tip's: they coincide when the pose is reached
+            axes = dict(axes_length=0.3 * size, axes_radius=0.012 * size, origin_radius=0.0)
+            scene.add_frame("/target/axes", **axes)
+            scene.add_frame("/arm/effector/axes", **axes)
         self._target.on_update(lambda _: self._guarded(self._on_drag))
 
     def _segments(self, positions: np.ndarray | None = None) -> np.ndarray:
@@ -247,26 +301,32 @@ class Viewer:
             for node in self._joints:
                 node.remove()
             self._joints = []
+            size = self._size
             for i, t in enumerate(s.code):
                 name, color = f"/arm/joint{i}", COLORS[t]
-                if t == "H":  # a disc about the hinge axis (local z)
-                    node = self.server.scene.add_cylinder(name, 0.13, 0.12, color)
-                elif t == "P":  # a slider block along the link
-                    node = self.server.scene.add_box(name, color, (0.16, 0.26, 0.16))
+                if t == "H":  # a disc about the hinge axis
+                    node = self.server.scene.add_cylinder(name, 0.13 * size, 0.12 * size, color)
+                elif t == "P":  # a slider block along its axis
+                    box = (0.16 * size, 0.26 * size, 0.16 * size)
+                    node = self.server.scene.add_box(name, color, box)
                 else:
-                    node = self.server.scene.add_icosphere(name, 0.13, color)
+                    node = self.server.scene.add_icosphere(name, 0.13 * size, color)
                 self._joints.append(node)
             self._joint_code = s.code
+        axes = np.asarray(s.arm.axes, np.float64)
         for i, node in enumerate(self._joints):  # a joint's shape turns with it
+            turn = np.eye(3)
+            if s.code[i] in _SHAPE_AXIS:  # the shape's axis onto the joint's (local) axis
+                turn = _align(_SHAPE_AXIS[s.code[i]], axes[i] / np.linalg.norm(axes[i]))
             node.position = s.positions[i]
-            node.wxyz = _wxyz(s.rotations[i])
+            node.wxyz = _wxyz(s.rotations[i] @ turn)
         self._draw_cones()
 
     def _draw_cones(self) -> None:
         """A ball joint's swing cone, fixed in its parent's frame (the link's direction
         stays inside it)."""
         s = self.session
-        for i, spec in enumerate(s.specs):
+        for i, spec in enumerate(s.specs or ()):
             shape = (spec.swing_limit,) if _has_cone(spec) else None
             node, shown = self._cones.get(i, (None, None))
             if shape != shown:
@@ -289,7 +349,7 @@ class Viewer:
             if node is not None:
                 node.position = s.positions[i]
                 node.wxyz = _wxyz(s.rotations[i - 1] if i > 0 else np.eye(3))
-        for i in [i for i in self._cones if i >= len(s.specs)]:
+        for i in [i for i in self._cones if i >= len(s.specs or ())]:
             node, _ = self._cones.pop(i)
             if node is not None:
                 node.remove()
@@ -304,11 +364,15 @@ class Viewer:
         if not np.allclose(self._target.position, s.goal):
             with self._quiet():
                 self._target.position = s.goal
-        self._label.text = f"error {s.error:.2e}"
-        status = (
-            f"**{s.code}** · {s.solver_name} · error {s.error:.2e} · "
-            f"{s.last_steps} step(s) last frame"
-        )
+        error = f"error {s.error:.2e}"
+        if s.goal_rotation is not None:
+            self._effector.wxyz = _wxyz(s.tip_rotation)
+            if not np.allclose(_matrix(self._target.wxyz), s.goal_rotation, atol=1e-9):
+                with self._quiet():
+                    self._target.wxyz = _wxyz(s.goal_rotation)
+            error += f" · {math.degrees(s.orientation_error or 0.0):.2g}°"
+        self._label.text = error
+        status = f"**{s.code}** · {s.solver_name} · {error} · {s.last_steps} step(s) last frame"
         if self.last_error is not None:
             status = f"**⚠ {self.last_error}**\n\n{status}"
         self._status.content = status
@@ -319,10 +383,13 @@ class Viewer:
         legend = " · ".join(
             f"<span style='color:rgb{COLORS[t]}'>●</span> {_NAMES[t]}" for t in "HPB"
         )
-        gui.add_markdown(f"**jaxik** — drag the red target.  \n{legend}")
+        drag = "drag the red target (its rings turn it)" if s.pose else "drag the red target"
+        gui.add_markdown(f"**jaxik** — {drag}.  \n{legend}")
         self._status = gui.add_markdown("")
         self.joint_controls: list[_JointControls] = []
-        for i, spec in enumerate(s.specs):
+        if s.specs is None:
+            gui.add_markdown(f"{s.arm.n_joints} joints from the arm's file (not editable here).")
+        for i, spec in enumerate(s.specs or ()):
             with gui.add_folder(f"Joint {i + 1}", expand_by_default=i == 0):
                 controls = _JointControls(gui, spec)
             for field in _JointControls.FIELDS:
@@ -331,7 +398,8 @@ class Viewer:
                 )
             self.joint_controls.append(controls)
         with gui.add_folder("Solver"):
-            self.solver = gui.add_dropdown("solver", LIVE_SOLVERS, initial_value=s.solver_name)
+            offered = live_solvers(s.pose)
+            self.solver = gui.add_dropdown("solver", offered, initial_value=s.solver_name)
             self.alpha = gui.add_number("α (jt)", s.alpha, min=1e-6, step=0.01)
             self.damping = gui.add_number("λ (dls)", s.damping, min=1e-6, step=0.01)
             self.steps = gui.add_slider("steps / frame", 1, 100, 1, min(s.steps, 100))
@@ -394,13 +462,15 @@ class Viewer:
 
     def _on_drag(self) -> None:
         self._playing = False
-        self.session.move_target(np.asarray(self._target.position, np.float64))
+        rotation = _matrix(self._target.wxyz) if self.session.pose else None
+        self.session.move_target(np.asarray(self._target.position, np.float64), rotation)
 
     def _on_joint(self, i: int) -> None:
-        c = self.joint_controls[i]
+        c, specs = self.joint_controls[i], self.session.specs
+        assert specs is not None  # joint controls exist for the editable arm only
         self._playing = False
         joint_type = c.type.value[0]
-        if joint_type != self.session.specs[i].type:  # the limits shown are the old type's
+        if joint_type != specs[i].type:  # the limits shown are the old type's
             self.session.set_joint(i, type=joint_type, length=c.length.value)
         else:
             self.session.set_joint(
@@ -408,8 +478,10 @@ class Viewer:
             )
         # Show the joint as the session now holds it (a new type: its default limits).
         # A rejected edit keeps what was typed, so a second edit can make it valid.
+        specs = self.session.specs
+        assert specs is not None
         with self._quiet():
-            c.show(self.session.specs[i])
+            c.show(specs[i])
 
     def _on_solver(self) -> None:
         self.session.set_solver(
@@ -432,13 +504,14 @@ class Viewer:
             self.session.show(min(int(self.slider.value), self.session.motion.q.shape[0] - 1))
 
     # -- actions (the GUI's buttons) ---------------------------------------------------
-    def set_target(self, goal) -> None:
-        """Move the target to ``goal`` and solve a frame, as a drag in the page would."""
-        self._guarded(lambda: self._set_target(goal))
+    def set_target(self, goal, rotation=None) -> None:
+        """Move the target to ``goal`` (and, for a pose target, turn it to ``rotation``,
+        3×3) and solve a frame, as a drag in the page would."""
+        self._guarded(lambda: self._set_target(goal, rotation))
 
-    def _set_target(self, goal) -> None:
+    def _set_target(self, goal, rotation) -> None:
         self._playing = False
-        self.session.move_target(goal)
+        self.session.move_target(goal, rotation)
 
     def store_start(self) -> None:
         self._guarded(self.session.store_start)

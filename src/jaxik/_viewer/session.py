@@ -12,6 +12,11 @@ a new step count reuses the compiled frame; only choosing another solver compile
 per solver. A frame is the seed's "continual solving": up to ``steps`` solver steps from
 the current pose towards the target (`_motion.frame`), so the Jacobian transpose's gap
 between target and effector shows while the target moves.
+
+A session holds either the seed's editable arm (joint specs, ``Session("BHH")``) or a
+fixed arm — a URDF chain, ``Session(arm=Arm.from_urdf(...))`` — whose joints come from
+its file. With ``pose=True`` the target is a full tip pose (position and orientation:
+the packed goal of `_goal`) and only the solvers that take pose goals are offered.
 """
 
 import dataclasses
@@ -24,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from .. import _checks as checks, _solve
+from .. import _checks as checks, _goal, _solve
 from .._arm import (
     DEFAULT_BALL_LIMIT,
     DEFAULT_HINGE_LIMITS,
@@ -140,6 +145,11 @@ def arm_from_specs(specs: Sequence[JointSpec], dtype=None) -> Arm:
     )
 
 
+def live_solvers(pose: bool) -> tuple[str, ...]:
+    """The live solvers for a position target, or (``pose``) the ones taking pose goals."""
+    return tuple(n for n in LIVE_SOLVERS if not pose or get_solver(n).pose_goals)
+
+
 @eqx.filter_jit
 def _live_frame(solver, arm, goal, q, steps, tol):
     _solve._TRACES["live_frame"] = _solve._TRACES.get("live_frame", 0) + 1
@@ -154,22 +164,26 @@ def _pose_frames(arm, q):
 
 @dataclasses.dataclass(frozen=True)
 class Key:
-    """A stored key pose: padded q, its joint positions, and the joints it was stored on."""
+    """A stored key pose: padded q, its joint positions, and the joints it was stored on
+    (None for a fixed arm: its joints never change)."""
 
     q: np.ndarray
     positions: np.ndarray
-    specs: tuple[JointSpec, ...]
+    specs: tuple[JointSpec, ...] | None
 
 
 class Session:
-    """The viewer's state: joint specs, the arm, its pose, the target, the solver and
-    its settings, stored key poses and the last replay. Every method validates its input
+    """The viewer's state: joint specs (None for a fixed ``arm``), the arm, its pose,
+    the target (a position, or with ``pose=True`` a tip pose), the solver and its
+    settings, stored key poses and the last replay. Every method validates its input
     and raises ValueError before changing anything; the viewer shows the message."""
 
     def __init__(
         self,
         code: str = "HHH",
         *,
+        arm: Arm | None = None,
+        pose: bool = False,
         solver: str = "jt-buss",
         alpha: float = 0.05,
         damping: float = 0.05,
@@ -178,9 +192,21 @@ class Session:
         frames: int = 60,
         dtype=None,
     ):
-        self.dtype = jnp.dtype(default_float() if dtype is None else dtype)
-        self.specs = tuple(JointSpec.default("HPB"[t]) for t in _check_code(code))
-        self.arm = arm_from_specs(self.specs, self.dtype)
+        if not isinstance(pose, bool):
+            raise ValueError(f"pose must be True or False, got {pose!r}")
+        self.pose = pose
+        self.specs: tuple[JointSpec, ...] | None
+        if arm is None:
+            self.dtype = jnp.dtype(default_float() if dtype is None else dtype)
+            self.specs = tuple(JointSpec.default("HPB"[t]) for t in _check_code(code))
+            self.arm = arm_from_specs(self.specs, self.dtype)
+        else:
+            if not isinstance(arm, Arm) or arm.joint_types.ndim != 1:
+                raise ValueError("arm must be one jaxik.Arm (not a stacked batch)")
+            self.dtype = jnp.dtype(arm.dtype if dtype is None else dtype)
+            if self.dtype != arm.dtype:
+                raise ValueError(f"dtype {self.dtype} does not match the arm's {arm.dtype}")
+            self.specs, self.arm = None, arm
         self.solver_name, self.alpha, self.damping = "jt-buss", 0.05, 0.05
         self.steps, self.tol = 10, DEFAULT_TOL
         self.solver: AbstractSolver = get_solver("jt-buss")
@@ -190,9 +216,11 @@ class Session:
         self.end: Key | None = None
         self.motion: Motion | None = None
         self.q: Array = self.arm.default_pose()
-        self.positions: np.ndarray = np.zeros((len(self.specs) + 1, 3))
-        self.rotations: np.ndarray = np.zeros((len(self.specs), 3, 3))
+        self.positions: np.ndarray = np.zeros((self.arm.n_joints + 1, 3))
+        self.rotations: np.ndarray = np.zeros((self.arm.n_joints, 3, 3))
         self.goal: np.ndarray = np.zeros(3)
+        #: The target's orientation (3, 3) when ``pose``, else None.
+        self.goal_rotation: np.ndarray | None = None
         self.last_steps = 0
         self._moved = False
         self.reset()
@@ -200,11 +228,21 @@ class Session:
     # -- what the viewer draws -----------------------------------------------------
     @property
     def code(self) -> str:
-        return "".join(s.type for s in self.specs)
+        return "".join("HPB"[int(t)] for t in np.asarray(self.arm.joint_types))
+
+    @property
+    def editable(self) -> bool:
+        """Whether the joints can be edited (the seed's arm; not a fixed URDF arm)."""
+        return self.specs is not None
 
     @property
     def effector(self) -> np.ndarray:
         return self.positions[-1]
+
+    @property
+    def tip_rotation(self) -> np.ndarray:
+        """The tip's orientation (3, 3): the last joint's rotation times ``arm.tip``."""
+        return self.rotations[-1] @ np.asarray(self.arm.tip, np.float64)
 
     @property
     def moving(self) -> bool:
@@ -216,6 +254,14 @@ class Session:
     def error(self) -> float:
         """Distance from the end effector to the target."""
         return float(np.linalg.norm(self.goal - self.effector))
+
+    @property
+    def orientation_error(self) -> float | None:
+        """The angle (rad) between the tip's orientation and the target's (pose only)."""
+        if self.goal_rotation is None:
+            return None
+        rel = self.goal_rotation @ self.tip_rotation.T
+        return float(np.arccos(np.clip((np.trace(rel) - 1.0) / 2.0, -1.0, 1.0)))
 
     # -- edits -----------------------------------------------------------------------
     def set_joint(
@@ -236,6 +282,8 @@ class Session:
         """Change joint ``index`` (0-based). A new type starts from that type's default
         limits (unless given) and its default start value; the pose is projected onto
         the new limits. The compiled frame is reused (types and limits are data)."""
+        if self.specs is None:
+            raise ValueError("this arm's joints come from its file; they cannot be edited here")
         if not isinstance(index, int) or not 0 <= index < len(self.specs):
             raise ValueError(f"joint index must be 0…{len(self.specs) - 1}, got {index!r}")
         old = self.specs[index]
@@ -282,8 +330,11 @@ class Session:
         fixed step), ``damping`` (DLS's λ), ``steps`` per frame, ``tol`` (stop a frame at
         error ≤ tol). α, λ, steps and tol are data: changing them does not recompile."""
         name = self.solver_name if name is None else name
-        if name not in LIVE_SOLVERS:
-            raise ValueError(f"unknown live solver {name!r}; choose one of {LIVE_SOLVERS}")
+        offered = live_solvers(self.pose)
+        if name not in offered:
+            if name in LIVE_SOLVERS:
+                raise ValueError(f"{name} solves position targets only; choose one of {offered}")
+            raise ValueError(f"unknown live solver {name!r}; choose one of {offered}")
         alpha = checks.number("α (alpha)", self.alpha if alpha is None else alpha, positive=True)
         damping = self.damping if damping is None else damping
         damping = checks.number("λ (damping)", damping, positive=True)
@@ -300,14 +351,33 @@ class Session:
         self.steps, self.tol, self.solver = int(steps), tol, solver
         self._moved = True
 
-    def move_target(self, goal) -> None:
-        """Put the target at ``goal`` (3,) and solve one frame towards it."""
+    def move_target(self, goal, rotation=None) -> None:
+        """Put the target at ``goal`` (3,) — and, for a pose target, its orientation at
+        ``rotation`` (3, 3; default: unchanged) — and solve one frame towards it."""
         g = np.asarray(goal, dtype=np.float64)
         if g.shape != (3,) or not np.isfinite(g).all():
             raise ValueError(f"the target must be 3 finite numbers, got {goal!r}")
-        self.goal = g
+        R = self.goal_rotation
+        if rotation is not None:
+            if not self.pose:
+                raise ValueError("a position target has no orientation (Session(pose=True))")
+            R = np.asarray(rotation, dtype=np.float64)
+            if R.shape != (3, 3) or not np.isfinite(R).all():
+                raise ValueError(f"the target's rotation must be a 3×3 matrix, got {rotation!r}")
+            T = np.eye(4)
+            T[:3, :3] = R
+            _goal.check_pose("the target's rotation", T, self.dtype)
+        self.goal, self.goal_rotation = g, R
         self._moved = True
         self.step()
+
+    def _packed_goal(self) -> Array:
+        """The target as the driver takes it: (3,) or the packed pose (13,)."""
+        if self.goal_rotation is None:
+            return jnp.asarray(self.goal, self.dtype)
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = self.goal_rotation, self.goal
+        return jnp.asarray(_goal.pack(T, 1.0), self.dtype)  # type: ignore[arg-type]
 
     def step(self) -> bool:
         """One frame: up to ``steps`` solver steps from the current pose towards the
@@ -317,7 +387,7 @@ class Session:
         q, taken, change, fr = _live_frame(
             self.solver,
             self.arm,
-            jnp.asarray(self.goal, self.dtype),
+            self._packed_goal(),
             self.q,
             jnp.asarray(self.steps, jnp.int32),
             jnp.asarray(self.tol, self.dtype),
@@ -334,6 +404,7 @@ class Session:
         self.start = self.end = self.motion = None
         self._set_pose(self.arm.default_pose())
         self.goal = self.effector.copy()
+        self.goal_rotation = self.tip_rotation.copy() if self.pose else None
         self._moved = False
 
     # -- keys and replay ---------------------------------------------------------------
@@ -369,6 +440,7 @@ class Session:
             jnp.asarray(self.end.q, self.dtype),
             frames,
             mode=mode,
+            pose=self.pose,
             solver=self.solver,
             steps=self.steps,
             tol=self.tol,
@@ -386,7 +458,11 @@ class Session:
         if not 0 <= index < total:
             raise ValueError(f"frame index must be 0…{total - 1}, got {index}")
         self._set_pose(self.motion.q[index])
-        self.goal = np.asarray(self.motion.goals[index], np.float64)
+        goal = np.asarray(self.motion.goals[index], np.float64)
+        if self.pose:  # a tip pose (4, 4)
+            self.goal, self.goal_rotation = goal[:3, 3].copy(), goal[:3, :3].copy()
+        else:
+            self.goal = goal
         self._moved = False
 
     def _set_pose(self, q) -> None:
