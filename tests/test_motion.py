@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import jaxik as jk
-from helpers import key, poses
+from helpers import key, numpy_tip_pose, poses
 from jaxik import _so3
 from jaxik._jobs.render import save_animation
 from jaxik._kinematics import lanes
@@ -246,3 +246,34 @@ def test_largest_move_of_a_linear_joint_motion_is_the_largest_key_change_per_fra
     arm = jk.Arm.from_code("HHH")
     m = jk.animate(arm, jnp.zeros(3), jnp.asarray([0.9, -0.6, 0.3]), 7, timing="linear")
     np.testing.assert_allclose(float(m.largest_move()), 0.9 / 6, rtol=1e-12)
+
+
+def test_a_path_of_tip_poses_is_tracked_and_scored_in_an_independent_fk():
+    # a 7-dof ball–hinge–ball arm follows the tip poses of a joint-space motion (every
+    # pose reachable); the NumPy FK scores each frame and Motion carries poses
+    arm = jk.Arm.from_code("BHB", lengths=[0.5, 0.4, 0.2])
+    q0, q1 = poses(arm, 2, seed=21)
+    path = np.stack([numpy_tip_pose(arm, q) for q in interpolate(arm, q0, q1, 8)])
+    runs = np.stack([path, path[::-1]])  # two runs: there and back
+    starts = jnp.stack([q0, q1])
+    m = follow_batch(arm, runs, starts, solver="lm", steps=60)  # the back run needs 44
+    assert m.goals.shape == m.effector.shape == (2, 8, 4, 4)
+    np.testing.assert_allclose(m.goals, runs, atol=1e-12)
+    for run in range(2):
+        for t in range(8):
+            reached = numpy_tip_pose(arm, m.q[run, t])
+            np.testing.assert_allclose(m.effector[run, t], reached, atol=1e-12)
+            goal = runs[run, t]
+            d = np.linalg.norm(goal[:3, 3] - reached[:3, 3])
+            cos = (np.trace(goal[:3, :3] @ reached[:3, :3].T) - 1.0) / 2.0
+            theta = np.arccos(np.clip(cos, -1.0, 1.0))
+            assert float(m.error[run, t]) == pytest.approx(np.hypot(d, theta), abs=1e-7)
+    assert float(m.error.max()) <= 1e-6
+    one = follow(arm, path, q0, solver="lm", steps=60)  # one run: the batch's first lane
+    np.testing.assert_allclose(one.q, m.q[0], atol=1e-12)
+    with pytest.raises(ValueError, match="solves position goals only"):
+        follow(arm, path, solver="ccd")
+    with pytest.raises(ValueError, match="rotation matrix"):
+        follow(arm, path * np.array([1.0, 1.0, -1.0, 1.0])[:, None])
+    with pytest.raises(ValueError, match="keys are tip poses"):
+        jk.animate(arm, path[0, :3, 3], path[-1], keys="goal", pose=True)
