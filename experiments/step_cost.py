@@ -1,6 +1,7 @@
 """What one solver step costs, alone: `evaluate_and_step` compiled on its own over a
-benchmark problem (default: the mixed 27-code batch), lanes-last as the driver runs it,
-float32, one device.
+benchmark problem (default: the mixed 27-code batch), lanes-last as the driver runs it
+(a problem's one arm shared by every lane, a mixed batch's arms one per lane), float32,
+one device.
 
 Run: python experiments/step_cost.py [--solvers lm,dls,jt-buss,pinv,sdls] [--lanes 128,8192]
 [--problem mixed|HHH|panda-position|panda-pose]
@@ -28,10 +29,11 @@ def measure(name: str, n: int, problem: str) -> str:
     arms, goals = _problem(BenchConfig(), problem, n, jnp.float32)
     if goals.ndim == 3:  # pose goals, packed as the driver takes them
         goals = pack(goals, 1.0)
+    L = lanes(arms)  # one arm shared by the lanes (HHH, the Panda) stays shared, as in the driver
     if arms.joint_types.ndim == 1:
-        arms = jk.stack_arms([arms] * n)
-    L = lanes(arms)
-    q = jnp.moveaxis(jax.vmap(jk.Arm.default_pose)(arms), 0, -1)
+        q = jnp.broadcast_to(arms.default_pose()[..., None], arms.default_pose().shape + (n,))
+    else:
+        q = jnp.moveaxis(jax.vmap(jk.Arm.default_pose)(arms), 0, -1)
     s = jk.get_solver(name)
 
     def step(L, g, q):

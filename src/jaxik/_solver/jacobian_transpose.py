@@ -38,9 +38,9 @@ class JacobianTranspose(AbstractDifferentialSolver):
             checks.number("alpha (a fixed step; or 'buss')", self.alpha, positive=True)
 
     def direction(self, C, e):
-        g = transpose_times(C, e)
         if not isinstance(self.alpha, str):
-            return jnp.asarray(self.alpha, e.dtype) * g
+            return jnp.asarray(self.alpha, e.dtype) * transpose_times(C, e, reduce=True)
+        g = transpose_times(C, e)
         A = gram(C)  # JJᵀe from the Gram matrix's reductions (once, not per use of g)
         k = len(A)
         Jg = [sum((A[i][j] * e[j] for j in range(1, k)), A[i][0] * e[0]) for i in range(k)]

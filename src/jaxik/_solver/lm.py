@@ -33,6 +33,9 @@ class LevenbergMarquardt(AbstractDifferentialSolver):
             checks.number("mu (λ² = μ‖e‖²)", self.mu, positive=True)
 
     def direction(self, C, e):
-        sq = sum((e[i] * e[i] for i in range(1, e.shape[0])), e[0] * e[0])
+        # ‖e‖² as a reduction, not a chain of adds: XLA keeps a reduction a fusion of its
+        # own, where the chain is fused into (and recomputed by) every use of λ² —
+        # measured 5.7× slower per step with one arm shared by the lanes (a Panda)
+        sq = jnp.sum(e * e, axis=0)
         lam2 = jnp.asarray(self.mu, e.dtype) * sq + jnp.finfo(e.dtype).tiny ** 0.5
         return damped_step(C, e, lam2)
