@@ -42,15 +42,37 @@ def central_difference(f, x, h=1e-6):
     return np.stack(cols, axis=-1)
 
 
-def assert_cli_error(*args: str, fragment: str) -> None:
-    """``python -m jaxik ARGS`` fails with one line naming ``fragment``, no traceback."""
-    proc = subprocess.run(
-        [sys.executable, "-m", "jaxik", *args], capture_output=True, text=True, timeout=300
-    )
-    assert proc.returncode != 0
-    assert fragment in proc.stderr
-    assert "Traceback" not in proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+def assert_cli_error(*args: str, fragment: str, process: bool = False) -> None:
+    """``jaxik ARGS`` fails with one line naming ``fragment``, no traceback: through
+    `jaxik._cli.main` in this process (its float64 setting restored after), or with
+    ``process`` as ``python -m jaxik ARGS`` in a new one (the whole entry path)."""
+    if process:
+        proc = subprocess.run(
+            [sys.executable, "-m", "jaxik", *args], capture_output=True, text=True, timeout=300
+        )
+        code, err = proc.returncode, proc.stderr
+    else:
+        import contextlib
+        import io
+
+        import jax
+
+        from jaxik._cli import main
+
+        x64, buffer = jax.config.read("jax_enable_x64"), io.StringIO()
+        try:
+            with contextlib.redirect_stderr(buffer), contextlib.redirect_stdout(io.StringIO()):
+                try:
+                    code = main(list(args))
+                except SystemExit as exc:  # argparse's own errors
+                    code = exc.code if isinstance(exc.code, int) else 1
+        finally:
+            jax.config.update("jax_enable_x64", x64)
+        err = buffer.getvalue()
+    assert code != 0
+    assert fragment in err
+    assert "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1, err
 
 
 def free_port() -> int:

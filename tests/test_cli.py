@@ -7,7 +7,7 @@ import os
 import numpy as np
 import pytest
 
-from helpers import assert_cli_error
+from helpers import URDF_SAMPLE, assert_cli_error
 from jaxik._cli import main
 from jaxik._jobs.plots import FIGURES, plot_results
 
@@ -126,6 +126,15 @@ def test_cli_errors_are_one_line_with_nonzero_exit(args, fragment):
     assert_cli_error(*args, fragment=fragment)
 
 
+@pytest.mark.parametrize(
+    "args, fragment",
+    [(["frobnicate"], "invalid choice"), (["sweep", "--codes", "HXH"], "unknown joint letter")],
+)
+def test_the_entry_point_prints_the_same_one_line(args, fragment):
+    """The rows above run `main` in this process; ``python -m jaxik`` ends the same way."""
+    assert_cli_error(*args, fragment=fragment, process=True)
+
+
 def test_failed_run_leaves_no_results_folder(tmp_path, monkeypatch):
     import jaxik._jobs.sweep as sweep
 
@@ -164,26 +173,29 @@ def test_sweep_ball_limit_variant_uses_swing_twist_arms(tmp_path):
 def test_sweep_of_a_urdf_chain(tmp_path):
     """`jaxik sweep --urdf FILE --tip LINK`: the chain is the one code, its goals and its
     Jacobian check are the URDF arm's, and its unreachable goals lie beyond its reach
-    from its base (not from the origin)."""
+    from its base (not from the origin: the sample chain's base is mounted away from it)."""
     import jax.numpy as jnp
 
     import jaxik as jk
     from jaxik._jobs.sweep import SweepConfig, make_problems
 
-    arm = jk.Arm.from_urdf(jk.PANDA_URDF, tip="panda_hand")
+    urdf = tmp_path / "sample.urdf"
+    urdf.write_text(URDF_SAMPLE)
+    arm = jk.Arm.from_urdf(str(urdf), tip="tool")
+    assert np.linalg.norm(np.asarray(arm.base)) > 0.3
     config = SweepConfig(codes=(arm.code,), targets=2, unreachable=20,
-                         urdf=jk.PANDA_URDF, tip="panda_hand")  # fmt: skip
+                         urdf=str(urdf), tip="tool")  # fmt: skip
     _, goals, _, reachable = make_problems(config, jnp.float64)
     far = np.linalg.norm(np.asarray(goals)[~reachable] - np.asarray(arm.base), axis=1)
     assert np.all(far >= 1.25 * arm.reach() - 1e-9)
-    out = tmp_path / "panda"
-    argv = ["--urdf", jk.PANDA_URDF, "--tip", "panda_hand", "--targets", "3"]
+    out = tmp_path / "sample"
+    argv = ["--urdf", str(urdf), "--tip", "tool", "--targets", "3"]
     argv += ["--unreachable", "1", "--solvers", "dls", "--max-steps", "30", "--no-progress"]
     argv += ["--out", str(out)]
     assert main(["sweep", *argv]) == 0
     results = json.loads((out / "results.json").read_text())
-    assert [r["code"] for r in results["rows"]] == ["HHHHHHH"]
-    assert results["provenance"]["config"]["urdf"] == jk.PANDA_URDF
+    assert [r["code"] for r in results["rows"]] == ["HPHH"]
+    assert results["provenance"]["config"]["urdf"] == str(urdf)
     assert results["rows"][0]["success_1e-6"] == 1.0
     check = results["jacobian_check"][0]
-    assert check["code"] == "HHHHHHH" and check["max_abs_autodiff_vs_analytic"] < 1e-10
+    assert check["code"] == "HPHH" and check["max_abs_autodiff_vs_analytic"] < 1e-10

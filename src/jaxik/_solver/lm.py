@@ -33,9 +33,9 @@ class LevenbergMarquardt(AbstractDifferentialSolver):
             checks.number("mu (λ² = μ‖e‖²)", self.mu, positive=True)
 
     def direction(self, C, e):
-        # ‖e‖² as a reduction, not a chain of adds: XLA keeps a reduction a fusion of its
-        # own, where the chain is fused into (and recomputed by) every use of λ² —
-        # measured 5.7× slower per step with one arm shared by the lanes (a Panda)
+        # ‖e‖² as a reduction, not a chain of adds: with one arm shared by the lanes (a
+        # Panda) the chain made XLA's fused step 5.4× slower (7.0 → 1.3 µs per
+        # lane-step; a barrier on the chain does not help, the reduction does)
         sq = jnp.sum(e * e, axis=0)
         lam2 = jnp.asarray(self.mu, e.dtype) * sq + jnp.finfo(e.dtype).tiny ** 0.5
         return damped_step(C, e, lam2)
