@@ -16,6 +16,14 @@ os.environ.setdefault(
 # executable serialisation crash a worker (SIGSEGV in `executable.serialize()`, jax
 # 0.10.2, seen once in a full run here).
 
+import signal  # noqa: E402
+
+# A run started in the background of a non-interactive shell (`pytest &` in a script)
+# inherits SIGINT ignored, and so would every jaxik the tests start; the interrupt tests
+# need it delivered, as it is in a terminal.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)

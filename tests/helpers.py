@@ -1,5 +1,6 @@
 """The shared catalogue: arm codes, arms and random in-limit poses."""
 
+import signal
 import subprocess
 import sys
 
@@ -60,6 +61,7 @@ def assert_cli_error(*args: str, fragment: str, process: bool = False) -> None:
         from jaxik._cli import main
 
         x64, buffer = jax.config.read("jax_enable_x64"), io.StringIO()
+        handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
             with contextlib.redirect_stderr(buffer), contextlib.redirect_stdout(io.StringIO()):
                 try:
@@ -69,6 +71,8 @@ def assert_cli_error(*args: str, fragment: str, process: bool = False) -> None:
         finally:
             jax.config.update("jax_enable_x64", x64)
         err = buffer.getvalue()
+        left = {s: signal.getsignal(s) for s in handlers}
+        assert left == handlers, (args, handlers, left)  # main() restores the handlers
     assert code != 0
     assert fragment in err
     assert "Traceback" not in err
