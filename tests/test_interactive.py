@@ -286,3 +286,5 @@ def test_a_fixed_arm_and_a_pose_target_reject_what_does_not_apply():
         Session("HHH").move_target(np.zeros(3), np.eye(3))
     with pytest.raises(ValueError, match="not a stacked batch"):
         Session(arm=jk.stack_arms([jk.Arm.from_code("HH")] * 2))
+    with pytest.raises(ValueError, match="a code or an arm, not both"):
+        Session("BHB", arm=s.arm)

@@ -177,7 +177,7 @@ def _view(args) -> int:
 
         arm = Arm.from_urdf(args.urdf, tip=args.tip, base=args.base)
     session = Session(
-        "HHH" if args.code is None else args.code,
+        args.code,
         arm=arm,
         pose=args.pose,
         solver=args.solver,

@@ -180,7 +180,7 @@ class Session:
 
     def __init__(
         self,
-        code: str = "HHH",
+        code: str | None = None,
         *,
         arm: Arm | None = None,
         pose: bool = False,
@@ -198,9 +198,12 @@ class Session:
         self.specs: tuple[JointSpec, ...] | None
         if arm is None:
             self.dtype = jnp.dtype(default_float() if dtype is None else dtype)
-            self.specs = tuple(JointSpec.default("HPB"[t]) for t in _check_code(code))
+            codes = _check_code("HHH" if code is None else code)
+            self.specs = tuple(JointSpec.default("HPB"[t]) for t in codes)
             self.arm = arm_from_specs(self.specs, self.dtype)
         else:
+            if code is not None:
+                raise ValueError("give a code or an arm, not both")
             if not isinstance(arm, Arm) or arm.joint_types.ndim != 1:
                 raise ValueError("arm must be one jaxik.Arm (not a stacked batch)")
             self.dtype = jnp.dtype(arm.dtype if dtype is None else dtype)
