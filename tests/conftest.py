@@ -12,9 +12,10 @@ os.environ.setdefault(
     "XLA_FLAGS", "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 )
 
-# No persistent compilation cache: sharing one across the workers made XLA's CPU
-# executable serialisation crash a worker (SIGSEGV in `executable.serialize()`, jax
-# 0.10.2, seen once in a full run here).
+# No persistent compilation cache (one was shared by the workers for a round): a worker
+# crashed in it once (SIGSEGV in `executable.serialize()`, jax 0.10.2); the same test
+# later crashed inside XLA's compiler without it, so the cache was not the cause — but
+# it saved little, and it is one moving part fewer.
 
 import signal  # noqa: E402
 
