@@ -19,6 +19,8 @@ os.environ.setdefault(
 
 import signal  # noqa: E402
 
+import pytest  # noqa: E402
+
 # A run started in the background of a non-interactive shell (`pytest &` in a script)
 # inherits SIGINT ignored, and so would every jaxik the tests start; the interrupt tests
 # need it delivered, as it is in a terminal.
@@ -28,3 +30,33 @@ if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+
+
+# A worker killed by a signal: XLA 0.10.2's CPU compiler has segfaulted in a worker a few
+# times (3 of 7 full runs here, always in tests/test_solve.py, never when the test runs
+# alone; see docs/development.md). The loadgroup scheduler already requeues the test that
+# was running on another worker; its crash report then counts as a rerun, not a failure,
+# once per test: the rerun decides, and a second crash of the same test fails the run.
+# The terminal summary names every crash.
+_CRASHED: list[str] = []
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_handlecrashitem(crashitem, report, sched):
+    if crashitem not in _CRASHED:
+        _CRASHED.append(crashitem)
+        report.outcome = "rerun"
+
+
+def pytest_report_teststatus(report):
+    if report.outcome == "rerun":
+        return "rerun", "R", "RERUN"
+    return None
+
+
+def pytest_terminal_summary(terminalreporter):
+    for nodeid in _CRASHED:
+        terminalreporter.write_line(
+            f"WORKER CRASH: a worker died running {nodeid}; the test was run again (see above)",
+            red=True,
+        )
