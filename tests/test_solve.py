@@ -63,16 +63,16 @@ CATALOGUE = catalogue()
 # CCD couples slowly, and need ~1000 sweeps).
 REACHES_ALL = set(ALL_SOLVERS) - {"jt", "ccd"}
 # The largest |error − distance| on the unreachable rows, measured with the defaults
-# (float64): jt, jt-buss, sdls, ccd, optx-lm, optx-dogleg, optx-bfgs ≤ 4e-10; fabrik
-# 4.8e-5 (exact on the far goals — the stretched pose in one step — but it creeps to
-# the in-plane point of the off-plane goal, its pivot targets off the plane); the damped
-# steps approach the stretched (singular) pose slowly — lm 4.3e-3 (its damping
-# λ² = μ‖e‖² stays large when e cannot vanish), pinv 3.0e-3, dls 1.1e-2; undamped
-# optx-gn stops 0.44–1.06 short (as the restart draws fall). Each bound is the
-# measured gap with a margin.
+# (float64): jt, jt-buss, sdls, ccd, optx-lm, optx-dogleg, optx-bfgs ≤ 4e-10; lm 4e-16
+# (4.3e-3 before its damping adapted: Gauss–Newton's model overshoots the stretched
+# pose); fabrik 4.8e-5 (exact on the far goals — the stretched pose in one step — but it
+# creeps to the in-plane point of the off-plane goal, its pivot targets off the plane);
+# the fixed-λ and rcond steps oscillate about the stretched (singular) pose — pinv
+# 3.0e-3, dls 1.1e-2; undamped optx-gn stops 0.44–1.06 short (as the restart draws
+# fall). Each bound is the measured gap with a margin.
 CLOSEST = {
     "jt": 1e-8, "jt-buss": 1e-8, "sdls": 1e-8, "ccd": 1e-8, "optx-lm": 1e-8,
-    "optx-dogleg": 1e-8, "optx-bfgs": 1e-8, "fabrik": 1e-4, "lm": 1e-2, "pinv": 1e-2,
+    "optx-dogleg": 1e-8, "optx-bfgs": 1e-8, "lm": 1e-8, "fabrik": 1e-4, "pinv": 1e-2,
     "dls": 3e-2, "optx-gn": 1.5,
 }  # fmt: skip
 
@@ -338,6 +338,10 @@ def test_bad_batch_input_names_the_problem():
         jk.DampedLeastSquares(damping=0.0)
     with pytest.raises(ValueError, match="mu"):
         jk.LevenbergMarquardt(mu=-1.0)
+    with pytest.raises(ValueError, match="up must be ≥ 1"):
+        jk.LevenbergMarquardt(up=0.5)
+    with pytest.raises(ValueError, match="down"):
+        jk.LevenbergMarquardt(down=float("nan"))
 
 
 def test_an_empty_batch_gives_empty_results():

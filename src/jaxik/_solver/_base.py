@@ -165,11 +165,22 @@ class AbstractDifferentialSolver(AbstractSolver):
         return self.evaluate_and_step(arm, goal, y, state)[1:]
 
     def evaluate_and_step(self, arm, goal, y, state):
+        frame, e, err = self.evaluate(arm, goal, y)
+        y_new, change = self.move(arm, goal, y, frame, e, err)
+        return err, y_new, change
+
+    def evaluate(self, arm, goal, y):
+        """The chain's frame (positions, rotations) at y, the residual e and ‖e‖."""
         # The barriers keep XLA from fusing (and so recomputing) the chain's
         # trigonometry into each of its many consumers.
         ps, Rs = _barrier(chain(arm, y))
         e = _goal.residual(arm, goal, ps, Rs)
-        err = _goal.norm(e)
+        return (ps, Rs), e, _goal.norm(e)
+
+    def move(self, arm, goal, y, frame, e, err):
+        """The next iterate from y (given `evaluate`'s values there) and the size of
+        the step."""
+        ps, Rs = frame
         if self.clamp is not None:
             e = e * jnp.minimum(1.0, self.clamp / jnp.where(err > 0, err, 1.0))
         axis = None
@@ -195,7 +206,7 @@ class AbstractDifferentialSolver(AbstractSolver):
             dq = dq * jnp.minimum(1.0, self.max_step / jnp.where(biggest > 0, biggest, 1.0))
         manifold = self.jacobian != "autodiff"
         y_new = project(arm, retract(arm, y, dq, Rs, axis, manifold))
-        return err, y_new, max_leading(jnp.abs(y_new - y))
+        return y_new, max_leading(jnp.abs(y_new - y))
 
     def terminate(self, arm, goal, y, state):
         return unmoved(state, y)
