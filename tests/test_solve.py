@@ -363,3 +363,64 @@ def test_a_far_goal_reports_its_true_distance():
         )
     assert np.isposinf(sol.error[2])
     assert not np.any(sol.converged)
+
+
+def test_a_ball_on_its_limit_steps_along_the_limit_sphere():
+    """`tangent_at_rim`: where a ball joint sits on |ω| = θmax and the step pushes it
+    outward, every step from the new columns leaves |ω| unchanged to first order —
+    checked through the retraction's own first-order change of ω, J_l(ω)⁻¹R_{i-1}ᵀδ,
+    computed here from the closed-form J_l (not the kernel's inverse) — and the columns
+    of every other joint (inside its limit, or pushed inward) are unchanged."""
+    from jaxik import _so3
+    from jaxik._kinematics import chain, lanes
+    from jaxik._solver._base import tangent_at_rim
+
+    arm = jk.Arm.from_code("BHB")
+    B = 64
+    rng = np.random.default_rng(3)
+    q = np.array(jax.vmap(lambda k: jk.random_pose(k, arm))(jax.random.split(key(40), B)))
+    rim = rng.random((B, 2)) < 0.7  # joints 0 and 2 (the balls) on the limit, or not
+    for j, col in ((0, 0), (2, 1)):
+        w = q[:, j]
+        on = w * (float(arm.ball_limit[j]) / np.linalg.norm(w, axis=1))[:, None]
+        q[:, j] = np.where(rim[:, col, None], on, 0.5 * w)
+    y = jnp.asarray(np.moveaxis(q, 0, -1))  # (n, 3, B)
+    L = lanes(arm)
+    _, Rs = chain(L, y)
+    C = jnp.asarray(rng.normal(size=(3, 3, 3, B)))
+    dq = jnp.asarray(rng.normal(size=(3, 3, B)))
+    C2 = np.asarray(tangent_at_rim(L, y, Rs, dq, C))
+    x = rng.normal(size=(3, B))
+    step = np.einsum("nskb,kb->nsb", C2, x)  # a step Jᵀx from the new columns
+    for j, col in ((0, 0), (2, 1)):
+        R = np.asarray(Rs[j])  # (3, 3, B)
+        w = q[:, j]
+        radial_world = np.einsum("abk,bk->ak", R, (w / np.linalg.norm(w, axis=1)[:, None]).T)
+        outward = rim[:, col] & (np.einsum("ab,ab->b", radial_world, np.asarray(dq[j])) > 0)
+        local = np.einsum("abk,ak->bk", R, step[j])  # R_{i-1}ᵀ δ
+        Jl = np.asarray(jax.vmap(_so3.left_jacobian)(jnp.asarray(w)))  # (B, 3, 3)
+        dw = np.linalg.solve(Jl, local.T[:, :, None])[:, :, 0]
+        radial_change = np.einsum("ba,ba->b", w / np.linalg.norm(w, axis=1)[:, None], dw)
+        assert outward.sum() > 5 and (~outward).sum() > 5
+        np.testing.assert_allclose(radial_change[outward], 0.0, atol=1e-12)
+        np.testing.assert_array_equal(C2[j][..., ~outward], np.asarray(C[j])[..., ~outward])
+        assert np.abs(radial_change[~outward]).max() > 1e-3  # the check can fail
+    np.testing.assert_array_equal(C2[1], np.asarray(C[1]))  # the hinge
+
+
+def test_goals_with_a_ball_on_its_limit_converge_in_the_first_attempt():
+    """Goals from poses with every ball on |ω| = θmax (the solution on the limit
+    sphere): LM's first attempt reaches 96.3% of 400 within 1e-6 (measured; 87.7% before
+    its steps kept to the sphere, when the projection took their outward part; other
+    draws of 200: 92.5–94% against 82–85.5%), scored by the NumPy FK."""
+    codes = ["BHH", "HBP", "BBB", "PPB", "BPB"]
+    arms = jk.stack_arms([jk.Arm.from_code(c) for c in codes for _ in range(80)])
+    q = np.asarray(jax.vmap(jk.random_pose)(jax.random.split(key(7), 400), arms))
+    ball = np.asarray(arms.joint_types) == jk.BALL
+    norm = np.linalg.norm(q, axis=2)
+    scale = np.where(ball, np.asarray(arms.ball_limit), 1.0) / np.where(norm > 0, norm, 1.0)
+    q = np.where(ball[:, :, None], q * scale[:, :, None], q)
+    goals = numpy_effector(arms, q)
+    sol = jk.solve_batch(arms, goals, restarts=0)
+    err = np.linalg.norm(numpy_effector(arms, np.asarray(sol.q)) - goals, axis=1)
+    assert np.mean(err <= 1e-6) >= 0.93, np.mean(err <= 1e-6)

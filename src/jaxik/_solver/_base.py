@@ -23,8 +23,9 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
-from .. import _goal
+from .. import _goal, _so3
 from .._jacobian import columns, heuristic_axes, retract
+from .._joints import BALL
 from .._kinematics import Lanes, chain
 from .._limits import project
 
@@ -132,6 +133,30 @@ def transpose_times(
     return out
 
 
+def tangent_at_rim(
+    arm: Lanes, y: Float[Array, "n 3 B"], Rs, dq: Float[Array, "n 3 B"], C: Float[Array, "n 3 k B"]
+) -> Float[Array, "n 3 k B"]:
+    """The columns C with each ball joint that sits on its angle limit |ω| = θmax and
+    that the step dq pushes outward restricted to steps along the limit sphere: its
+    radial direction r removed from its three columns (C ← C − r rᵀC over the slots).
+    r is the world axis R_{i-1}ω̂ for the manifold retraction (``Rs``: a ball's radial
+    change of ω is ω̂·J_l(ω)⁻¹R_{i-1}ᵀδ = (R_{i-1}ω̂)·δ, as J_l(ω)ᵀω̂ = ω̂), ω̂ for the
+    additive step (``Rs`` None)."""
+    # (reductions and a barrier, not chains of adds: XLA would inline those into each
+    # use, as elsewhere in the step)
+    sq = jnp.sum(y * y, axis=1)
+    lim = arm.ball_limit
+    eps = jnp.finfo(y.dtype).eps
+    rim = (arm.joint_types == BALL) & (lim < jnp.pi) & (sq >= (lim * (1 - 16 * eps)) ** 2)
+    unit = y * jax.lax.rsqrt(jnp.where(sq > 0, sq, 1.0))[:, None]
+    if Rs is not None:
+        unit = jnp.stack([_so3.mv(Rs[i], unit[i]) for i in range(y.shape[0])])
+    out = rim & (jnp.sum(unit * dq, axis=1) > 0)
+    unit = _barrier(jnp.where(out[:, None], unit, 0.0))
+    radial = jnp.sum(unit[:, :, None] * C, axis=1)
+    return C - unit[:, :, None] * radial[:, None]
+
+
 class AbstractDifferentialSolver(AbstractSolver):
     """Solvers of the form Δq = D(J, e) with e the goal's residual (G − E(q) for a
     position goal, 6 rows for a pose goal: `_goal`), then q ← project(q ⊕ Δq).
@@ -140,9 +165,10 @@ class AbstractDifferentialSolver(AbstractSolver):
     exactly on the manifold for ball joints (additive in ω with ``jacobian="autodiff"``).
     ``max_step`` caps the largest joint change of one step (the whole step is scaled,
     as in Buss's reference code); ``clamp`` caps ‖e‖ (Buss & Kim's target clamping).
-    A joint held at a box limit by the step is frozen for that step (one active-set
-    pass). The state is the size of the last step: the solve has stalled when it no
-    longer moves q in floating point.
+    A joint held at a box limit by the step is frozen for that step, and a ball joint
+    pushed outward on its angle limit keeps only the step's part along the limit sphere
+    (one active-set pass, `tangent_at_rim`). The state is the size of the last step:
+    the solve has stalled when it no longer moves q in floating point.
     """
 
     jacobian: eqx.AbstractVar[str]
@@ -199,12 +225,18 @@ class AbstractDifferentialSolver(AbstractSolver):
         # Active set, one pass: a joint at a box limit that the step pushes outward is
         # frozen (its column removed) and the step recomputed, so the other joints take
         # up its share instead of losing it to the projection.
+        # A ball joint on its angle limit that the step pushes outward keeps only the
+        # step's part along the limit sphere (its radial direction removed from its
+        # columns), so that the others take up the rest instead of the projection.
         blocked = ((y <= arm.lower) & (dq < 0)) | ((y >= arm.upper) & (dq > 0))
-        dq = jnp.where(blocked, 0.0, self.direction(jnp.where(blocked[:, :, None], 0.0, C), e))
+        C = jnp.where(blocked[:, :, None], 0.0, C)
+        manifold = self.jacobian != "autodiff"
+        if axis is None and arm.has_balls:
+            C = tangent_at_rim(arm, y, Rs if manifold else None, dq, C)
+        dq = jnp.where(blocked, 0.0, self.direction(C, e))
         if self.max_step is not None:
             biggest = max_leading(jnp.abs(dq))
             dq = dq * jnp.minimum(1.0, self.max_step / jnp.where(biggest > 0, biggest, 1.0))
-        manifold = self.jacobian != "autodiff"
         y_new = project(arm, retract(arm, y, dq, Rs, axis, manifold))
         return y_new, max_leading(jnp.abs(y_new - y))
 
