@@ -32,10 +32,43 @@ import jax  # noqa: E402
 jax.config.update("jax_enable_x64", True)
 
 
-# A worker killed by a signal: XLA 0.10.2's CPU compiler has segfaulted in a worker a few
-# times (3 of 7 full runs here, always in tests/test_solve.py, never when the test runs
-# alone; see docs/development.md). The loadgroup scheduler already requeues the test that
-# was running on another worker; its crash report then counts as a rerun, not a failure,
+# Memory maps. Every compiled program keeps its machine code in memory maps of its own
+# (XLA:CPU's JIT: three maps per object, ~900 for one solver's batch program), and a
+# worker that compiles hundreds of programs reaches the kernel's vm.max_map_count
+# (65,530 here): an mmap then fails inside XLA's compiler, which aborts or segfaults
+# (measured: one program compiled with the maps filled to 65,000 → "LLVM ERROR: Unable
+# to allocate section memory"; a worker was at 40,554 maps 9 minutes into the suite).
+# This is what killed a worker in 3 of 7 full runs. After a test, a worker over half the
+# limit drops jax's caches (and so the executables and their maps); tests within one
+# test still share their compilations.
+def _map_budget() -> int:
+    try:
+        with open("/proc/sys/vm/max_map_count") as f:
+            return int(f.read()) // 2
+    except (OSError, ValueError):
+        return 0  # not Linux: nothing to count
+
+
+_MAP_BUDGET = _map_budget()
+
+
+def _maps() -> int:
+    with open("/proc/self/maps") as f:
+        return sum(1 for _ in f)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_runtest_teardown(item, nextitem):
+    if _MAP_BUDGET and _maps() > _MAP_BUDGET:
+        import gc
+
+        jax.clear_caches()
+        gc.collect()
+
+
+# A worker killed by a signal (as above, before the caches were dropped; see
+# docs/development.md). The loadgroup scheduler already requeues the test that was
+# running on another worker; its crash report then counts as a rerun, not a failure,
 # once per test: the rerun decides, and a second crash of the same test fails the run.
 # The terminal summary names every crash.
 _CRASHED: list[str] = []
