@@ -13,10 +13,10 @@ os.environ.setdefault(
 )
 
 # No persistent compilation cache (one was shared by the workers for a round): a worker
-# crashed in it once (SIGSEGV in `executable.serialize()`, jax 0.10.2); the same test
-# later crashed inside XLA's compiler without it, so the cache was not the cause — but
-# it saved little, and it is one moving part fewer.
+# crashed in it once (SIGSEGV in `executable.serialize()`) — most likely the exhausted
+# memory maps below, not the cache — but it saved little, and it is one moving part fewer.
 
+import gc  # noqa: E402
 import signal  # noqa: E402
 
 import pytest  # noqa: E402
@@ -60,8 +60,6 @@ def _maps() -> int:
 @pytest.hookimpl(trylast=True)
 def pytest_runtest_teardown(item, nextitem):
     if _MAP_BUDGET and _maps() > _MAP_BUDGET:
-        import gc
-
         jax.clear_caches()
         gc.collect()
 
