@@ -119,6 +119,12 @@ def test_same_seed_same_results(sweep_dir, tmp_path):
         (["bench", "--urdf", "/no/such.urdf", "--tip", "x"], "no URDF file at"),
         (["bench", "--problems", "urdf-pose"], "need --urdf FILE --tip LINK"),
         (["plot", "/nonexistent-folder"], "not a sweep results folder"),
+        (["sweep", "--processes", "2"], "go together"),
+        (["sweep", "--coordinator", "x", "--processes", "2", "--process-id", "0"], "HOST:PORT"),
+        (
+            ["sweep", "--coordinator", "127.0.0.1:1", "--processes", "2", "--process-id", "2"],
+            "--process-id must be in 0…1",
+        ),
         (["frobnicate"], "invalid choice"),
     ],
 )

@@ -1,14 +1,20 @@
-"""One device and two agree: the driver splits every batch over the CPU devices
-(`shard_map`), in a subprocess with two CPU devices (float64, to rounding)."""
+"""One device, two, and two processes agree: the driver splits every batch over the
+devices (`shard_map`) — in a subprocess with two CPU devices (to rounding against one
+device), and over two local processes joined by `jax.distributed` (bit for bit against
+the two devices of one process), float64."""
 
 import json
+import os
+import socket
 import subprocess
 import sys
 import textwrap
 
+import numpy as np
+
 SCRIPT = textwrap.dedent(
     """
-    import json, jax
+    import json, sys, jax
     jax.config.update("jax_num_cpu_devices", 2)
     jax.config.update("jax_enable_x64", True)
     import jax.numpy as jnp, numpy as np
@@ -21,6 +27,8 @@ SCRIPT = textwrap.dedent(
     for name in ("lm", "dls", "optx-lm"):
         one = jk.solve_batch(arms, goals, solver=name, devices=devices[:1])
         two = jk.solve_batch(arms, goals, solver=name)
+        if name == "lm":
+            np.savez(sys.argv[1], q=two.q, error=two.error, steps=two.steps, restarts=two.restarts)
         out[name] = {
             "q": float(jnp.abs(one.q - two.q).max()),
             "error": float(jnp.abs(one.error - two.error).max()),
@@ -40,10 +48,40 @@ SCRIPT = textwrap.dedent(
     """
 )
 
+PROCESS = textwrap.dedent(
+    """
+    import sys, jax
+    coordinator, pid, path = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+    jax.config.update("jax_enable_x64", True)
+    jax.distributed.initialize(coordinator, num_processes=2, process_id=pid)
+    import jax.numpy as jnp, numpy as np
+    import jaxik as jk
+    assert jax.process_count() == 2 and len(jax.devices()) == 2, jax.devices()
+    assert len(jax.local_devices()) == 1
+    arms, goals, _ = jk.mixed_batch(jax.random.key(5), jk.all_codes(), 3)
+    goals = goals.at[::9].multiply(4.0)
+    sol = jk.solve_batch(arms, goals, solver="lm")  # split over both processes
+    assert sol.q.is_fully_replicated  # every process has the whole result
+    one = jk.solve(jk.Arm.from_code("BHH"), jnp.array([1.2, 1.4, 1.3]))  # this process's device
+    np.savez(path, q=sol.q, error=sol.error, steps=sol.steps, restarts=sol.restarts,
+             one=one.q, one_error=one.error)
+    """
+)
 
-def test_one_and_two_devices_agree():
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_one_and_two_devices_and_two_processes_agree(tmp_path):
+    two_devices = tmp_path / "two_devices.npz"
     proc = subprocess.run(
-        [sys.executable, "-c", SCRIPT], capture_output=True, text=True, timeout=900
+        [sys.executable, "-c", SCRIPT, str(two_devices)],
+        capture_output=True,
+        text=True,
+        timeout=900,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -53,3 +91,29 @@ def test_one_and_two_devices_agree():
         assert r["same_converged"] and r["same_steps"], (name, r)
         assert r["restarted"] > 0 and r["converged"] > 0.8, (name, r)
     assert out["follow"] < 1e-9  # a run's frames do not depend on the batch around it
+
+    # the same batch over two processes (one CPU device each), as `jaxik sweep
+    # --coordinator … --processes 2 --process-id I` runs it
+    env = {k: v for k, v in os.environ.items() if k != "JAX_NUM_CPU_DEVICES"}
+    coordinator = f"127.0.0.1:{_free_port()}"
+    paths = [tmp_path / f"process{i}.npz" for i in range(2)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", PROCESS, coordinator, str(i), str(paths[i])],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
+        for i in range(2)
+    ]
+    for p in procs:
+        _, err = p.communicate(timeout=900)
+        assert p.returncode == 0, err[-3000:]
+    ref = np.load(two_devices)
+    got = [np.load(p) for p in paths]
+    for name in ("q", "error", "steps", "restarts"):
+        for g in got:
+            np.testing.assert_array_equal(g[name], ref[name], err_msg=name)
+    np.testing.assert_array_equal(got[0]["one"], got[1]["one"])
+    assert got[0]["one_error"] < 1e-6

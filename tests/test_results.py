@@ -122,3 +122,22 @@ def test_the_cli_refuses_before_any_work(tmp_path):
     assert (tmp_path / "important.txt").read_text() == "precious"
     assert_cli_error("animate", "--out", "", fragment="empty path")
     assert_cli_error("track", "--out", str(tmp_path / "important.txt" / "x"), fragment="a file")
+
+
+def test_a_process_other_than_the_first_writes_nothing(tmp_path, monkeypatch):
+    """In a run of several processes (`jax.distributed`) only process 0 writes ``out``;
+    the others check it alike (same errors) and their files go to a removed folder."""
+    import jax
+
+    monkeypatch.setattr(jax, "process_index", lambda: 1)
+    out = tmp_path / "res"
+    with results_folder(str(out), "sweep") as tmp:
+        assert not tmp.startswith(str(tmp_path))
+        with open(os.path.join(tmp, "results.json"), "w") as f:
+            f.write("{}")
+    assert not os.path.exists(tmp) and os.listdir(tmp_path) == []
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("x")
+    with pytest.raises(ValueError, match="files jaxik did not write"):
+        with results_folder(str(tmp_path / "mine"), "sweep"):
+            pass

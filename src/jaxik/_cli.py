@@ -56,6 +56,17 @@ def _overwrite(parser) -> None:
     )
 
 
+def _processes(parser) -> None:
+    group = parser.add_argument_group(
+        "several processes (jax.distributed; run the same command in each)"
+    )
+    group.add_argument("--coordinator", default=None, help="process 0's HOST:PORT")
+    group.add_argument("--processes", type=_positive_int, default=None, help="how many")
+    group.add_argument(
+        "--process-id", type=int, default=None, help="this one's index, 0 writes the results"
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="jaxik", description="Differentiable, JIT-compiled IK in JAX.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -95,6 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
     _overwrite(sw)
     sw.add_argument("--full", action="store_true", help="a large run: 10,000 goals per code")
     sw.add_argument("--no-progress", action="store_true")
+    _processes(sw)
 
     pl = sub.add_parser("plot", help="remake the figures of a results folder")
     pl.add_argument("folder")
@@ -193,7 +205,12 @@ def _view(args) -> int:
 def _sweep(args) -> int:
     import jax
 
+    from ._jobs import processes
+
+    several = processes.check(args.coordinator, args.processes, args.process_id)
     jax.config.update("jax_enable_x64", args.dtype == "float64")
+    if several:
+        processes.start(args.coordinator, args.processes, args.process_id)
     from ._jobs.sweep import SweepConfig, run_sweep
 
     targets = args.targets or (10_000 if args.full else 20)
@@ -218,10 +235,12 @@ def _sweep(args) -> int:
         ball_limits=args.ball_limits,
         **kwargs,
     )
+    lead = not several or args.process_id == 0
     results = run_sweep(
-        config, args.out, show_progress=not args.no_progress, overwrite=args.overwrite
+        config, args.out, show_progress=lead and not args.no_progress, overwrite=args.overwrite
     )
-    _print_summary(results, args.out)
+    if lead:
+        _print_summary(results, args.out)
     return 0
 
 

@@ -29,7 +29,8 @@ arm and q0 only.
 
 **Chunks and devices** (`map_lanes`): a batch runs in chunks of ``chunk`` lanes
 (`lax.map`), each chunk split over the devices with `shard_map` along its lanes when
-there are several.
+there are several — also the devices of other processes (`jax.distributed`): every
+process then gets the whole result.
 """
 
 from typing import Any
@@ -38,7 +39,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, PartitionSpec as P
+from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 from jaxtyping import Array, Bool, Float, Int
 
 from ._arm import ARRAY_FIELDS, Arm, arm_fields
@@ -464,4 +465,8 @@ def map_lanes(fn, lane_args, shared, batch: int, chunk: int, devices: tuple):
     # vary along the mesh, while their updates do; every lane is independent anyway
     sharded = jax.shard_map(fn, mesh=mesh, in_specs=in_specs, out_specs=out_specs, check_vma=False)
     out = jax.lax.map(lambda c: sharded(c, shared), chunks)
-    return jax.tree_util.tree_map(batch_first, out)
+    # every process gets the whole result (in one process this is XLA's own choice)
+    whole = NamedSharding(mesh, P())
+    return jax.tree_util.tree_map(
+        lambda x: jax.lax.with_sharding_constraint(batch_first(x), whole), out
+    )

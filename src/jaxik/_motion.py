@@ -259,7 +259,9 @@ def follow(
     qp0 = arm.default_pose() if q0 is None else _key_pose(arm, q0, "q0")
     k = jnp.asarray(steps, jnp.int32)[None]
     tol_arr = jnp.asarray(tol, arm.dtype)
-    m = _follow_batch_jit(solver, arm, goals[None], qp0[None], k, tol_arr, (jax.devices()[0],))
+    m = _follow_batch_jit(
+        solver, arm, goals[None], qp0[None], k, tol_arr, (jax.local_devices()[0],)
+    )
     return jax.tree_util.tree_map(lambda x: x[0], m)
 
 
@@ -296,7 +298,7 @@ def follow_batch(
         raise ValueError(f"q0 must be padded, shape {(batch, arms.n_joints, 3)}, got {q0.shape}")
     k = jnp.broadcast_to(jnp.asarray(steps, jnp.int32), (batch,))
     tol_arr = jnp.asarray(tol, arms.dtype)
-    devices = tuple(jax.devices()) if solver.shardable else (jax.devices()[0],)
+    devices = tuple(jax.devices()) if solver.shardable else (jax.local_devices()[0],)
     size = bucket(batch, _CHUNK)  # nearby batch sizes share one compilation
     if size != batch:
         arms, goals, q0, k = _grow_runs(arms, goals, q0, k, size)

@@ -92,7 +92,8 @@ class Options(eqx.Module):
       stalled (default: the solver's own);
     - ``history``: record attempt 0's error after every step (`Solution.history`);
     - ``chunk``: lanes per compiled chunk; ``devices``: the devices a batch is split
-      over (default: all of ``jax.devices()``); ``seed``: the random restart poses;
+      over (default: all of ``jax.devices()``, which after `jax.distributed.initialize`
+      are every process's); ``seed``: the random restart poses;
     - ``orientation_weight``: w in a pose goal's residual [G − E; w·log(R_G R_Eᵀ)]
       (metres per radian; data: changing it does not recompile). Pose goals only.
     """
@@ -137,9 +138,13 @@ class Options(eqx.Module):
         )
 
     def device_tuple(self, solver: AbstractSolver) -> tuple:
-        """The devices a batch is split over (one for a solver that cannot be split)."""
-        devices = tuple(jax.devices() if self.devices is None else self.devices)
-        return devices if solver.shardable else devices[:1]
+        """The devices a batch is split over: by default every process's devices
+        (`jax.devices()`), or for a solver that cannot be split this process's first
+        (in a run of several processes each then solves the whole batch itself)."""
+        if self.devices is not None:
+            devices = tuple(self.devices)
+            return devices if solver.shardable else devices[:1]
+        return tuple(jax.devices()) if solver.shardable else (jax.local_devices()[0],)
 
 
 @functools.cache
@@ -395,7 +400,7 @@ def solve(
     goal, qp0, flat = _prepare(arm, goal, q0, solver, opts)
     tol = np.asarray(opts.tol, arm.dtype)
     # (through the class: an equinox Module's bound method is a Module built per access)
-    device = Options.device_tuple(opts, solver)[0]
+    device = jax.local_devices()[0] if opts.devices is None else opts.devices[0]
     policy = Options.policy(opts, solver)
     try:  # a hashable solver (no array fields) is static for plain jax.jit: less overhead
         hash(solver)

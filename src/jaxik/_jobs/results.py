@@ -48,7 +48,12 @@ def provenance(config) -> dict:
             "numpy": np.__version__,
             "python": platform.python_version(),
         },
-        "device": {"platform": dev.platform, "kind": dev.device_kind, "count": jax.device_count()},
+        "device": {
+            "platform": dev.platform,
+            "kind": dev.device_kind,
+            "count": jax.device_count(),
+            "processes": jax.process_count(),
+        },
         "machine": {"cpu": _cpu_model(), "cores": os.cpu_count()},
         "x64": bool(jax.config.read("jax_enable_x64")),
         "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
@@ -179,8 +184,14 @@ def _finish_out(tmp: str, path: str, job: str) -> None:
 def results_folder(out: str, job: str, overwrite: bool = False) -> Iterator[str]:
     """Write into a temporary folder that replaces ``out`` only when the block
     finishes: an error or an interrupt leaves nothing half-written, and the folder
-    rule of `check_out` holds (jaxik never deletes a file it did not write)."""
+    rule of `check_out` holds (jaxik never deletes a file it did not write). In a run of
+    several processes only process 0 writes ``out``; the others check it alike and
+    write into a temporary folder that is removed."""
     path = check_out(out, job, overwrite)
+    if jax.process_index() != 0:
+        with tempfile.TemporaryDirectory(prefix=".jaxik-process-") as tmp:
+            yield tmp
+        return
     tmp = _prepare_out(path, out)
     try:
         yield tmp
