@@ -1,15 +1,21 @@
 """Single-call latency of `jaxik.solve`: one arm, one goal, warm (after the first call).
 
-Run: python experiments/latency.py [--solvers lm,dls,jt-buss,optx-lm] [--goals 50]
+Run: python experiments/latency.py [--solvers lm,dls,jt-buss,optx-lm] [--goals 50] [--sync]
 Prints the first call (compilation) and the median and p90 of warm calls, float64.
+``--sync`` runs CPU computations in the calling thread
+(``jax_cpu_enable_async_dispatch=False``, set before JAX starts): for one small program
+at a time the asynchronous hand-off to XLA's worker threads costs more than the program.
 """
 
 import argparse
+import sys
 import time
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
+if "--sync" in sys.argv:  # before any computation: it is the CPU client's setting
+    jax.config.update("jax_cpu_enable_async_dispatch", False)
 
 import numpy as np  # noqa: E402
 
@@ -20,10 +26,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--solvers", default="lm,dls,jt-buss,optx-lm")
     parser.add_argument("--goals", type=int, default=50)
+    parser.add_argument("--sync", action="store_true", help="inline CPU dispatch")
     args = parser.parse_args()
     arm = jk.Arm.from_code("BHH")
     goals, _ = jk.reachable_goals(jax.random.key(0), arm, args.goals)
-    print(f"BHH, {args.goals} reachable goals, float64, {jax.devices()[0].device_kind}")
+    mode = "inline (--sync)" if args.sync else "asynchronous (default)"
+    print(f"BHH, {args.goals} reachable goals, float64, {jax.devices()[0].device_kind}, {mode}")
     for name in args.solvers.split(","):
         t0 = time.perf_counter()
         jax.block_until_ready(jk.solve(arm, goals[0], solver=name))

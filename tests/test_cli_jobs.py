@@ -154,12 +154,20 @@ def test_track_says_when_it_writes_no_gif():
 
 def test_bench_smoke_writes_json_with_ratios_and_provenance(tmp_path):
     out = tmp_path / "bench"
-    argv = ["bench", "--solvers", "lm,optimistix", "--sizes", "3,5", "--dtypes", "float32"]
-    argv += ["--problems", "HHH", "--peers", "none", "--out", str(out)]
+    argv = ["bench", "--solvers", "lm,optimistix", "--sizes", "1,5", "--dtypes", "float32"]
+    argv += ["--problems", "HHH", "--peers", "none", "--inline-dispatch", "--out", str(out)]
     assert main(argv) == 0
     results = json.loads((out / "bench.json").read_text())
     rows = {(r["solver"], r["batch"]): r for r in results["rows"]}
-    assert set(rows) == {(s, b) for s in ("lm", "optimistix") for b in (3, 5)}
+    assert set(rows) == {(s, b) for s in ("lm", "optimistix") for b in (1, 5)}
+    # batch 1 also times `jk.solve` one goal at a time (jaxik's solvers only)
+    lat = rows["lm", 1]
+    assert 0 < lat["latency_median_us"] <= lat["latency_p90_us"] < 1e6
+    assert (
+        "latency_median_us" not in rows["lm", 5]
+        and "latency_median_us" not in rows["optimistix", 1]
+    )
+    assert results["provenance"]["child_async_dispatch"] == {"float32": False}
     for r in rows.values():
         assert r["dtype"] == "float32" and r["success_1e6"] == 1.0  # 5 reachable HHH goals
     # the ratio against optimistix is taken at the largest batch both ran, in this run

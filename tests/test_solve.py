@@ -118,6 +118,19 @@ def test_single_solve_is_a_lane_of_the_batch_and_works_under_jit_and_vmap():
     f = jax.jit(jax.vmap(lambda g: jk.solve(arm, g)))
     vm = f(goals)
     np.testing.assert_allclose(vm.error, batch.error, atol=1e-12)
+    # `solve` caches a named solver's static key after its first call: the cached path,
+    # the solver object, explicit defaults and a padded q0 (padded q back) all agree
+    padded = jk.solve(arm, goals[2], arm.default_pose())
+    assert padded.q.shape == (arm.n_joints, 3)
+    for other in (
+        jk.solve(arm, goals[2]),
+        jk.solve(arm, goals[2], solver=jk.get_solver("lm")),
+        jk.solve(arm, goals[2], tol=jk.DEFAULT_TOL, restarts=6),
+    ):
+        np.testing.assert_array_equal(arm.to_padded(other.q), padded.q)
+        assert int(other.steps) == int(padded.steps)
+    dls = jk.solve(arm, goals[2], solver="dls")  # another name: its own key
+    assert int(dls.steps) != int(padded.steps) or not np.array_equal(arm.to_padded(dls.q), padded.q)
 
 
 def test_lm_reaches_1e6_on_99_percent_for_every_code():

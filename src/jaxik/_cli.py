@@ -138,6 +138,12 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--peers", type=_csv, default=None, help="ikpy,rtb or none")
     be.add_argument("--urdf", default=None, help="a URDF file: problems urdf-position,urdf-pose")
     be.add_argument("--tip", default=None, help="the --urdf chain's tip link")
+    be.add_argument(
+        "--inline-dispatch",
+        action="store_true",
+        help="run one-device programs in the calling thread (jax_cpu_enable_async_dispatch"
+        "=False): halves a single solve's latency",
+    )
     be.add_argument("--out", default=os.path.join("results", "bench"))
     _overwrite(be)
 
@@ -333,6 +339,8 @@ def _bench(args) -> int:
     }
     if args.peers is not None:
         changes["peers"] = () if args.peers == ("none",) else args.peers
+    if args.inline_dispatch:
+        changes["inline_dispatch"] = True
     if args.urdf is not None or args.tip is not None:
         changes.update(urdf=args.urdf, tip=args.tip)
         if args.problems is None:
@@ -352,6 +360,13 @@ def _bench(args) -> int:
             f"{head} {r['solves_per_s']:>11,.0f} {r['success_1e6']:>9.4f} {r['mean_steps']:>6.1f} "
             f"{r['compile_s']:>9.2f} {r['cpu_per_wall']:>8.2f} {r['peak_rss_mb']:>7.0f}"
         )
+    for r in results["rows"]:
+        if "latency_median_us" in r:
+            print(
+                f"jk.solve {r['problem']} {r['dtype']} {r['solver']}: warm median "
+                f"{r['latency_median_us']:.0f} µs, p90 {r['latency_p90_us']:.0f} µs "
+                f"({'inline' if config.inline_dispatch else 'asynchronous'} dispatch)"
+            )
     for p in results["peers"]:
         if "skipped" in p:
             print(f"peer {p['peer']}: skipped, {p['skipped']}")

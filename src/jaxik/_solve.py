@@ -187,7 +187,11 @@ def _float_input(name: str, x, dtype, shape_text: str, ndim: int) -> Array:
     if arr.ndim != ndim:
         raise ValueError(f"{name} must have shape {shape_text}, got {tuple(arr.shape)}")
     if (
-        jnp.issubdtype(arr.dtype, jnp.floating)
+        (
+            arr.dtype.kind == "f"
+            if isinstance(arr, np.ndarray)
+            else jnp.issubdtype(arr.dtype, jnp.floating)
+        )
         and arr.dtype != dtype
         and not isinstance(x, list | tuple | float | int)
     ):
@@ -195,9 +199,9 @@ def _float_input(name: str, x, dtype, shape_text: str, ndim: int) -> Array:
     if isinstance(arr, jax.core.Tracer):
         arr = arr.astype(dtype)
         return eqx.error_if(arr, ~jnp.all(jnp.isfinite(arr)), f"{name} must be finite")
-    rows = arr.reshape(len(arr), int(np.prod(arr.shape[1:]))) if ndim > 1 else arr[None]
-    bad = ~np.isfinite(rows).all(axis=-1)
-    if bad.any():
+    if not np.isfinite(arr).all():
+        rows = arr.reshape(len(arr), int(np.prod(arr.shape[1:]))) if ndim > 1 else arr[None]
+        bad = ~np.isfinite(rows).all(axis=-1)
         if ndim > 1:
             rows = np.nonzero(bad)[0]
             more = f" (and {len(rows) - 5} more)" if len(rows) > 5 else ""
@@ -363,8 +367,31 @@ def _solve_one(solver, arm, goal, q0, tol, policy, device, flat) -> Solution:
     return eqx.tree_at(lambda s: s.q, sol, arm.to_flat(sol.q)) if flat else sol
 
 
+class _Static:
+    """`solve`'s static arguments (solver, policy, device, flat) hashed once: `jax.jit`
+    hashes its static arguments on every call, and an equinox Module's hash walks its
+    fields in Python (~3 µs each here)."""
+
+    __slots__ = ("args", "_hash")
+
+    def __init__(self, *args):
+        self.args = args
+        self._hash = hash(args)
+
+    def __hash__(self) -> int:
+        return self._hash
+
+    def __eq__(self, other) -> bool:
+        return self is other or (isinstance(other, _Static) and self.args == other.args)
+
+
+def _solve_keyed(key: _Static, arm, goal, q0, tol) -> Solution:
+    return _solve_one(key.args[0], arm, goal, q0, tol, *key.args[1:])
+
+
 _solve_jit = eqx.filter_jit(_solve_one)
-_solve_static = jax.jit(_solve_one, static_argnums=(0, 5, 6, 7))
+_solve_static = jax.jit(_solve_keyed, static_argnums=0)
+_KEYS: dict[str, tuple] = {}  # solver name → (solver, {flat: key}), for default options
 
 
 def solve(
@@ -395,6 +422,11 @@ def solve(
     at the solution (`_implicit`: the minimum-norm derivative for redundant arms, zero
     along a clamped limit direction).
     """
+    name = solver if isinstance(solver, str) and not kwargs else None
+    known = _KEYS.get(name) if name is not None else None
+    if known is not None:  # a named solver, default options: all but the input checks cached
+        goal, qp0, flat = _prepare(arm, goal, q0, known[0], _DEFAULTS)
+        return _solve_static(known[1][flat], arm, goal, qp0, np.asarray(_DEFAULTS.tol, arm.dtype))
     solver = get_solver(solver)
     opts = options(**kwargs)
     goal, qp0, flat = _prepare(arm, goal, q0, solver, opts)
@@ -406,7 +438,9 @@ def solve(
         hash(solver)
     except TypeError:
         return _solve_jit(solver, arm, goal, qp0, tol, policy, device, flat)
-    return _solve_static(solver, arm, goal, qp0, tol, policy, device, flat)
+    if name is not None:
+        _KEYS[name] = (solver, {f: _Static(solver, policy, device, f) for f in (False, True)})
+    return _solve_static(_Static(solver, policy, device, flat), arm, goal, qp0, tol)
 
 
 def solve_batch(arms: Arm, goals: Float[Array, "batch ..."], q0=None, **kwargs) -> Solution:

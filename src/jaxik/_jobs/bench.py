@@ -14,7 +14,9 @@ optional ``bench`` extra) one target at a time on the same goals, reading the sa
 and merges everything into ``bench.json`` and ``throughput.png``.
 
 Timing: ``first`` is the first call (compilation + run), ``steady`` the best of the
-repeated calls after it; compile_s = first − steady. solves/s = batch / steady.
+repeated calls after it; compile_s = first − steady. solves/s = batch / steady. A
+batch-1 row of a one-arm problem also times ``jk.solve`` itself, warm, one goal at a time
+(``latency_goals`` goals: median and p90 in µs).
 """
 
 import json
@@ -60,6 +62,10 @@ class BenchConfig:
     devices: int = 0  # CPU devices per child; 0: one per core
     urdf: str | None = None  # a user's URDF: the problems urdf-position, urdf-pose
     tip: str | None = None
+    # the children run single-device programs in the calling thread
+    # (jax_cpu_enable_async_dispatch=False): a one-goal `solve`'s latency halves
+    inline_dispatch: bool = False
+    latency_goals: int = 200  # warm `jk.solve` calls timed per batch-1 row
 
     @classmethod
     def quick_config(cls) -> "BenchConfig":
@@ -244,7 +250,8 @@ def run_bench(config: BenchConfig, out: str, *, overwrite: bool = False) -> dict
                 }
         results = {
             "provenance": provenance(config)
-            | {"child_devices": {d: c["devices"] for d, c in children.items()}},
+            | {"child_devices": {d: c["devices"] for d, c in children.items()}}
+            | {"child_async_dispatch": {d: c["async_dispatch"] for d, c in children.items()}},
             "rows": rows,
             "peers": peers,
             "against_machine": against,

@@ -120,6 +120,28 @@ def _measure(solver, arms, goals, min_time: float):
     return q, steps, first, best, cpu_ratio
 
 
+def _latency(config: BenchConfig, problem: str, solver: str, dtype) -> dict:
+    """Warm `jk.solve` of one goal at a time on the problem's arm: median and p90 (µs)
+    over ``config.latency_goals`` goals (after one untimed call)."""
+    import jax
+
+    import jaxik as jk
+
+    arm, goals = _problem(config, problem, config.latency_goals, dtype)
+    goals = np.asarray(goals)
+    jax.block_until_ready(jk.solve(arm, goals[0], solver=solver))
+    times = []
+    for g in goals:
+        t0 = time.perf_counter()
+        jax.block_until_ready(jk.solve(arm, g, solver=solver))
+        times.append(time.perf_counter() - t0)
+    us = np.asarray(times) * 1e6
+    return {
+        "latency_median_us": float(np.median(us)),
+        "latency_p90_us": float(np.percentile(us, 90)),
+    }
+
+
 def _flops_per_step(config: BenchConfig, dtype, problem) -> float:
     """XLA's cost analysis of one step of the default solver ("lm") per lane, lanes-last
     as the driver runs it (XLA counts a loop body once, so the benchmark multiplies by
@@ -217,6 +239,8 @@ def child(config: BenchConfig, dtype_name: str) -> dict:
                         - np.asarray(goals, np.float64),
                         axis=1,
                     )
+                if size == 1 and arms.joint_types.ndim == 1 and solver != BASELINE:
+                    row.update(_latency(config, problem, solver, dtype))
                 row.update(
                     first_s=first,
                     steady_s=steady,
@@ -237,6 +261,7 @@ def child(config: BenchConfig, dtype_name: str) -> dict:
         "lm_flops_per_step": flops,
         "ceiling": _ceiling(dtype),
         "devices": [str(d) for d in jax.devices()],
+        "async_dispatch": bool(jax.config.read("jax_cpu_enable_async_dispatch")),
     }
 
 
@@ -248,6 +273,7 @@ def _main(argv: list[str]) -> int:
 
     jax.config.update("jax_num_cpu_devices", config.devices or os.cpu_count() or 1)
     jax.config.update("jax_enable_x64", dtype == "float64")
+    jax.config.update("jax_cpu_enable_async_dispatch", not config.inline_dispatch)
     result = child(config, dtype)
     with open(path, "w") as f:
         json.dump(result, f)
