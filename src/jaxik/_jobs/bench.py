@@ -14,9 +14,10 @@ optional ``bench`` extra) one target at a time on the same goals, reading the sa
 and merges everything into ``bench.json`` and ``throughput.png``.
 
 Timing: ``first`` is the first call (compilation + run), ``steady`` the best of the
-repeated calls after it; compile_s = first − steady. solves/s = batch / steady. A
-batch-1 row of a one-arm problem also times ``jk.solve`` itself, warm, one goal at a time
-(``latency_goals`` goals: median and p90 in µs).
+repeated calls after it (at least two, then until 2 s in all or 20 calls); compile_s =
+first − steady. solves/s = batch / steady. A batch-1 row of a one-arm problem also times
+``jk.solve`` itself, warm, one goal at a time (``latency_goals`` goals: median and p90 in
+µs).
 """
 
 import json

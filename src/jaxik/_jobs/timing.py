@@ -109,7 +109,7 @@ def _measure(solver, arms, goals, min_time: float):
     q, steps = jax.block_until_ready(run(arms, goals))
     first = time.perf_counter() - t0
     best, cpu_ratio, reps, spent = np.inf, 0.0, 0, 0.0
-    while reps < 1 or (spent < min_time and reps < 20):
+    while reps < 2 or (spent < min_time and reps < 20):  # best of ≥ 2: one call can be noise
         c0, t0 = cpu_seconds(), time.perf_counter()
         q, steps = jax.block_until_ready(run(arms, goals))
         wall = time.perf_counter() - t0
