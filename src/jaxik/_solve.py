@@ -391,7 +391,7 @@ def _solve_keyed(key: _Static, arm, goal, q0, tol) -> Solution:
 
 _solve_jit = eqx.filter_jit(_solve_one)
 _solve_static = jax.jit(_solve_keyed, static_argnums=0)
-_KEYS: dict[str, tuple] = {}  # solver name → (solver, {flat: key}), for default options
+_KEYS: dict[str, tuple] = {}  # solver name → (solver, options, {flat: key}): defaults
 
 
 def solve(
@@ -424,23 +424,23 @@ def solve(
     """
     name = solver if isinstance(solver, str) and not kwargs else None
     known = _KEYS.get(name) if name is not None else None
-    if known is not None:  # a named solver, default options: all but the input checks cached
-        goal, qp0, flat = _prepare(arm, goal, q0, known[0], _DEFAULTS)
-        return _solve_static(known[1][flat], arm, goal, qp0, np.asarray(_DEFAULTS.tol, arm.dtype))
-    solver = get_solver(solver)
-    opts = options(**kwargs)
-    goal, qp0, flat = _prepare(arm, goal, q0, solver, opts)
+    # a named solver with default options: all but the input checks cached
+    chosen, opts = (get_solver(solver), options(**kwargs)) if known is None else known[:2]
+    goal, qp0, flat = _prepare(arm, goal, q0, chosen, opts)
     tol = np.asarray(opts.tol, arm.dtype)
+    if known is not None:
+        return _solve_static(known[2][flat], arm, goal, qp0, tol)
     # (through the class: an equinox Module's bound method is a Module built per access)
     device = jax.local_devices()[0] if opts.devices is None else opts.devices[0]
-    policy = Options.policy(opts, solver)
+    policy = Options.policy(opts, chosen)
     try:  # a hashable solver (no array fields) is static for plain jax.jit: less overhead
-        hash(solver)
+        hash(chosen)
     except TypeError:
-        return _solve_jit(solver, arm, goal, qp0, tol, policy, device, flat)
+        return _solve_jit(chosen, arm, goal, qp0, tol, policy, device, flat)
+    keys = {f: _Static(chosen, policy, device, f) for f in (False, True)}
     if name is not None:
-        _KEYS[name] = (solver, {f: _Static(solver, policy, device, f) for f in (False, True)})
-    return _solve_static(_Static(solver, policy, device, flat), arm, goal, qp0, tol)
+        _KEYS[name] = (chosen, opts, keys)
+    return _solve_static(keys[flat], arm, goal, qp0, tol)
 
 
 def solve_batch(arms: Arm, goals: Float[Array, "batch ..."], q0=None, **kwargs) -> Solution:
