@@ -1,4 +1,5 @@
-"""Choose the damped-least-squares λ: success at 1e-6 and steps over a 27-code batch.
+"""Choose the damped-least-squares λ: success at 1e-6 and steps over a 27-code batch,
+with the settling error clamp (the default) and without it (``settle=False``).
 
 Run: python experiments/tune_dls.py [--per-code N] [--seed S]
 Prints a table; the README quotes its output.
@@ -26,17 +27,19 @@ def main() -> None:
     args = parser.parse_args()
     arms, goals, _ = jk.mixed_batch(jax.random.key(args.seed), jk.all_codes(), args.per_code)
     print(f"{len(goals)} reachable goals, 27 codes, float64, default start pose and restarts")
-    print("| λ | success@1e-6 | success@1e-3 | median steps | p95 steps | restarts/goal | s |")
-    print("|---|---|---|---|---|---|---|")
-    for lam in args.lambdas:
+    print("| λ | settle | success@1e-6 | success@1e-3 | median steps | p95 steps | mean steps "
+          "| restarts/goal | s |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|")
+    for lam, settle in [(lam, settle) for lam in args.lambdas for settle in (True, False)]:
         t = time.perf_counter()
-        sol = jk.solve_batch(arms, goals, solver=jk.DampedLeastSquares(damping=lam))
+        solver = jk.DampedLeastSquares(damping=lam, settle=settle)
+        sol = jk.solve_batch(arms, goals, solver=solver)
         err = np.asarray(sol.error)
         steps = np.asarray(sol.steps)
         dt = time.perf_counter() - t
         print(
-            f"| {lam} | {np.mean(err < 1e-6):.4f} | {np.mean(err < 1e-3):.4f} | "
-            f"{np.median(steps):.0f} | {np.percentile(steps, 95):.0f} | "
+            f"| {lam} | {settle} | {np.mean(err < 1e-6):.4f} | {np.mean(err < 1e-3):.4f} | "
+            f"{np.median(steps):.0f} | {np.percentile(steps, 95):.0f} | {np.mean(steps):.2f} | "
             f"{np.mean(np.asarray(sol.restarts)):.3f} | {dt:.1f} |"
         )
 

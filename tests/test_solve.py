@@ -58,7 +58,7 @@ def catalogue():
 
 CATALOGUE = catalogue()
 # The reachable rows every solver but the fixed-step Jᵀ and CCD reaches within its
-# defaults (restarts included): measured, all 54 in float64 (jt: 48 of 54 in its 1000
+# defaults (restarts included): measured, all 58 in float64 (jt: 52 of 58 in its 1000
 # steps; ccd: 52 of 54 — its two PPB rows stall at 1.8e-5, two slides and a ball that
 # CCD couples slowly, and need ~1000 sweeps).
 REACHES_ALL = set(ALL_SOLVERS) - {"jt", "ccd"}
@@ -67,13 +67,14 @@ REACHES_ALL = set(ALL_SOLVERS) - {"jt", "ccd"}
 # (4.3e-3 before its damping adapted: Gauss–Newton's model overshoots the stretched
 # pose); fabrik 4.8e-5 (exact on the far goals — the stretched pose in one step — but it
 # creeps to the in-plane point of the off-plane goal, its pivot targets off the plane);
-# the fixed-λ and rcond steps oscillate about the stretched (singular) pose — pinv
-# 3.0e-3, dls 1.1e-2; undamped optx-gn stops 0.44–1.06 short (as the restart draws
+# the fixed-λ and rcond steps, whose error clamp tightens as they oscillate about the
+# stretched (singular) pose (``settle``), pinv 6.0e-5, dls 2.0e-4 (3.0e-3 and 1.1e-2
+# with ``settle=False``); undamped optx-gn stops 0.44–1.06 short (as the restart draws
 # fall). Each bound is the measured gap with a margin.
 CLOSEST = {
     "jt": 1e-8, "jt-buss": 1e-8, "sdls": 1e-8, "ccd": 1e-8, "optx-lm": 1e-8,
-    "optx-dogleg": 1e-8, "optx-bfgs": 1e-8, "lm": 1e-8, "fabrik": 1e-4, "pinv": 1e-2,
-    "dls": 3e-2, "optx-gn": 1.5,
+    "optx-dogleg": 1e-8, "optx-bfgs": 1e-8, "lm": 1e-8, "fabrik": 1e-4, "pinv": 2e-4,
+    "dls": 5e-4, "optx-gn": 1.5,
 }  # fmt: skip
 
 
@@ -239,6 +240,51 @@ def test_unreachable_off_plane_goal_matches_dense_workspace_sampling():
     assert float(sol.error) <= best_sampled + 1e-9
 
 
+def _beyond_reach():
+    """HHH goals in its plane at 0.5, 2 and 7 past its reach 3, in directions its ±150°
+    base hinge can point the stretched arm at, and the distance to each (worked out by
+    hand: the closest point is the stretched arm's tip), with (6, 8, 0) at 7."""
+    angles = np.linspace(-2.4, 2.4, 7)
+    past = np.repeat([0.5, 2.0, 7.0], len(angles))
+    a = np.tile(angles, 3)
+    goals = (3 + past)[:, None] * np.stack([-np.sin(a), np.cos(a), 0 * a], axis=1)
+    return np.concatenate([goals, [[6.0, 8.0, 0.0]]]), np.concatenate([past, [7.0]])
+
+
+@pytest.mark.parametrize(
+    ("solver", "bar"), [(jk.PseudoInverse, 1e-3), (jk.SelectivelyDampedLeastSquares, 1e-8)]
+)
+def test_a_settling_error_clamp_brings_fixed_steps_to_the_closest_point(solver, bar):
+    """On goals out of reach the textbook steps (a fixed clamp, here none) oscillate
+    about the stretched pose and miss the closest point — pinv by 2e-3–7e-3 (#14's bar
+    for it is 1e-3), SDLS by up to 0.22 at distance 7 — and with ``settle`` they meet it
+    (measured 7e-4 and 2e-11)."""
+    arm = jk.Arm.from_code("HHH")
+    goals, dist = _beyond_reach()
+    for settle in (True, False):
+        sol = jk.solve_batch(arm, goals, solver=solver(settle=settle))
+        q = np.asarray(sol.q)
+        gap = np.linalg.norm(numpy_effector(arm, q) - goals, axis=1) - dist
+        assert np.all(gap >= -1e-9) and not np.asarray(sol.converged).any()
+        assert (gap.max() < bar) == settle, (settle, gap.max())
+
+
+def test_the_error_clamp_bounds_each_step_of_the_textbook_dls():
+    """``clamp`` c bounds ‖e‖ a step aims at, so a DLS step moves the tip by about c at
+    most (to first order): the error (from an FK outside the solver) falls by at most
+    c plus a second-order margin per step, and a goal over 2 away is still reached."""
+    arm = jk.Arm.from_code("HHH")
+    goal = numpy_effector(arm, arm.to_padded(jnp.asarray([0.9, -0.7, 1.1])))
+    q0 = np.asarray([-0.6, 0.4, -0.3])
+    solver = jk.DampedLeastSquares(clamp=0.1, settle=False)
+    sol = jk.solve(arm, goal, q0, solver=solver, max_steps=60, restarts=0, history=True)
+    assert bool(sol.converged)
+    h = np.asarray(sol.history)[: int(sol.steps) + 1]
+    assert h[0] > 2.0 and np.all(-np.diff(h) <= 0.1 + 0.01), np.diff(h)
+    start = np.linalg.norm(numpy_effector(arm, arm.to_padded(jnp.asarray(q0))) - goal)
+    np.testing.assert_allclose(h[0], start, rtol=1e-12)
+
+
 @pytest.mark.parametrize("solver", ["lm", "dls", "jt-buss", "sdls", "pinv"])
 def test_singular_start_and_zero_error_are_nan_free(solver):
     single = [jk.Arm.from_code(c, limits=False) for c in ("HHH", "BBB", "PHB")]
@@ -349,6 +395,12 @@ def test_bad_batch_input_names_the_problem():
         jk.JacobianTranspose(alpha=-1.0)
     with pytest.raises(ValueError, match="damping"):
         jk.DampedLeastSquares(damping=0.0)
+    with pytest.raises(ValueError, match="clamp"):
+        jk.DampedLeastSquares(clamp=-0.1)
+    with pytest.raises(ValueError, match="max_step"):
+        jk.PseudoInverse(max_step=float("inf"))
+    with pytest.raises(ValueError, match="settle"):
+        jk.PseudoInverse(settle="no")
     with pytest.raises(ValueError, match="mu"):
         jk.LevenbergMarquardt(mu=-1.0)
     with pytest.raises(ValueError, match="up must be ≥ 1"):

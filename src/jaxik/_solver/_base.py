@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
-from .. import _goal, _so3
+from .. import _checks as checks, _goal, _so3
 from .._jacobian import columns, heuristic_axes, retract
 from .._joints import BALL
 from .._kinematics import Lanes, chain
@@ -177,6 +177,12 @@ class AbstractDifferentialSolver(AbstractSolver):
 
     pose_goals: ClassVar[bool] = True
 
+    def __check_init__(self):
+        for name, what in (("max_step", "the largest joint change"), ("clamp", "the bound on ‖e‖")):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, jax.core.Tracer):
+                checks.number(f"{name} ({what} of a step)", value, positive=True)
+
     @abc.abstractmethod
     def direction(
         self, C: Float[Array, "n 3 k B"], e: Float[Array, "k B"]
@@ -203,12 +209,13 @@ class AbstractDifferentialSolver(AbstractSolver):
         e = _goal.residual(arm, goal, ps, Rs)
         return (ps, Rs), e, _goal.norm(e)
 
-    def move(self, arm, goal, y, frame, e, err):
+    def move(self, arm, goal, y, frame, e, err, cap=None):
         """The next iterate from y (given `evaluate`'s values there) and the size of
-        the step."""
+        the step. ``cap`` (per lane) replaces ``clamp`` as the bound on ‖e‖."""
         ps, Rs = frame
-        if self.clamp is not None:
-            e = e * jnp.minimum(1.0, self.clamp / jnp.where(err > 0, err, 1.0))
+        cap = self.clamp if cap is None else cap
+        if cap is not None:
+            e = e * jnp.minimum(1.0, cap / jnp.where(err > 0, err, 1.0))
         axis = None
         if self.jacobian == "autodiff":
 
@@ -242,3 +249,53 @@ class AbstractDifferentialSolver(AbstractSolver):
 
     def terminate(self, arm, goal, y, state):
         return unmoved(state, y)
+
+
+class _Settling(eqx.Module):
+    change: Float[Array, " B"]  # the last step's largest joint change (the stall test)
+    sq: Float[Array, " B"]  # ‖e‖² where the last step started
+    cap: Float[Array, " B"]  # the bound on ‖e‖ for the next step (inf: none)
+
+
+class AbstractSettlingSolver(AbstractDifferentialSolver):
+    """A differential step whose size does not follow the error (Jᵀ, pinv, DLS, SDLS;
+    not LM, whose damping does) with an error clamp that tightens where the error stops
+    falling, so that an unreachable goal settles at (or nearer) the closest point.
+
+    At the stretched pose closest to a goal out of reach, e points along the arm, which
+    the joints move the tip along only to second order: the linear model misses a
+    curvature term ∝ ‖e‖, and a fixed-damping step on the whole of e overshoots the
+    stretched pose and oscillates about it. Buss & Kim clamp ‖e‖ to a fixed length
+    (``clamp``); with ``settle`` the bound is also divided by 4 (from min(bound, ‖e‖))
+    after each step that did not lower ‖e‖ and multiplied by 1.25 after each that did, up to
+    ``clamp`` (no bound if None): a lane whose error keeps falling never meets it, one
+    that oscillates shrinks its steps until the oscillation dies out. The bound scales
+    all of e, so a small bound also slows the sideways correction that a small λ would
+    make quickly (docs/solvers.md has the measured effect). ``settle=False``: the
+    textbook step, clamped to ``clamp`` alone.
+    """
+
+    settle: eqx.AbstractVar[bool]
+
+    def __check_init__(self):
+        if not isinstance(self.settle, bool):
+            raise ValueError(f"settle must be True or False, got {self.settle!r}")
+
+    def init(self, arm, goal, y):
+        inf = jnp.full(goal.shape[1:], jnp.inf, y.dtype)
+        top = inf if self.clamp is None else jnp.full_like(inf, self.clamp)
+        return _Settling(change=inf, sq=inf, cap=top)
+
+    def terminate(self, arm, goal, y, state):
+        return unmoved(state.change, y)
+
+    def evaluate_and_step(self, arm, goal, y, state):
+        frame, e, err = self.evaluate(arm, goal, y)
+        sq, cap = state.sq, state.cap
+        if self.settle:
+            sq = jnp.sum(e * e, axis=0)  # a reduction, not a chain of adds (see `lm`)
+            top = jnp.inf if self.clamp is None else self.clamp
+            lowered = sq < state.sq
+            cap = jnp.where(lowered, jnp.minimum(1.25 * cap, top), jnp.minimum(cap, err) / 4)
+        y_new, change = self.move(arm, goal, y, frame, e, err, cap if self.settle else None)
+        return err, y_new, _Settling(change=change, sq=sq, cap=cap)

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .. import _checks as checks
-from ._base import AbstractDifferentialSolver, _check_jacobian, transpose_times
+from ._base import AbstractSettlingSolver, _check_jacobian, transpose_times
 from ._gram import gram, spd_solve
 
 
@@ -39,7 +39,7 @@ def damped_step(
     return transpose_times(C, x)
 
 
-class DampedLeastSquares(AbstractDifferentialSolver):
+class DampedLeastSquares(AbstractSettlingSolver):
     """Δq = Jᵀ (JJᵀ + λ² I)⁻¹ e with a fixed λ (``damping``).
 
     A 3×3 symmetric positive-definite solve per step, well defined at singular poses.
@@ -47,10 +47,11 @@ class DampedLeastSquares(AbstractDifferentialSolver):
     λ may be a JAX scalar: then it is data, and changing it does not recompile.
     """
 
-    damping: float | jax.Array = 0.05  # chosen by experiments/tune_dls.py (README)
+    damping: float | jax.Array = 0.05  # chosen by experiments/tune_dls.py (docs/solvers.md)
     jacobian: str = "analytic"
     max_step: float | None = 0.7853981633974483  # 45°, Buss's MaxAngleDLS
     clamp: float | None = None
+    settle: bool = True  # the error clamp tightens where ‖e‖ stops falling
 
     default_max_steps: ClassVar[int] = 50
 

@@ -6,11 +6,11 @@ import jax
 import jax.numpy as jnp
 
 from .. import _checks as checks
-from ._base import AbstractDifferentialSolver, _check_jacobian, transpose_times
+from ._base import AbstractSettlingSolver, _check_jacobian, transpose_times
 from ._gram import gram
 
 
-class JacobianTranspose(AbstractDifferentialSolver):
+class JacobianTranspose(AbstractSettlingSolver):
     """Δq = α Jᵀ e, gradient descent on ½‖e‖².
 
     ``alpha`` is a fixed step, or ``"buss"`` for Buss's (2004) greedy step
@@ -25,6 +25,7 @@ class JacobianTranspose(AbstractDifferentialSolver):
     jacobian: str = "analytic"
     max_step: float | None = 0.5235987755982988  # 30°, Buss's MaxAngleJtranspose
     clamp: float | None = None
+    settle: bool = True  # the error clamp tightens where ‖e‖ stops falling
 
     default_max_steps: ClassVar[int] = 1000
     default_patience: ClassVar[int] = 100  # linear convergence: slow is not stuck

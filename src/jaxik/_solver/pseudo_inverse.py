@@ -4,11 +4,11 @@ from typing import ClassVar
 
 import jax.numpy as jnp
 
-from ._base import AbstractDifferentialSolver, _check_jacobian, transpose_times
+from ._base import AbstractSettlingSolver, _check_jacobian, transpose_times
 from ._gram import combine, eigh, gram, resolved
 
 
-class PseudoInverse(AbstractDifferentialSolver):
+class PseudoInverse(AbstractSettlingSolver):
     """Δq = J⁺ e, the minimum-norm Newton step (Gauss–Newton on ‖e‖²).
 
     J⁺e = Jᵀ Σₖ (uₖᵀe / wₖ) uₖ over the eigenpairs (wₖ = σₖ², uₖ) of JJᵀ (`_gram`,
@@ -21,6 +21,7 @@ class PseudoInverse(AbstractDifferentialSolver):
     jacobian: str = "analytic"
     max_step: float | None = 0.5
     clamp: float | None = None
+    settle: bool = True  # the error clamp tightens where ‖e‖ stops falling
 
     default_max_steps: ClassVar[int] = 50
 

@@ -4,11 +4,11 @@ from typing import ClassVar
 
 import jax.numpy as jnp
 
-from ._base import AbstractDifferentialSolver, _check_jacobian, max_leading, transpose_times
+from ._base import AbstractSettlingSolver, _check_jacobian, max_leading, transpose_times
 from ._gram import combine, eigh, gram, resolved
 
 
-class SelectivelyDampedLeastSquares(AbstractDifferentialSolver):
+class SelectivelyDampedLeastSquares(AbstractSettlingSolver):
     """Buss & Kim's SDLS: each singular direction of J gets its own step cap.
 
     With J = Σ σᵢ uᵢ vᵢᵀ, the pseudo-inverse term φᵢ = σᵢ⁻¹ (uᵢᵀe) vᵢ is clipped to a
@@ -24,6 +24,7 @@ class SelectivelyDampedLeastSquares(AbstractDifferentialSolver):
     max_step: float | None = 0.7853981633974483
     jacobian: str = "analytic"
     clamp: float | None = None
+    settle: bool = True  # the error clamp tightens where ‖e‖ stops falling
     rcond: float = 1e-6
 
     default_max_steps: ClassVar[int] = 50
