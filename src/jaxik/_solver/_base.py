@@ -268,8 +268,9 @@ class AbstractSettlingSolver(AbstractDifferentialSolver):
     stretched pose and oscillates about it. Buss & Kim clamp ‖e‖ to a fixed length
     (``clamp``); with ``settle`` the bound is also divided by 4 (from min(bound, ‖e‖))
     after each step that did not lower ‖e‖ and multiplied by 1.25 after each that did, up to
-    ``clamp`` (no bound if None): a lane whose error keeps falling never meets it, one
-    that oscillates shrinks its steps until the oscillation dies out. The bound scales
+    ``clamp`` (no bound if None), and never below 16 eps·(1 + ‖G‖), the FK's rounding: a
+    lane whose error keeps falling never meets it, one that oscillates shrinks its steps
+    until the oscillation dies out. The bound scales
     all of e, so a small bound also slows the sideways correction that a small λ would
     make quickly (docs/solvers.md has the measured effect). ``settle=False``: the
     textbook step, clamped to ``clamp`` alone.
@@ -297,5 +298,9 @@ class AbstractSettlingSolver(AbstractDifferentialSolver):
             top = jnp.inf if self.clamp is None else self.clamp
             lowered = sq < state.sq
             cap = jnp.where(lowered, jnp.minimum(1.25 * cap, top), jnp.minimum(cap, err) / 4)
+            # not below the FK's rounding: there ‖e‖ rises and falls by noise alone, and a
+            # reachable goal's last steps (float32 near tol) would shrink for nothing
+            floor = 16 * jnp.finfo(y.dtype).eps * (1 + _goal.norm(goal[:3]))
+            cap = jnp.maximum(cap, jnp.minimum(floor, top))
         y_new, change = self.move(arm, goal, y, frame, e, err, cap if self.settle else None)
         return err, y_new, _Settling(change=change, sq=sq, cap=cap)
