@@ -267,13 +267,13 @@ class AbstractSettlingSolver(AbstractDifferentialSolver):
     curvature term ∝ ‖e‖, and a fixed-damping step on the whole of e overshoots the
     stretched pose and oscillates about it. Buss & Kim clamp ‖e‖ to a fixed length
     (``clamp``); with ``settle`` the bound is also divided by 4 (from min(bound, ‖e‖))
-    after each step that did not lower ‖e‖ and multiplied by 1.25 after each that did, up to
-    ``clamp`` (no bound if None), and never below 16 eps·(1 + ‖G‖), the FK's rounding: a
-    lane whose error keeps falling never meets it, one that oscillates shrinks its steps
-    until the oscillation dies out. The bound scales
-    all of e, so a small bound also slows the sideways correction that a small λ would
-    make quickly (docs/solvers.md has the measured effect). ``settle=False``: the
-    textbook step, clamped to ``clamp`` alone.
+    after each step that did not lower ‖e‖ and multiplied by 1.25 after each that did,
+    up to ``clamp`` (no bound if None), and never below 16 eps·(1 + ‖G‖), the FK's
+    rounding: a lane whose error keeps falling never meets it, one that oscillates
+    shrinks its steps until the oscillation dies out. The bound scales all of e, so a
+    small bound also slows the sideways correction that a small λ would make quickly
+    (docs/solvers.md has the measured effect). ``settle=False``: the textbook step,
+    clamped to ``clamp`` alone.
     """
 
     settle: eqx.AbstractVar[bool]
