@@ -28,6 +28,7 @@ import jaxik as jk  # noqa: E402
 DISTANCES = (0.001, 0.01, 0.1, 0.5, 2.0, 7.0)
 SOLVERS = {
     "lm": "lm",
+    "lm, curvature=True": jk.LevenbergMarquardt(curvature=True),
     "dls": jk.DampedLeastSquares(),
     "dls, settle=False": jk.DampedLeastSquares(settle=False),
     "dls, clamp=0.2, settle=False": jk.DampedLeastSquares(clamp=0.2, settle=False),

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 import jaxik as jk
-from helpers import CODES, central_difference, flat_poses, key, poses
+from helpers import CODES, central_difference, flat_poses, key, numpy_effector, poses
 from jaxik import _jacobian, _so3
+from jaxik._kinematics import chain
 
 
 def test_autodiff_and_analytic_agree_through_the_ball_map_for_all_27_codes():
@@ -132,3 +133,32 @@ def test_nan_free_at_the_straight_zero_pose(dtype):
     Js, H, g = everything(arms, q)
     for out in [*Js, H, g]:
         assert out.dtype == dtype and bool(jnp.all(jnp.isfinite(out)))
+
+
+@pytest.mark.parametrize("code", ["HHH", "HPH", "PHB", "BHB"])
+def test_tip_curvature_is_the_second_difference_along_the_step(code):
+    """D²E[v, v] from the columns with their spin rows (`tip_curvature`, LM's curvature
+    term) against a central second difference of the NumPy FK along the step's curve:
+    q + t·v for hinges and slides, for a ball joint the rotation about its step's fixed
+    axis, ω(t) = log(exp(t R_{i-1}ᵀδ)·exp(ω)) (composed by quaternions)."""
+    arm = jk.Arm.from_code(code)
+    rng = np.random.default_rng(5)
+    balls = np.asarray(arm.joint_types) == jk.BALL
+    for q in poses(arm, 4, seed=7):
+        ps, Rs = chain(arm, q)
+        C = _jacobian.columns(arm, ps, Rs, None, jnp.ones(()))
+        v = arm.to_padded(jnp.asarray(rng.normal(size=arm.n_dof)))
+        local = [np.asarray(Rs[i]).T @ np.asarray(v[i]) for i in range(arm.n_joints)]
+
+        def curve(t, q=q, v=v, local=local):
+            moved = np.array(q + t * v)
+            for i in np.flatnonzero(balls):
+                moved[i] = np.asarray(_so3.compose_rotvec(jnp.asarray(t * local[i]), q[i]))
+            return numpy_effector(arm, moved)
+
+        h = 1e-4
+        second = (curve(h) - 2 * curve(0.0) + curve(-h)) / h**2
+        u, w = (jnp.sum(C[:, :, r] * v[:, :, None], axis=1) for r in (slice(0, 3), slice(3, 6)))
+        got = np.asarray(_jacobian.tip_curvature(u, w))
+        np.testing.assert_allclose(got, second, atol=2e-6)
+        assert np.linalg.norm(second) > 1e-2  # not a vacuous zero

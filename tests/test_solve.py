@@ -240,13 +240,13 @@ def test_unreachable_off_plane_goal_matches_dense_workspace_sampling():
     assert float(sol.error) <= best_sampled + 1e-9
 
 
-def _beyond_reach():
-    """HHH goals in its plane at 0.5, 2 and 7 past its reach 3, in directions its ±150°
-    base hinge can point the stretched arm at, and the distance to each (worked out by
-    hand: the closest point is the stretched arm's tip), with (6, 8, 0) at 7."""
+def _beyond_reach(distances=(0.5, 2.0, 7.0)):
+    """HHH goals in its plane at these distances past its reach 3 (and (6, 8, 0) at 7),
+    in directions its ±150° base hinge can point the stretched arm at, and the distance
+    to each (worked out by hand: the closest point is the stretched arm's tip)."""
     angles = np.linspace(-2.4, 2.4, 7)
-    past = np.repeat([0.5, 2.0, 7.0], len(angles))
-    a = np.tile(angles, 3)
+    past = np.repeat(distances, len(angles))
+    a = np.tile(angles, len(distances))
     goals = (3 + past)[:, None] * np.stack([-np.sin(a), np.cos(a), 0 * a], axis=1)
     return np.concatenate([goals, [[6.0, 8.0, 0.0]]]), np.concatenate([past, [7.0]])
 
@@ -267,6 +267,19 @@ def test_a_settling_error_clamp_brings_fixed_steps_to_the_closest_point(solver, 
         gap = np.linalg.norm(numpy_effector(arm, q) - goals, axis=1) - dist
         assert np.all(gap >= -1e-9) and not np.asarray(sol.converged).any()
         assert (gap.max() < bar) == settle, (settle, gap.max())
+
+
+def test_lm_curvature_term_brings_goals_just_past_reach_to_the_closest_point():
+    """Near the stretched pose the error's curvature (∝ ‖e‖) dwarfs Chan's λ² (∝ ‖e‖²):
+    without the curvature term LM ends 3e-6–3.5e-4 past the closest point of goals
+    0.001–0.1 past reach (#14's bar: 1e-6); with it at rounding (measured ≤ 1e-15)."""
+    arm = jk.Arm.from_code("HHH")
+    goals, dist = _beyond_reach((0.001, 0.01, 0.1))
+    for curvature in (True, False):
+        sol = jk.solve_batch(arm, goals, solver=jk.LevenbergMarquardt(curvature=curvature))
+        gap = np.linalg.norm(numpy_effector(arm, np.asarray(sol.q)) - goals, axis=1) - dist
+        assert np.all(gap >= -1e-9) and not np.asarray(sol.converged).any()
+        assert (gap.max() < 1e-6) == curvature, (curvature, gap.max())
 
 
 def test_the_error_clamp_bounds_each_step_of_the_textbook_dls():
@@ -407,6 +420,8 @@ def test_bad_batch_input_names_the_problem():
         jk.LevenbergMarquardt(up=0.5)
     with pytest.raises(ValueError, match="down"):
         jk.LevenbergMarquardt(down=float("nan"))
+    with pytest.raises(ValueError, match="curvature"):
+        jk.LevenbergMarquardt(curvature=1)
 
 
 def test_an_empty_batch_gives_empty_results():

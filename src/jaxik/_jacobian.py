@@ -101,6 +101,17 @@ def columns(
     return jnp.stack(cols)
 
 
+def tip_curvature(u: Float[Array, "n 3 ..."], w: Float[Array, "n 3 ..."]) -> Float[Array, "3 ..."]:
+    """D²E[v, v], the tip's second derivative along a slot direction v, from each joint's
+    tip and angular velocity along v (uⱼ, ωⱼ: its slots' position and spin rows of
+    `columns` times v): Σⱼ (2Ω₍<ⱼ₎ + ωⱼ) × uⱼ, Ω₍<ⱼ₎ the joints before j turning the rest
+    of the chain (∂col_j/∂q_i = ω_min(i,j) × col_max(i,j)). Exact for hinges and
+    slides; a ball joint counts as a hinge about its step's axis (a world rotation
+    exp(tδ)·R, not the first-order `retract`)."""
+    before = jnp.cumsum(w, axis=0) - w  # Ω₍<ⱼ₎
+    return jnp.sum(_so3.cross(jnp.moveaxis(2 * before + w, 0, 1), jnp.moveaxis(u, 0, 1)), axis=1)
+
+
 def as_matrix(cols: Float[Array, "n 3 k"]) -> Float[Array, "k n*3"]:
     """One arm's columns as the (k, 3n) padded Jacobian."""
     return cols.reshape(-1, cols.shape[-1]).T

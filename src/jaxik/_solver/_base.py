@@ -188,7 +188,20 @@ class AbstractDifferentialSolver(AbstractSolver):
         self, C: Float[Array, "n 3 k B"], e: Float[Array, "k B"]
     ) -> Float[Array, "n 3 B"]:
         """The joint step Δq for the Jacobian's columns C and the (clamped) error e
-        (k = 3 rows, or 6 for a pose goal)."""
+        (k = 3 rows, or 6 for a pose goal; for a position goal 6 with `spin_rows`)."""
+
+    def trial_direction(
+        self, C: Float[Array, "n 3 k B"], e: Float[Array, "k B"]
+    ) -> Float[Array, "n 3 B"]:
+        """The trial step whose signs pick the joints a step pushes against their limits
+        (the active set, `move`): `direction` unless a solver has a cheaper stand-in."""
+        return self.direction(C, e)
+
+    def spin_rows(self) -> bool:
+        """Whether `direction` is given a position goal's columns with their angular
+        rows too (C with 6 rows against e's 3; analytic and heuristic columns only):
+        what LM's curvature term needs. Off by default."""
+        return False
 
     def init(self, arm, goal, y):
         return jnp.full(goal.shape[1:], jnp.inf, y.dtype)
@@ -227,8 +240,10 @@ class AbstractDifferentialSolver(AbstractSolver):
         else:
             axis = heuristic_axes(ps, goal[:3]) if self.jacobian == "heuristic" else None
             weight = _goal.weight(goal) if _goal.is_pose(goal) else None
+            if weight is None and self.spin_rows():
+                weight = jnp.ones((), y.dtype)
             C = _barrier(columns(arm, ps, Rs, axis, weight))
-        dq = self.direction(C, e)
+        dq = self.trial_direction(C, e)
         # Active set, one pass: a joint at a box limit that the step pushes outward is
         # frozen (its column removed) and the step recomputed, so the other joints take
         # up its share instead of losing it to the projection.

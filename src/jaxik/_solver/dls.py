@@ -14,14 +14,20 @@ from ._gram import gram, spd_solve
 def damped_step(
     C: Float[Array, "n 3 k ..."], e: Float[Array, "k ..."], lam2: Float[Array, "..."]
 ) -> Float[Array, "n 3 ..."]:
-    """Δq = Jᵀ (JJᵀ + λ²I)⁻¹ e, lanes-last. The k×k system is symmetric positive definite
-    for λ² > 0: solved in closed form (the adjugate) for a position goal's 3×3, by an
-    unrolled Cholesky for a pose goal's 6×6; a lane whose determinant (or a pivot)
-    underflows takes no step."""
-    A = gram(C)
+    """Δq = Jᵀ (JJᵀ + λ²I)⁻¹ e, lanes-last (`damped_solve` on J's Gram matrix)."""
+    return transpose_times(C, damped_solve(gram(C), e, lam2))
+
+
+def damped_solve(
+    A: list[list[Float[Array, "..."]]], e: Float[Array, "k ..."], lam2: Float[Array, "..."]
+) -> Float[Array, "k ..."]:
+    """x = (A + λ²I)⁻¹ e for a Gram matrix A = JJᵀ (`gram`). The k×k system is
+    symmetric positive definite for λ² > 0: solved in closed form (the adjugate) for a
+    position goal's 3×3, by an unrolled Cholesky for a pose goal's 6×6; a lane whose
+    determinant (or a pivot) underflows gets x = 0 (no step)."""
     if len(A) != 3:
         A = [[A[r][s] + lam2 if r == s else A[r][s] for s in range(len(A))] for r in range(len(A))]
-        return transpose_times(C, spd_solve(A, e))
+        return spd_solve(A, e)
     (a, b, c), (_, d, f), (_, _, g) = A
     a, d, g = a + lam2, d + lam2, g + lam2
     c00, c01, c02 = d * g - f * f, c * f - b * g, b * f - c * d
@@ -35,8 +41,7 @@ def damped_step(
             c02 * e[0] + c12 * e[1] + c22 * e[2],
         ]
     )
-    x = jnp.where(ok, x / jnp.where(ok, det, 1.0), 0.0)
-    return transpose_times(C, x)
+    return jnp.where(ok, x / jnp.where(ok, det, 1.0), 0.0)
 
 
 class DampedLeastSquares(AbstractSettlingSolver):

@@ -8,8 +8,10 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .. import _checks as checks
-from ._base import AbstractDifferentialSolver, _check_jacobian, unmoved
-from .dls import damped_step
+from .._jacobian import tip_curvature
+from ._base import AbstractDifferentialSolver, _check_jacobian, transpose_times, unmoved
+from ._gram import gram
+from .dls import damped_solve, damped_step
 
 
 class _State(eqx.Module):
@@ -26,10 +28,21 @@ class LevenbergMarquardt(AbstractDifferentialSolver):
     the last steps are Gauss–Newton steps (quadratic convergence), without DLS's
     residual bias on a fixed λ. f starts at 1, is multiplied by ``up`` after a step that
     raised the error and divided by ``down`` (back to 1) after one that lowered it — no
-    step is rejected. While the error falls the steps are Chan's; on an unreachable goal
-    ‖e‖ stays large and the undamped Gauss–Newton model overshoots the stretched pose
-    (its curvature term, which GN drops, is ∝ ‖e‖): f damps the oscillation and LM
-    settles at the closest point. A floor of √tiny keeps the system definite at e = 0.
+    step is rejected.
+
+    On a goal out of reach, e at the closest (stretched) pose is normal to what the
+    joints can move the tip along, and the error's curvature there is ½ΔqᵀSΔq with
+    S = −Σₖ eₖ∇²Eₖ, the term Gauss–Newton drops: ∝ ‖e‖, where λ² ∝ ‖e‖² is far smaller,
+    so the step overshoots the stretched pose and oscillates about it. f damps that:
+    LM ends at the closest point on goals 0.5 or more past reach, within 3.5e-4 of it on
+    goals just past (docs/solvers.md). With ``curvature`` (position goals, analytic or
+    heuristic columns) λ² is at least the curvature along the step,
+    s = −(λ²x)ᵀD²E[Δq, Δq]/‖Δq‖², λ²x = e − JΔq the part of e the damped model leaves
+    (x = (JJᵀ + λ²I)⁻¹e; D²E from the columns, `tip_curvature`), by two fixed-point
+    passes: Newton's step along the bend the model cannot see, no change where J
+    removes e (a reachable goal's e − JΔq → 0). It ends at the closest point to rounding
+    on every goal out of reach but costs 27–41% of the throughput, so it is off by
+    default. A floor of √tiny keeps the system definite at e = 0.
     jaxik's default solver.
     """
 
@@ -39,6 +52,7 @@ class LevenbergMarquardt(AbstractDifferentialSolver):
     clamp: float | None = None
     up: float = 4.0
     down: float = 2.0
+    curvature: bool = False
 
     default_max_steps: ClassVar[int] = 10
 
@@ -50,6 +64,11 @@ class LevenbergMarquardt(AbstractDifferentialSolver):
             checks.number(f"{name} (LM's damping adaptation)", value, positive=True)
             if value < 1:
                 raise ValueError(f"{name} must be ≥ 1 (LM's damping adaptation), got {value}")
+        if not isinstance(self.curvature, bool):
+            raise ValueError(f"curvature must be True or False, got {self.curvature!r}")
+
+    def spin_rows(self):
+        return self.curvature
 
     def init(self, arm, goal, y):
         inf = jnp.full(goal.shape[1:], jnp.inf, y.dtype)
@@ -70,10 +89,35 @@ class LevenbergMarquardt(AbstractDifferentialSolver):
         y_new, change = damped.move(arm, goal, y, frame, e, err)
         return err, y_new, _State(change=change, sq=sq, factor=factor)
 
+    def trial_direction(self, C, e):
+        # the active set's trial step: Chan's, without the curvature passes (the
+        # step's signs, not its length, are what the trial is for)
+        return self.chan(C, e)[0]
+
+    def chan(self, C, e):
+        """Chan's step Δq (on the position rows of C) and λ²."""
+        sq = jnp.sum(e * e, axis=0)
+        lam2 = jnp.asarray(self.mu, e.dtype) * sq + jnp.finfo(e.dtype).tiny ** 0.5
+        return damped_step(C[:, :, : e.shape[0]], e, lam2), lam2
+
     def direction(self, C, e):
         # ‖e‖² as a reduction, not a chain of adds: with one arm shared by the lanes (a
         # Panda) the chain made XLA's fused step 5.4× slower (7.0 → 1.3 µs per
         # lane-step; a barrier on the chain does not help, the reduction does)
         sq = jnp.sum(e * e, axis=0)
         lam2 = jnp.asarray(self.mu, e.dtype) * sq + jnp.finfo(e.dtype).tiny ** 0.5
-        return damped_step(C, e, lam2)
+        k = e.shape[0]
+        if C.shape[2] == k:  # a pose goal, or autodiff columns: Chan's damping alone
+            return damped_step(C, e, lam2)
+        A = gram(C[:, :, :k])
+        damp = lam2
+        for _ in range(2):  # λ² ← max(Chan's, the curvature along the step at λ²)
+            x = damped_solve(A, e, damp)
+            dq = transpose_times(C, x)
+            u = jnp.sum(C[:, :, :k] * dq[:, :, None], axis=1)  # each joint's tip velocity
+            w = jnp.sum(C[:, :, k:] * dq[:, :, None], axis=1)  # and angular velocity
+            bend = jnp.sum(x * tip_curvature(u, w), axis=0)
+            norm2 = jnp.sum(dq * dq, axis=(0, 1))
+            s = -damp * bend / jnp.where(norm2 > 0, norm2, 1.0)
+            damp = jnp.maximum(lam2, s)
+        return transpose_times(C, damped_solve(A, e, damp))
