@@ -89,23 +89,21 @@ class LevenbergMarquardt(AbstractDifferentialSolver):
         y_new, change = damped.move(arm, goal, y, frame, e, err)
         return err, y_new, _State(change=change, sq=sq, factor=factor)
 
-    def trial_direction(self, C, e):
-        # the active set's trial step: Chan's, without the curvature passes (the
-        # step's signs, not its length, are what the trial is for)
-        return self.chan(C, e)[0]
-
-    def chan(self, C, e):
-        """Chan's step Δq (on the position rows of C) and λ²."""
-        sq = jnp.sum(e * e, axis=0)
-        lam2 = jnp.asarray(self.mu, e.dtype) * sq + jnp.finfo(e.dtype).tiny ** 0.5
-        return damped_step(C[:, :, : e.shape[0]], e, lam2), lam2
-
-    def direction(self, C, e):
+    def lam2(self, e):
+        """Chan's λ² = μ‖e‖² (μ carrying f) + √tiny."""
         # ‖e‖² as a reduction, not a chain of adds: with one arm shared by the lanes (a
         # Panda) the chain made XLA's fused step 5.4× slower (7.0 → 1.3 µs per
         # lane-step; a barrier on the chain does not help, the reduction does)
         sq = jnp.sum(e * e, axis=0)
-        lam2 = jnp.asarray(self.mu, e.dtype) * sq + jnp.finfo(e.dtype).tiny ** 0.5
+        return jnp.asarray(self.mu, e.dtype) * sq + jnp.finfo(e.dtype).tiny ** 0.5
+
+    def trial_direction(self, C, e):
+        # the active set's trial step: Chan's, without the curvature passes (the
+        # step's signs, not its length, are what the trial is for)
+        return damped_step(C[:, :, : e.shape[0]], e, self.lam2(e))
+
+    def direction(self, C, e):
+        lam2 = self.lam2(e)
         k = e.shape[0]
         if C.shape[2] == k:  # a pose goal, or autodiff columns: Chan's damping alone
             return damped_step(C, e, lam2)
