@@ -272,7 +272,8 @@ def test_a_settling_error_clamp_brings_fixed_steps_to_the_closest_point(solver, 
 def test_lm_curvature_term_brings_goals_just_past_reach_to_the_closest_point():
     """Near the stretched pose the error's curvature (∝ ‖e‖) dwarfs Chan's λ² (∝ ‖e‖²):
     without the curvature term LM ends 3e-6–3.5e-4 past the closest point of goals
-    0.001–0.1 past reach (#14's bar: 1e-6); with it at rounding (measured ≤ 1e-15)."""
+    0.001–0.1 past reach (#14's bar: 1e-6); with it at rounding (≤ 1e-15; both measured
+    by experiments/unreachable.py on 40 goals per distance, not on these 22)."""
     arm = jk.Arm.from_code("HHH")
     goals, dist = _beyond_reach((0.001, 0.01, 0.1))
     for curvature in (True, False):
