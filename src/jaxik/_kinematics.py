@@ -96,7 +96,8 @@ def chain(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]):
     p = jnp.broadcast_to(arm.base, (3,) + lanes_shape).astype(q.dtype)
     Rs, ps = [R], [p]
     for i in range(q.shape[0]):
-        R = _so3.mm(R, _so3.exp(rot[i]))
+        local = _so3.exp(rot[i])
+        R = local if i == 0 else _so3.mm(R, local)  # R_0 = I: no product for joint 0
         p = p + _so3.mv(R, arm.links[i] + trans[i])
         Rs.append(R)
         ps.append(p)

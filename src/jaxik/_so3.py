@@ -74,8 +74,26 @@ def exp(w: Float[Array, "3 ..."]) -> Float[Array, "3 3 ..."]:
     theta_sq, small, safe_sq, theta = _theta_sq_and_safe(w)
     a = jnp.where(small, 1.0 - theta_sq / 6.0, jnp.sin(theta) / theta)
     b = jnp.where(small, 0.5 - theta_sq / 24.0, (1.0 - jnp.cos(theta)) / safe_sq)
-    K = hat(w)
-    return eye(w.dtype, w.shape[1:]) + a * K + b * mm(K, K)
+    return _rodrigues(w, a, b)
+
+
+def _rodrigues(
+    w: Float[Array, "3 ..."], a: Float[Array, "..."], b: Float[Array, "..."]
+) -> Float[Array, "3 3 ..."]:
+    """I + a[ω]× + b[ω]×², its nine entries written out ([ω]×² = ωωᵀ − θ²I, the
+    diagonal as 1 − b(θ² − ω_k²) from the other two squares): no 3×3 product, 13% fewer
+    traced ops in a solve and 10–23% less XLA compile time (docs/performance.md)."""
+    x, y, z = w[0], w[1], w[2]
+    xx, yy, zz = x * x, y * y, z * z
+    bxy, bxz, byz = b * (x * y), b * (x * z), b * (y * z)
+    ax, ay, az = a * x, a * y, a * z
+    return jnp.stack(
+        [
+            jnp.stack([1.0 - b * (yy + zz), bxy - az, bxz + ay]),
+            jnp.stack([bxy + az, 1.0 - b * (xx + zz), byz - ax]),
+            jnp.stack([bxz - ay, byz + ax, 1.0 - b * (xx + yy)]),
+        ]
+    )
 
 
 def left_jacobian(w: Float[Array, "3 ..."]) -> Float[Array, "3 3 ..."]:
@@ -91,8 +109,7 @@ def left_jacobian(w: Float[Array, "3 ..."]) -> Float[Array, "3 3 ..."]:
         1.0 / 6.0 - theta_sq / 120.0,
         (theta - jnp.sin(theta)) / (safe_sq * theta),
     )
-    K = hat(w)
-    return eye(w.dtype, w.shape[1:]) + b * K + c * mm(K, K)
+    return _rodrigues(w, b, c)
 
 
 def left_jacobian_inverse_times(
