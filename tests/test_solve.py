@@ -505,3 +505,23 @@ def test_goals_with_a_ball_on_its_limit_converge_in_the_first_attempt():
     sol = jk.solve_batch(arms, goals, restarts=0)
     err = np.linalg.norm(numpy_effector(arms, np.asarray(sol.q)) - goals, axis=1)
     assert np.mean(err <= 1e-6) >= 0.93, np.mean(err <= 1e-6)
+
+
+def test_an_arm_without_balls_takes_the_general_steps():
+    """An arm whose code has no ball traces no ball work (`Arm.has_balls` is static):
+    its steps are the general step's — the same arm stacked (``code=None``, so
+    `has_balls` True) takes the same steps to the same poses, for position and pose
+    goals."""
+    arm = jk.Arm.from_code("HPH")
+    assert not arm.has_balls and jk.Arm.from_code("HBH").has_balls
+    stacked = jk.stack_arms([arm] * 24)
+    assert stacked.has_balls
+    q = jax.vmap(jk.random_pose, in_axes=(0, None))(jax.random.split(key(41), 24), arm)
+    poses = jnp.stack([jk.end_pose(arm, x) for x in q])
+    start = jnp.broadcast_to(arm.default_pose(), (24, 3, 3)) + 0.3  # away from the goal
+    for goals in (poses[:, :3, 3], poses):  # positions, then full poses
+        lone = jk.solve_batch(arm, goals, start, solver="lm")
+        general = jk.solve_batch(stacked, goals, start, solver="lm")
+        assert float(jnp.mean(lone.converged)) > 0.5  # the steps went somewhere
+        np.testing.assert_array_equal(np.asarray(lone.steps), np.asarray(general.steps))
+        np.testing.assert_allclose(np.asarray(lone.q), np.asarray(general.q), atol=1e-10)

@@ -369,6 +369,13 @@ class Arm(eqx.Module):
         return self.joint_types.shape[-1]
 
     @property
+    def has_balls(self) -> bool:
+        """Whether a joint may be a ball (static): False for an arm whose code has none
+        (a URDF chain's hinges and slides), so that a step traces no ball-only work
+        for it (`Lanes.has_balls`); True for a stacked batch (``code=None``)."""
+        return self.code is None or "B" in self.code
+
+    @property
     def n_dof(self) -> int:
         """Length of the flat joint vector (hinge 1, prismatic 1, ball 3)."""
         if self.code is None:

@@ -75,27 +75,19 @@ def columns(
         w = _so3.mv(Rs[i], arm.axes[i])
         zero = jnp.zeros_like(lever)
         slot0 = jnp.where(t == HINGE, _so3.cross(w, lever), jnp.where(t == PRISMATIC, w, 0.0))
-        if ball_axis is None:
-            ball = _so3.hat(lever)  # row k: e_k × lever
-        else:
-            ball = jnp.stack([_so3.cross(ball_axis[i], lever), zero, zero])
-        is_ball = t == BALL
-        slots = [
-            jnp.where(is_ball, ball[0], slot0),
-            jnp.where(is_ball, ball[1], zero),
-            jnp.where(is_ball, ball[2], zero),
-        ]
-        if weight is not None:
+        spin0 = jnp.where(t == HINGE, w, 0.0)
+        slots, spins = [slot0, zero, zero], [spin0, zero, zero]
+        if arm.has_balls:  # static (`Arm.has_balls`): no ball-slot work for an arm without
             if ball_axis is None:
+                ball = _so3.hat(lever)  # row k: e_k × lever
                 turn = _so3.eye(lever.dtype, lever.shape[1:])  # row k: e_k
             else:
+                ball = jnp.stack([_so3.cross(ball_axis[i], lever), zero, zero])
                 turn = jnp.stack([ball_axis[i], zero, zero])
-            spin0 = jnp.where(t == HINGE, w, 0.0)
-            spins = [
-                jnp.where(is_ball, turn[0], spin0),
-                jnp.where(is_ball, turn[1], zero),
-                jnp.where(is_ball, turn[2], zero),
-            ]
+            is_ball = t == BALL
+            slots = [jnp.where(is_ball, ball[k], slots[k]) for k in range(3)]
+            spins = [jnp.where(is_ball, turn[k], spins[k]) for k in range(3)]
+        if weight is not None:
             slots = [jnp.concatenate([a, weight * b]) for a, b in zip(slots, spins, strict=True)]
         cols.append(jnp.stack(slots))
     return jnp.stack(cols)
@@ -132,7 +124,7 @@ def retract(
     analytic columns' (log(exp(R_{i-1}ᵀ δ)·exp(ω)) to first order, without its
     trigonometry) — wrapped back to an angle ≤ π."""
     q_add = q + step
-    if not manifold:
+    if not manifold or not arm.has_balls:  # no ball: no rotation-vector update to trace
         return q_add
     omegas = []
     for i in range(q.shape[0]):

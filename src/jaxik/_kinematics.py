@@ -43,8 +43,8 @@ class Lanes(eqx.Module):
     base: Float[Array, "3 ..."]
     tip: Float[Array, "3 3 ..."]
     has_swing_twist: bool = eqx.field(static=True, default=True)  # see `Arm`
-    #: Whether a joint may be a ball: False for one arm whose code has none (static, so
-    #: that a step traces no ball-only work for it: `_solver._base.tangent_at_rim`).
+    #: Whether a joint may be a ball: `Arm.has_balls` (static, so that a step traces
+    #: no ball-only work for an arm without: `_solver._base.tangent_at_rim`, `retract`).
     has_balls: bool = eqx.field(static=True, default=True)
 
 
@@ -57,8 +57,7 @@ def lanes(arm: Arm) -> Lanes:
         return jnp.moveaxis(x, 0, -1) if batched else x[..., None]
 
     moved = {name: move(x) for name, x in zip(ARRAY_FIELDS, arm_fields(arm), strict=True)}
-    balls = arm.code is None or "B" in arm.code
-    return Lanes(**moved, has_swing_twist=bool(arm.has_swing_twist), has_balls=balls)
+    return Lanes(**moved, has_swing_twist=bool(arm.has_swing_twist), has_balls=arm.has_balls)
 
 
 class Frames(eqx.Module):

@@ -177,6 +177,8 @@ def project(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]) -> Float[Array, "n 3
     the nearest point in swing–twist coordinates; see the module docstring).
     A kernel function: one pose (n, 3) or lanes-last poses (n, 3, *lanes)."""
     q = jnp.clip(q, arm.lower, arm.upper)
+    if not arm.has_balls:  # static (`Arm.has_balls`): boxes only, nothing else to trace
+        return q
     sq = q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1] + q[:, 2] * q[:, 2]
     tiny = sq < jnp.finfo(q.dtype).tiny * 1e4
     n = jnp.sqrt(jnp.where(tiny, jnp.ones_like(sq), sq))
