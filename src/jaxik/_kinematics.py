@@ -44,7 +44,8 @@ class Lanes(eqx.Module):
     tip: Float[Array, "3 3 ..."]
     has_swing_twist: bool = eqx.field(static=True, default=True)  # see `Arm`
     #: Whether a joint may be a ball: `Arm.has_balls` (static, so that a step traces
-    #: no ball-only work for an arm without: `_solver._base.tangent_at_rim`, `retract`).
+    #: no ball-only work for an arm without: `columns`, `retract`, `project`,
+    #: `_solver._base.tangent_at_rim`).
     has_balls: bool = eqx.field(static=True, default=True)
 
 
