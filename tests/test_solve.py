@@ -507,13 +507,15 @@ def test_goals_with_a_ball_on_its_limit_converge_in_the_first_attempt():
     assert np.mean(err <= 1e-6) >= 0.93, np.mean(err <= 1e-6)
 
 
-def test_an_arm_without_balls_takes_the_general_steps():
-    """An arm whose code has no ball traces no ball work (`Arm.has_balls` is static):
-    its steps are the general step's — the same arm stacked (``code=None``, so
-    `has_balls` True) takes the same steps to the same poses, for position and pose
-    goals."""
-    arm = jk.Arm.from_code("HPH")
-    assert not arm.has_balls and jk.Arm.from_code("HBH").has_balls
+@pytest.mark.parametrize("code", ["HPH", "BPH"])
+def test_a_coded_arm_takes_the_general_steps(code):
+    """A coded arm's step is traced for its own joint types (static: `_joints.pick`; an
+    arm without balls moves slot 0 alone and traces no ball work, `Arm.has_balls`):
+    its steps are the general step's — the same arm stacked (``code=None``: types as
+    data, `has_balls` True) takes the same steps to the same poses, for position and
+    pose goals."""
+    arm = jk.Arm.from_code(code)
+    assert arm.has_balls == ("B" in code)
     stacked = jk.stack_arms([arm] * 24)
     assert stacked.has_balls
     q = jax.vmap(jk.random_pose, in_axes=(0, None))(jax.random.split(key(41), 24), arm)
@@ -525,3 +527,4 @@ def test_an_arm_without_balls_takes_the_general_steps():
         assert float(jnp.mean(lone.converged)) > 0.5  # the steps went somewhere
         np.testing.assert_array_equal(np.asarray(lone.steps), np.asarray(general.steps))
         np.testing.assert_allclose(np.asarray(lone.q), np.asarray(general.q), atol=1e-10)
+        np.testing.assert_allclose(np.asarray(lone.error), np.asarray(general.error), atol=1e-12)

@@ -24,10 +24,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from ._joints import BALL, HINGE, PRISMATIC
+from ._joints import BALL, HINGE, LETTERS as _LETTERS, PRISMATIC, may_have_balls
 from ._limits import project
 
-_LETTERS = {"H": HINGE, "P": PRISMATIC, "B": BALL}
 _DOF = {HINGE: 1, PRISMATIC: 1, BALL: 3}
 
 #: Default limits of `Arm.from_code` (the seed's joint constraints).
@@ -373,7 +372,7 @@ class Arm(eqx.Module):
         """Whether a joint may be a ball (static): False for an arm whose code has none
         (a URDF chain's hinges and slides), so that a step traces no ball-only work
         for it (`Lanes.has_balls`); True for a stacked batch (``code=None``)."""
-        return self.code is None or "B" in self.code
+        return may_have_balls(self.code)
 
     @property
     def n_dof(self) -> int:

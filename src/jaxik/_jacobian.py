@@ -26,7 +26,8 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from . import _so3
-from ._arm import BALL, HINGE, PRISMATIC, Arm
+from ._arm import Arm
+from ._joints import BALL, HINGE, PRISMATIC, joint_type, pick
 from ._kinematics import Frames, Lanes, _check_q, chain, tip_rotation
 
 JacobianMethod = Literal["autodiff", "analytic", "heuristic", "tangent"]
@@ -70,12 +71,12 @@ def columns(
     E = ps[-1]
     cols = []
     for i in range(len(Rs) - 1):
-        t = arm.joint_types[i]
+        t = joint_type(arm, i)  # static for a coded arm: only its type's columns traced
         lever = E - ps[i]
         w = _so3.mv(Rs[i], arm.axes[i])
         zero = jnp.zeros_like(lever)
-        slot0 = jnp.where(t == HINGE, _so3.cross(w, lever), jnp.where(t == PRISMATIC, w, 0.0))
-        spin0 = jnp.where(t == HINGE, w, 0.0)
+        slot0 = pick(t == HINGE, _so3.cross(w, lever), pick(t == PRISMATIC, w, zero))
+        spin0 = pick(t == HINGE, w, zero)
         slots, spins = [slot0, zero, zero], [spin0, zero, zero]
         if arm.has_balls:  # static (`Arm.has_balls`): no ball-slot work for an arm without
             if ball_axis is None:
@@ -85,8 +86,8 @@ def columns(
                 ball = jnp.stack([_so3.cross(ball_axis[i], lever), zero, zero])
                 turn = jnp.stack([ball_axis[i], zero, zero])
             is_ball = t == BALL
-            slots = [jnp.where(is_ball, ball[k], slots[k]) for k in range(3)]
-            spins = [jnp.where(is_ball, turn[k], spins[k]) for k in range(3)]
+            slots = [pick(is_ball, ball[k], slots[k]) for k in range(3)]
+            spins = [pick(is_ball, turn[k], spins[k]) for k in range(3)]
         if weight is not None:
             slots = [jnp.concatenate([a, weight * b]) for a, b in zip(slots, spins, strict=True)]
         cols.append(jnp.stack(slots))
@@ -126,12 +127,13 @@ def retract(
     q_add = q + step
     if not manifold or not arm.has_balls:  # no ball: no rotation-vector update to trace
         return q_add
-    omegas = []
+    rows = []
     for i in range(q.shape[0]):
         delta = step[i] if ball_axis is None else ball_axis[i] * step[i, 0]
         local = _so3.mtv(Rs[i], delta)
-        omegas.append(_so3.wrap_rotvec(q[i] + _so3.left_jacobian_inverse_times(q[i], local)))
-    return jnp.where((arm.joint_types == BALL)[:, None], jnp.stack(omegas), q_add)
+        omega = _so3.wrap_rotvec(q[i] + _so3.left_jacobian_inverse_times(q[i], local))
+        rows.append(pick(joint_type(arm, i) == BALL, omega, q_add[i]))
+    return jnp.stack(rows)
 
 
 def ball_jacobian_map(arm: Arm, q) -> Float[Array, "m m"]:

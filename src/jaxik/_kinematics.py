@@ -1,7 +1,9 @@
 """Forward kinematics, written once for one arm, a vmapped batch and a lanes-last batch.
 
 One formula covers all three joint types, selected by ``arm.joint_types`` (data), so a
-vmapped call can mix codes. Per joint i, with slots s = q[i]:
+vmapped call can mix codes; where the arm's code fixes a joint's type, the selection is
+made in Python and only that type's terms are traced (`_joints.pick`). Per joint i,
+with slots s = q[i]:
 
     rotation vector  ω_local = θ·a  (hinge),  s  (ball),  0  (prismatic)
     translation      t_local = d·a  (prismatic), 0 otherwise
@@ -23,7 +25,8 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
 from . import _so3
-from ._arm import ARRAY_FIELDS, BALL, HINGE, PRISMATIC, Arm, arm_fields
+from ._arm import ARRAY_FIELDS, Arm, arm_fields
+from ._joints import BALL, HINGE, PRISMATIC, joint_type, may_have_balls, pick
 
 
 class Lanes(eqx.Module):
@@ -43,10 +46,17 @@ class Lanes(eqx.Module):
     base: Float[Array, "3 ..."]
     tip: Float[Array, "3 3 ..."]
     has_swing_twist: bool = eqx.field(static=True, default=True)  # see `Arm`
-    #: Whether a joint may be a ball: `Arm.has_balls` (static, so that a step traces
-    #: no ball-only work for an arm without: `columns`, `retract`, `project`,
-    #: `_solver._base.tangent_at_rim`).
-    has_balls: bool = eqx.field(static=True, default=True)
+    #: The arm's code (static; None for a stacked batch): the joint types it fixes are
+    #: read as Python ints (`_joints.joint_type`), so that a coded arm's step traces
+    #: only its own joints' formulas.
+    code: str | None = eqx.field(static=True, default=None)
+
+    @property
+    def has_balls(self) -> bool:
+        """`Arm.has_balls`: whether a joint may be a ball (static, so that a step traces
+        no ball-only work for an arm without: `columns`, `retract`, `project`,
+        `_solver._base.tangent_at_rim` and `move`)."""
+        return may_have_balls(self.code)
 
 
 def lanes(arm: Arm) -> Lanes:
@@ -58,7 +68,7 @@ def lanes(arm: Arm) -> Lanes:
         return jnp.moveaxis(x, 0, -1) if batched else x[..., None]
 
     moved = {name: move(x) for name, x in zip(ARRAY_FIELDS, arm_fields(arm), strict=True)}
-    return Lanes(**moved, has_swing_twist=bool(arm.has_swing_twist), has_balls=arm.has_balls)
+    return Lanes(**moved, has_swing_twist=bool(arm.has_swing_twist), code=arm.code)
 
 
 class Frames(eqx.Module):
@@ -78,27 +88,39 @@ def _check_q(arm: Arm, q) -> Float[Array, "n 3"]:
     return qp.astype(arm.dtype) if qp.dtype != arm.dtype else qp
 
 
+def joint_motion(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."], i: int):
+    """Joint i's local rotation vector and translation along its axis, each (3, *lanes),
+    or None where the joint's type is static and has none (a hinge no translation, a
+    slide no rotation)."""
+    t = joint_type(arm, i)
+    along = q[i, :1] * arm.axes[i]
+    return pick(t == HINGE, along, pick(t == BALL, q[i], None)), pick(t == PRISMATIC, along, None)
+
+
 def local_motion(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]):
-    """Per joint: the local rotation vector and the local translation along the axis."""
-    t = arm.joint_types[:, None]
-    s0 = q[:, :1]
-    rot = jnp.where(t == HINGE, s0 * arm.axes, jnp.where(t == BALL, q, 0.0))
-    trans = jnp.where(t == PRISMATIC, s0 * arm.axes, 0.0)
-    return rot, trans
+    """`joint_motion` of every joint, stacked (n, 3, *lanes); absent terms are zero."""
+    zero = jnp.zeros(jnp.broadcast_shapes(q.shape[1:], arm.axes.shape[1:]), q.dtype)
+    motions = [joint_motion(arm, q, i) for i in range(q.shape[0])]
+    rot, trans = zip(*motions, strict=True)
+    return tuple(jnp.stack([zero if x is None else x for x in xs]) for xs in (rot, trans))
 
 
 def chain(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]):
     """The kernel: positions p_0 … p_n (each (3, *lanes)) and rotations R_0 … R_n
     (each (3, 3, *lanes)), as lists."""
-    rot, trans = local_motion(arm, q)
     lanes_shape = q.shape[2:]
     R = _so3.eye(q.dtype, lanes_shape)
     p = jnp.broadcast_to(arm.base, (3,) + lanes_shape).astype(q.dtype)
     Rs, ps = [R], [p]
+    turned = False  # whether R is still I (no product for the joints before a turn)
     for i in range(q.shape[0]):
-        local = _so3.exp(rot[i])
-        R = local if i == 0 else _so3.mm(R, local)  # R_0 = I: no product for joint 0
-        p = p + _so3.mv(R, arm.links[i] + trans[i])
+        rot, trans = joint_motion(arm, q, i)
+        if rot is not None:
+            local = _so3.exp(rot)
+            R = _so3.mm(R, local) if turned else local
+            turned = True
+        offset = arm.links[i] if trans is None else arm.links[i] + trans
+        p = p + (_so3.mv(R, offset) if turned else offset)
         Rs.append(R)
         ps.append(p)
     return ps, Rs

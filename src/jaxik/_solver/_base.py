@@ -243,6 +243,11 @@ class AbstractDifferentialSolver(AbstractSolver):
             if weight is None and self.spin_rows():
                 weight = jnp.ones((), y.dtype)
             C = _barrier(columns(arm, ps, Rs, axis, weight))
+        # An arm without balls moves slot 0 of each joint alone (its other slots are
+        # pinned at 0): the step's linear algebra runs on those n columns, not on 3n of
+        # which 2n are zero (XLA does not fold a float times a zero).
+        used = 3 if arm.has_balls else 1
+        C, yu, lower, upper = C[:, :used], y[:, :used], arm.lower[:, :used], arm.upper[:, :used]
         dq = self.trial_direction(C, e)
         # Active set, one pass: a joint at a box limit that the step pushes outward is
         # frozen (its column removed) and the step recomputed, so the other joints take
@@ -250,7 +255,7 @@ class AbstractDifferentialSolver(AbstractSolver):
         # A ball joint on its angle limit that the step pushes outward keeps only the
         # step's part along the limit sphere (its radial direction removed from its
         # columns), so that the others take up the rest instead of the projection.
-        blocked = ((y <= arm.lower) & (dq < 0)) | ((y >= arm.upper) & (dq > 0))
+        blocked = ((yu <= lower) & (dq < 0)) | ((yu >= upper) & (dq > 0))
         C = jnp.where(blocked[:, :, None], 0.0, C)
         manifold = self.jacobian != "autodiff"
         if axis is None and arm.has_balls:
@@ -259,6 +264,8 @@ class AbstractDifferentialSolver(AbstractSolver):
         if self.max_step is not None:
             biggest = max_leading(jnp.abs(dq))
             dq = dq * jnp.minimum(1.0, self.max_step / jnp.where(biggest > 0, biggest, 1.0))
+        if used < 3:
+            dq = jnp.concatenate([dq, jnp.zeros_like(y[:, used:])], axis=1)
         y_new = project(arm, retract(arm, y, dq, Rs, axis, manifold))
         return y_new, max_leading(jnp.abs(y_new - y))
 
