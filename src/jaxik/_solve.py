@@ -22,7 +22,7 @@ from . import _checks as checks, _goal
 from ._arm import Arm, default_poses
 from ._driver import Policy, map_arms, solve_lanes
 from ._implicit import implicit_solution
-from ._kinematics import chain
+from ._kinematics import chain, lanes
 from ._limits import project
 from ._solution import Result, Solution
 from ._solver import (
@@ -330,9 +330,10 @@ def _solutions(solver, arms, goals, q0, tol, policy, chunk, devices) -> Solution
     rcond = float(np.sqrt(np.finfo(q.dtype).eps))
     arm_axis = 0 if batched else None
     q = jax.vmap(implicit_solution, in_axes=(0, arm_axis, 0, None))(q, arms, goals, rcond)
-    r = jax.vmap(lambda a, g, x: _goal.residual(a, g, *chain(a, x)), in_axes=(arm_axis, 0, 0))(
-        arms, goals, q
-    )
+    # the residual at the solution by the kernel's lanes-last FK (a vmapped FK of (3,)
+    # rows cost a fifth of a whole solve of HHH)
+    L = lanes(arms)
+    r = _goal.residual(L, goals.T, *chain(L, jnp.moveaxis(q, 0, -1))).T
     sq = jnp.sum(r * r, axis=-1)
     e = jnp.where(sq > 0, jnp.sqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)  # finite at 0
     # the driver's value with the solution's derivative; where the squared error
