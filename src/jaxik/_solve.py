@@ -331,7 +331,7 @@ def _solutions(solver, arms, goals, q0, tol, policy, chunk, devices) -> Solution
     arm_axis = 0 if batched else None
     q = jax.vmap(implicit_solution, in_axes=(0, arm_axis, 0, None))(q, arms, goals, rcond)
     # the residual at the solution by the kernel's lanes-last FK (a vmapped FK of (3,)
-    # rows cost a fifth of a whole solve of HHH)
+    # rows left a core idle: a whole HHH solve 194k → 219k solves/s on two CPU devices)
     L = lanes(arms)
     r = _goal.residual(L, goals.T, *chain(L, jnp.moveaxis(q, 0, -1))).T
     sq = jnp.sum(r * r, axis=-1)
