@@ -185,14 +185,15 @@ class AbstractDifferentialSolver(AbstractSolver):
 
     @abc.abstractmethod
     def direction(
-        self, C: Float[Array, "n 3 k B"], e: Float[Array, "k B"]
-    ) -> Float[Array, "n 3 B"]:
+        self, C: Float[Array, "n s k B"], e: Float[Array, "k B"]
+    ) -> Float[Array, "n s B"]:
         """The joint step Δq for the Jacobian's columns C and the (clamped) error e
-        (k = 3 rows, or 6 for a pose goal; for a position goal 6 with `spin_rows`)."""
+        (k = 3 rows, or 6 for a pose goal; for a position goal 6 with `spin_rows`), in
+        C's slot layout: s = 3 slots per joint, or 1 for an arm without balls (`move`)."""
 
     def trial_direction(
-        self, C: Float[Array, "n 3 k B"], e: Float[Array, "k B"]
-    ) -> Float[Array, "n 3 B"]:
+        self, C: Float[Array, "n s k B"], e: Float[Array, "k B"]
+    ) -> Float[Array, "n s B"]:
         """The trial step whose signs pick the joints a step pushes against their limits
         (the active set, `move`): `direction` unless a solver has a cheaper stand-in."""
         return self.direction(C, e)
