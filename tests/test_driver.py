@@ -83,8 +83,9 @@ def test_restart_rounds_run_only_for_the_lanes_above_tol():
     sol = jk.solve_batch(
         ARM, goals(0.5, 0.0), solver=solver, max_steps=4, restarts=2, copies=3, patience=100
     )
-    # lane 0 never reaches tol: attempt 0 (4 steps) + 2 rounds × 3 copies × 4 steps
-    assert int(sol.restarts[0]) == 2 and int(sol.steps[0]) == 4 + 2 * 3 * 4
+    # lane 0 never reaches tol: attempt 0 (4 steps) + round 1's 2 copies and round 2's
+    # 3 (min(copies, 2^r)) × 4 steps
+    assert int(sol.restarts[0]) == 2 and int(sol.steps[0]) == 4 + (2 + 3) * 4
     # lane 1 starts on its goal: converged with no step and no restart
     assert int(sol.restarts[1]) == 0 and int(sol.steps[1]) == 0 and bool(sol.converged[1])
     # restarting never makes a lane worse than its first attempt

@@ -126,7 +126,7 @@ def test_single_solve_is_a_lane_of_the_batch_and_works_under_jit_and_vmap():
     for other in (
         jk.solve(arm, goals[2]),
         jk.solve(arm, goals[2], solver=jk.get_solver("lm")),
-        jk.solve(arm, goals[2], tol=jk.DEFAULT_TOL, restarts=6),
+        jk.solve(arm, goals[2], tol=jk.DEFAULT_TOL, restarts=8),
     ):
         np.testing.assert_array_equal(arm.to_padded(other.q), padded.q)
         assert int(other.steps) == int(padded.steps)

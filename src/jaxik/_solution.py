@@ -27,7 +27,8 @@ class Solution(eqx.Module):
     - ``converged``: ``error ≤ tol``; ``result``: a `Result` code saying why the last
       attempt stopped (``CONVERGED`` exactly when ``converged``).
     - ``steps``: the solver steps spent, summed over every attempt and copy.
-    - ``restarts``: the restart rounds taken (each with ``copies − 1`` random starts).
+    - ``restarts``: the restart rounds taken (round r with min(copies, 2^r) − 1 random
+      starts).
     - ``history``: with ``history=True``, the error after each step of attempt 0
       (length ``max_steps + 1``, entry 0 the start pose, padded after its stop);
       else None.

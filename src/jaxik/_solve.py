@@ -86,8 +86,9 @@ class Options(eqx.Module):
     - ``tol``: converged means error ≤ tol (data: changing it does not recompile);
     - ``restarts``: rounds of restarts for the lanes still above tol (less an FK's
       rounding, see `_driver`) after attempt 0;
-      each round runs ``copies`` copies of such a lane — one continues from its best
-      pose, ``copies − 1`` start from random in-limit poses — and keeps the best;
+      round r runs min(``copies``, 2^r) copies of such a lane (2, 4, 8, 8, …) — one
+      continues from its best pose, the others start from random in-limit poses — and
+      keeps the best;
     - ``patience``: an attempt whose error has not halved in this many steps stops as
       stalled (default: the solver's own);
     - ``history``: record attempt 0's error after every step (`Solution.history`);
@@ -100,7 +101,7 @@ class Options(eqx.Module):
 
     max_steps: int | None = None
     tol: float = DEFAULT_TOL
-    restarts: int = 6
+    restarts: int = 8
     copies: int = 8
     patience: int | None = None
     history: bool = False
