@@ -331,19 +331,7 @@ def _solutions(solver, arms, goals, q0, tol, policy, chunk, devices) -> Solution
     rcond = float(np.sqrt(np.finfo(q.dtype).eps))
     arm_axis = 0 if batched else None
     q = jax.vmap(implicit_solution, in_axes=(0, arm_axis, 0, None))(q, arms, goals, rcond)
-    # the residual at the solution by the kernel's lanes-last FK (a vmapped FK of (3,)
-    # rows left a core idle: a whole HHH solve 194k → 219k solves/s on two CPU devices)
-    L = lanes(arms)
-    r = _goal.residual(L, goals.T, *chain(L, jnp.moveaxis(q, 0, -1))).T
-    sq = jnp.sum(r * r, axis=-1)
-    e = jnp.where(sq > 0, jnp.sqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)  # finite at 0
-    # the driver's value with the solution's derivative; where the squared error
-    # overflowed (|r| ≳ 1e154 in float64), the true distance by an exact power-of-two
-    # scaling (or inf)
-    s = 2.0 ** -(3 * jnp.finfo(r.dtype).maxexp // 4)
-    r_far = jnp.where(jnp.isfinite(err)[:, None], 1.0 / s, r)  # (no NaN derivative)
-    far = jnp.sqrt(jnp.sum((r_far * s) ** 2, axis=-1)) / s
-    err = jnp.where(jnp.isfinite(err), sg(err) + (e - sg(e)), far)
+    err = _scored(err, q, arms, goals)
     return Solution(
         q=q,
         error=err,
@@ -353,6 +341,56 @@ def _solutions(solver, arms, goals, q0, tol, policy, chunk, devices) -> Solution
         restarts=rounds,
         history=hist,
     )
+
+
+def _distance(q: Float[Array, "B n 3"], arms: Arm, goals: Float[Array, "B k"]):
+    """‖r(q; arm, G)‖ per lane by the lanes-last FK (a vmapped FK of (3,) rows left a
+    core idle); where ‖r‖² overflows (|r| ≳ 1e154 in float64), by an exact power-of-two
+    scaling (or inf) — finite derivatives on both branches."""
+    L = lanes(arms)
+    r = _goal.residual(L, goals.T, *chain(L, jnp.moveaxis(q, 0, -1))).T
+    sq = jnp.sum(r * r, axis=-1)
+    e = jnp.where(sq > 0, jnp.sqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)  # finite at 0
+    finite = jnp.isfinite(sq)
+    s = 2.0 ** -(3 * jnp.finfo(r.dtype).maxexp // 4)
+    r_far = jnp.where(finite[:, None], 1.0 / s, r)
+    far = jnp.sqrt(jnp.sum((r_far * s) ** 2, axis=-1)) / s
+    return jnp.where(finite, e, far)
+
+
+@eqx.filter_custom_jvp
+def _scored(err: Float[Array, " B"], q: Float[Array, "B n 3"], arms: Arm, goals):
+    """The solution's error: the driver's value — its FK already scored the pose, so the
+    forward pass runs none — or, where it overflowed, `_distance`; its derivative is
+    `_distance`'s, through q (the implicit solution), the arm and the goal."""
+    return jax.lax.cond(
+        jnp.all(jnp.isfinite(err)),
+        lambda: err,
+        lambda: jnp.where(jnp.isfinite(err), err, _distance(q, arms, goals)),
+    )
+
+
+@_scored.def_jvp
+def _scored_jvp(primals, tangents):
+    err, q, arms, goals = primals
+    _, t_q, t_arms, t_goals = tangents
+    diff, static = eqx.partition(arms, eqx.is_inexact_array)
+    zeros = lambda x, t: jnp.zeros_like(x) if t is None else t  # noqa: E731 (None: a 0)
+    if t_arms is None:
+        t_diff = jax.tree_util.tree_map(jnp.zeros_like, diff)
+    else:
+        t_diff = jax.tree_util.tree_map(
+            lambda p, t: None if p is None else zeros(p, t),
+            diff,
+            eqx.filter(t_arms, eqx.is_inexact_array),
+            is_leaf=lambda x: x is None,
+        )
+    value, d = jax.jvp(
+        lambda x, a, g: _distance(x, eqx.combine(a, static), g),
+        (q, diff, goals),
+        (zeros(q, t_q), t_diff, zeros(goals, t_goals)),
+    )
+    return jnp.where(jnp.isfinite(err), err, value), d
 
 
 @eqx.filter_jit
