@@ -59,14 +59,29 @@ def test_sigterm_leaves_no_half_written_folder(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def _catches_sigterm(pid: int) -> bool:
+    """Whether process ``pid`` has a handler for SIGTERM (Linux: its ``SigCgt`` mask);
+    True once it has ended, so that a wait on it ends too."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            caught = next(line for line in f if line.startswith("SigCgt:"))
+    except (FileNotFoundError, ProcessLookupError, StopIteration):
+        return True
+    return bool(int(caught.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+
+
 def _interrupt(folder, signum, delay):
-    """Start the quick sweep, send ``signum`` after ``delay`` seconds; (rc, stderr)."""
+    """Start the quick sweep and, ``delay`` seconds after its first line has put the
+    command's handlers in place (`interrupts.hold_early`), send ``signum``; (rc, stderr).
+    Before that line the interpreter itself is starting, and a signal there is Python's
+    (a KeyboardInterrupt traceback from a frozen module), not the command's."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "jaxik", "sweep", "--no-progress", "--out", str(folder / "r")],
         stderr=subprocess.PIPE,
         text=True,
     )
     try:
+        assert wait_for(lambda: _catches_sigterm(proc.pid), timeout=60, every=0.005)
         try:
             proc.wait(timeout=delay)
         except subprocess.TimeoutExpired:
@@ -78,8 +93,8 @@ def _interrupt(folder, signum, delay):
 
 
 def test_every_interrupt_exits_with_its_code(tmp_path):
-    """Repeated trials, SIGINT and SIGTERM alternately, at delays from the first import to
-    the compiled solves: each exits 130 / 143 with its one-line message (a shutdown while
+    """Repeated trials, SIGINT and SIGTERM alternately, at delays from the first import
+    after the command's first line to the compiled solves: each exits 130 / 143 with its one-line message (a shutdown while
     XLA is busy once crashed with SIGSEGV in about a third of such trials)."""
     from concurrent.futures import ThreadPoolExecutor
 
