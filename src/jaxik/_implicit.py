@@ -45,8 +45,19 @@ def _grad_q(arm: Arm, goal, q):
     return jax.grad(_loss, argnums=2)(arm, goal, q)
 
 
-def _zeros_like_tree(tree):
-    return jax.tree_util.tree_map(jnp.zeros_like, tree)
+def arm_tangents(arm: Arm, t_arm) -> tuple[Arm, Arm, Arm]:
+    """An arm's differentiable part, its static part and the tangents of the first as
+    a custom JVP gets them (``None``, or ``None`` leaves: symbolic zeros) made arrays."""
+    diff, static = eqx.partition(arm, eqx.is_inexact_array)
+    if t_arm is None:
+        return diff, static, jax.tree_util.tree_map(jnp.zeros_like, diff)
+    t_diff = jax.tree_util.tree_map(
+        lambda p, t: None if p is None else (jnp.zeros_like(p) if t is None else t),
+        diff,
+        eqx.filter(t_arm, eqx.is_inexact_array),
+        is_leaf=lambda x: x is None,
+    )
+    return diff, static, t_diff
 
 
 @eqx.filter_custom_jvp
@@ -64,16 +75,7 @@ def _implicit_jvp(primals, tangents):
     q, arm, goal, rcond = primals
     _, t_arm, t_goal, _ = tangents
     q = jax.lax.stop_gradient(q)
-    diff_arm, static_arm = eqx.partition(arm, eqx.is_inexact_array)
-    if t_arm is None:
-        t_arm = _zeros_like_tree(diff_arm)
-    else:  # None leaves are symbolic zeros
-        t_arm = jax.tree_util.tree_map(
-            lambda p, t: None if p is None else (jnp.zeros_like(p) if t is None else t),
-            diff_arm,
-            eqx.filter(t_arm, eqx.is_inexact_array),
-            is_leaf=lambda x: x is None,
-        )
+    diff_arm, static_arm, t_arm = arm_tangents(arm, t_arm)
     t_goal = jnp.zeros_like(goal) if t_goal is None else t_goal
 
     n = q.shape[0]

@@ -21,7 +21,7 @@ from jaxtyping import Array, Float
 from . import _checks as checks, _goal
 from ._arm import Arm, default_poses
 from ._driver import Policy, map_arms, solve_lanes
-from ._implicit import implicit_solution
+from ._implicit import arm_tangents, implicit_solution
 from ._kinematics import chain, lanes
 from ._limits import project
 from ._solution import Result, Solution
@@ -374,17 +374,8 @@ def _scored(err: Float[Array, " B"], q: Float[Array, "B n 3"], arms: Arm, goals)
 def _scored_jvp(primals, tangents):
     err, q, arms, goals = primals
     _, t_q, t_arms, t_goals = tangents
-    diff, static = eqx.partition(arms, eqx.is_inexact_array)
+    diff, static, t_diff = arm_tangents(arms, t_arms)
     zeros = lambda x, t: jnp.zeros_like(x) if t is None else t  # noqa: E731 (None: a 0)
-    if t_arms is None:
-        t_diff = jax.tree_util.tree_map(jnp.zeros_like, diff)
-    else:
-        t_diff = jax.tree_util.tree_map(
-            lambda p, t: None if p is None else zeros(p, t),
-            diff,
-            eqx.filter(t_arms, eqx.is_inexact_array),
-            is_leaf=lambda x: x is None,
-        )
     value, d = jax.jvp(
         lambda x, a, g: _distance(x, eqx.combine(a, static), g),
         (q, diff, goals),
