@@ -5,11 +5,15 @@ import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 # The suite's time is XLA compilation, not execution: the tests compile with LLVM's
-# cheaper passes (fresh-clone CI here: 21.3 → 15.8 CPU-minutes). The suite passes
-# with and without them; outside the tests (the benchmarks, the CLI jobs a user runs)
-# XLA's defaults apply. A user's own XLA_FLAGS win.
+# cheaper passes (fresh-clone CI here: 21.3 → 15.8 CPU-minutes) and XLA:CPU's older
+# loop emitters instead of its fusion emitters (compile of the test catalogue: lm
+# 6.4 → 3.5 s, optx-gn 20–25 → 14 s; the programs run 20–40% slower, which the tests do
+# not feel). The suite passes with and without them; outside the tests (the benchmarks,
+# the CLI jobs a user runs) XLA's defaults apply. A user's own XLA_FLAGS win.
 os.environ.setdefault(
-    "XLA_FLAGS", "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
+    "XLA_FLAGS",
+    "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
+    " --xla_cpu_use_fusion_emitters=false",
 )
 
 # No persistent compilation cache (one was shared by the workers for a round): a worker
