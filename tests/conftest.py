@@ -7,13 +7,17 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # The suite's time is XLA compilation, not execution: the tests compile with LLVM's
 # cheaper passes (fresh-clone CI here: 21.3 → 15.8 CPU-minutes) and XLA:CPU's older
 # loop emitters instead of its fusion emitters (compile of the test catalogue: lm
-# 6.4 → 3.5 s, optx-gn 20–25 → 14 s; the programs run 20–40% slower, which the tests do
-# not feel). The suite passes with and without them; outside the tests (the benchmarks,
-# the CLI jobs a user runs) XLA's defaults apply. A user's own XLA_FLAGS win.
+# 6.4 → 3.5 s, optx-gn 20–25 → 14 s; a fresh-clone pytest 32 → 16 min; the programs
+# run 20–40% slower, which the tests do not feel), with no FMA (x86 ISA at most AVX):
+# the loop emitters contract a·b + c into an FMA in some loops and not in others, so
+# two programs of the same maths (one device and two, a coded arm and the general
+# step) rounded differently and the tests of their bit-for-bit agreement failed. The
+# suite passes with and without these flags; outside the tests (the benchmarks, the
+# CLI jobs a user runs) XLA's defaults apply. A user's own XLA_FLAGS win.
 os.environ.setdefault(
     "XLA_FLAGS",
     "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
-    " --xla_cpu_use_fusion_emitters=false",
+    " --xla_cpu_use_fusion_emitters=false --xla_cpu_max_isa=AVX",
 )
 
 # No persistent compilation cache (one was shared by the workers for a round): a worker
