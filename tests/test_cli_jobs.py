@@ -94,8 +94,9 @@ def _interrupt(folder, signum, delay):
 
 def test_every_interrupt_exits_with_its_code(tmp_path):
     """Repeated trials, SIGINT and SIGTERM alternately, at delays from the first import
-    after the command's first line to the compiled solves: each exits 130 / 143 with its one-line message (a shutdown while
-    XLA is busy once crashed with SIGSEGV in about a third of such trials)."""
+    after the command's first line to the compiled solves: each exits 130 / 143 with its
+    one-line message (a shutdown while XLA is busy once crashed with SIGSEGV in about a
+    third of such trials)."""
     from concurrent.futures import ThreadPoolExecutor
 
     trials = [(signal.SIGINT if i % 2 == 0 else signal.SIGTERM, 0.1 + 0.6 * i) for i in range(16)]
