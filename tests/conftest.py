@@ -8,7 +8,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # cheaper passes (fresh-clone CI here: 21.3 → 15.8 CPU-minutes) and XLA:CPU's older
 # loop emitters instead of its fusion emitters (compile of the test catalogue: lm
 # 6.4 → 3.5 s, optx-gn 20–25 → 14 s; a fresh-clone pytest 32 → 17–18 min; the programs
-# run 20–40% slower, which the tests do not feel), with no FMA (x86 ISA at most AVX):
+# run 20–50% slower, which the tests do not feel), with no FMA (x86 ISA at most AVX):
 # the loop emitters contract a·b + c into an FMA in some loops and not in others, so
 # two programs of the same maths (one device and two, a coded arm and the general
 # step) rounded differently and the tests of their bit-for-bit agreement failed. The
