@@ -19,39 +19,30 @@ import jax
 import jax.numpy as jnp
 
 import jaxik as jk
-from jaxik._goal import pack
 from jaxik._jobs.bench import BenchConfig
-from jaxik._jobs.timing import _problem
-from jaxik._kinematics import lanes
+from jaxik._jobs.timing import step_inputs
 
 
 def measure(name: str, n: int, problem: str) -> str:
-    arms, goals = _problem(BenchConfig(), problem, n, jnp.float32)
-    if goals.ndim == 3:  # pose goals, packed as the driver takes them
-        goals = pack(goals, 1.0)
-    L = lanes(arms)  # one arm shared by the lanes (HHH, the Panda) stays shared, as in the driver
-    if arms.joint_types.ndim == 1:
-        q = jnp.broadcast_to(arms.default_pose()[..., None], arms.default_pose().shape + (n,))
-    else:
-        q = jnp.moveaxis(jax.vmap(jk.Arm.default_pose)(arms), 0, -1)
+    L, goals, q = step_inputs(BenchConfig(), problem, n, jnp.float32)
     s = jk.get_solver(name)
 
     def step(L, g, q):
         return s.evaluate_and_step(L, g, q, s.init(L, g, q))
 
-    compiled = jax.jit(step).lower(L, goals.T, q).compile()
+    compiled = jax.jit(step).lower(L, goals, q).compile()
     text = compiled.as_text()
     body = text[text.index("ENTRY") :]
     fusions = len(re.findall(r"= \S+ fusion\(", body))
     multiplies = len(re.findall(r"= \S+ multiply\(", text))
     cost = compiled.cost_analysis()
     cost = cost[0] if isinstance(cost, list) else cost
-    jax.block_until_ready(compiled(L, goals.T, q))
+    jax.block_until_ready(compiled(L, goals, q))
     reps, best = max(20, 400_000 // n), float("inf")
     for _ in range(3):
         t0 = time.perf_counter()
         for _ in range(reps):
-            out = compiled(L, goals.T, q)
+            out = compiled(L, goals, q)
         jax.block_until_ready(out)
         best = min(best, (time.perf_counter() - t0) / reps / n * 1e6)
     return (

@@ -142,10 +142,11 @@ def _latency(config: BenchConfig, problem: str, solver: str, dtype) -> dict:
     }
 
 
-def _flops_per_step(config: BenchConfig, dtype, problem) -> float:
-    """XLA's cost analysis of one step of the default solver ("lm") per lane, lanes-last
-    as the driver runs it (XLA counts a loop body once, so the benchmark multiplies by
-    the steps taken)."""
+def step_inputs(config: BenchConfig, problem: str, n: int, dtype):
+    """A problem's arm, goals and start poses as the driver steps them, lanes-last: a
+    problem's one arm shared by every lane (HHH, the Panda: its code fixes the joint
+    types, so the step traced is the type-specialised one the driver runs), a mixed
+    batch's arms one per lane; pose goals packed. Returns (lanes, goals (k, n), q)."""
     import jax
     import jax.numpy as jnp
 
@@ -154,17 +155,30 @@ def _flops_per_step(config: BenchConfig, dtype, problem) -> float:
     from .._goal import pack
     from .._kinematics import lanes
 
-    arms, goals = _problem(config, problem, 1024, dtype)
+    arms, goals = _problem(config, problem, n, dtype)
     if goals.ndim == 3:
         goals = pack(goals, 1.0)
-    B = goals.shape[0]
     if arms.joint_types.ndim == 1:
-        arms = jk.stack_arms([arms] * B)
-    L = lanes(arms)
-    q = jnp.moveaxis(jax.vmap(jk.Arm.default_pose)(arms), 0, -1)
+        pose = arms.default_pose()
+        q = jnp.broadcast_to(pose[..., None], pose.shape + (n,))
+    else:
+        q = jnp.moveaxis(jax.vmap(jk.Arm.default_pose)(arms), 0, -1)
+    return lanes(arms), goals.T, q
+
+
+def _flops_per_step(config: BenchConfig, dtype, problem) -> float:
+    """XLA's cost analysis of one step of the default solver ("lm") per lane, on the
+    lanes the driver steps (`step_inputs`; XLA counts a loop body once, so the benchmark
+    multiplies by the steps taken)."""
+    import jax
+
+    import jaxik as jk
+
+    B = 1024
+    L, goals, q = step_inputs(config, problem, B, dtype)
     lm = jk.get_solver("lm")
     step = lambda L, g, q: lm.evaluate_and_step(L, g, q, lm.init(L, g, q))  # noqa: E731
-    cost: Any = jax.jit(step).lower(L, goals.T, q).compile().cost_analysis()
+    cost: Any = jax.jit(step).lower(L, goals, q).compile().cost_analysis()
     cost = cost[0] if isinstance(cost, list) else cost
     return float(cost["flops"]) / B
 
