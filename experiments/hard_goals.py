@@ -4,9 +4,9 @@ an independent float64 NumPy FK (`jaxik._jobs.peers.numpy_fk`, not the solver's 
 
 Run: python experiments/hard_goals.py [--dtype float32|float64] [--goals 10000]
 [--solvers lm,dls] [--seed 0]
-Prints per solver: success at 1e-4 and 1e-6, the misses' errors, and how many goals lie
-within 1e-3 of the second joint (0, 0, 1) — the "folded at a limit" class, where the
-elbow must fold to ≈ ±π — with their success.
+Prints per solver: success at 1e-4 and 1e-6, the misses' errors, and for the goals
+within 5e-3 of the second joint (0, 0, 1) — the "folded at a limit" class, where the
+elbow must fold to within ~5e-3 of ±π — their count, success and share of the misses.
 """
 
 import argparse
@@ -44,10 +44,10 @@ def main() -> None:
     axes = np.broadcast_to(np.asarray(arm.axes, np.float64), (n, 3, 3))
     links = np.broadcast_to(np.asarray(arm.links, np.float64), (n, 3, 3))
     goals = numpy_fk(types, axes, links, q)  # float64, independent of jaxik's FK
-    near = np.linalg.norm(goals - np.array([0.0, 0.0, 1.0]), axis=1) < 1e-3
+    near = np.linalg.norm(goals - np.array([0.0, 0.0, 1.0]), axis=1) < 5e-3  # the folded class
     print(
         f"spatial z-y-y arm, ±π, {n} goals (seed {args.seed}), {args.dtype}, "
-        f"{jax.device_count()} CPU devices; {int(near.sum())} goals within 1e-3 of joint 2"
+        f"{jax.device_count()} CPU devices; {int(near.sum())} goals within 5e-3 of joint 2"
     )
     g = jnp.asarray(goals, dtype)
     for name in args.solvers.split(","):
@@ -61,7 +61,8 @@ def main() -> None:
         print(
             f"{name:>5}: success@1e-4 {np.mean(err <= 1e-4):.4f}, @1e-6 {np.mean(err <= 1e-6):.4f}"
             f" ({miss.size} misses at 1e-6, largest {miss[:3].tolist()}); near joint 2:"
-            f" @1e-4 {np.mean(err[near] <= 1e-4) if near.any() else float('nan'):.4f};"
+            f" @1e-4 {np.mean(err[near] <= 1e-4) if near.any() else float('nan'):.4f},"
+            f" {int(np.sum(near & (err > 1e-6)))} of the misses;"
             f" mean steps {float(np.mean(np.asarray(sol.steps))):.1f}; {n / wall:,.0f} solves/s"
         )
 
