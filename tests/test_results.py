@@ -5,6 +5,8 @@ keeps the old results. No JAX compilation here."""
 import json
 import os
 import signal
+import subprocess
+import sys
 
 import pytest
 
@@ -12,7 +14,7 @@ from helpers import assert_cli_error
 from jaxik._jobs.results import MARKER, check_out, results_folder
 
 
-def _write(folder, job="sweep", overwrite=False, name="a.txt", text="new"):
+def _write(folder, job="sweep", overwrite=False, name="a.json", text="new"):
     with results_folder(str(folder), job, overwrite) as tmp:
         with open(os.path.join(tmp, name), "w") as f:
             f.write(text)
@@ -32,25 +34,25 @@ def test_overwrite_replaces_only_an_earlier_results_folder_of_the_same_job(tmp_p
     out = tmp_path / "r"
     _write(out, text="first")
     record = json.loads((out / MARKER).read_text())
-    assert record == {"job": "sweep", "files": ["a.txt"]}
+    assert record == {"job": "sweep", "files": ["a.json"]}
     with pytest.raises(ValueError, match="--overwrite"):
         _write(out, text="second")
-    assert (out / "a.txt").read_text() == "first"
+    assert (out / "a.json").read_text() == "first"
     with pytest.raises(ValueError, match="'jaxik sweep', not of 'jaxik track'"):
         _write(out, job="track", overwrite=True)
     _write(out, overwrite=True, text="second")
-    assert (out / "a.txt").read_text() == "second"
+    assert (out / "a.json").read_text() == "second"
     # a file the user added inside a results folder is never deleted
     (out / "notes.txt").write_text("mine")
     with pytest.raises(ValueError, match="notes.txt"):
         _write(out, overwrite=True, text="third")
-    assert (out / "notes.txt").read_text() == "mine" and (out / "a.txt").read_text() == "second"
+    assert (out / "notes.txt").read_text() == "mine" and (out / "a.json").read_text() == "second"
     assert [p.name for p in tmp_path.iterdir()] == ["r"]  # no temporary folder left
 
 
 def test_an_empty_folder_is_used(tmp_path):
     _write(tmp_path)
-    assert (tmp_path / "a.txt").read_text() == "new"
+    assert (tmp_path / "a.json").read_text() == "new"
 
 
 def test_a_symlinked_out_stays_a_link(tmp_path):
@@ -61,7 +63,7 @@ def test_a_symlinked_out_stays_a_link(tmp_path):
     _write(link)
     _write(link, overwrite=True, text="again")
     assert link.is_symlink() and os.path.realpath(link) == str(target)
-    assert (target / "a.txt").read_text() == "again"
+    assert (target / "a.json").read_text() == "again"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "target"]
 
 
@@ -85,9 +87,9 @@ def test_an_error_in_the_job_leaves_the_old_results(tmp_path):
     out = tmp_path / "r"
     _write(out, text="first")
     with pytest.raises(RuntimeError), results_folder(str(out), "sweep", True) as tmp:
-        open(os.path.join(tmp, "a.txt"), "w").write("half")
+        open(os.path.join(tmp, "a.json"), "w").write("half")
         raise RuntimeError("the job failed")
-    assert (out / "a.txt").read_text() == "first"
+    assert (out / "a.json").read_text() == "first"
     assert [p.name for p in tmp_path.iterdir()] == ["r"]
 
 
@@ -109,7 +111,7 @@ def test_a_signal_during_the_swap_waits_until_both_renames(tmp_path, monkeypatch
     with pytest.raises(KeyboardInterrupt):
         _write(out, overwrite=True, text="second")
     assert len(seen) == 2
-    assert (out / "a.txt").read_text() == "second"
+    assert (out / "a.json").read_text() == "second"
 
 
 def test_the_cli_refuses_before_any_work(tmp_path):
@@ -141,3 +143,90 @@ def test_a_process_other_than_the_first_writes_nothing(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="files jaxik did not write"):
         with results_folder(str(tmp_path / "mine"), "sweep"):
             pass
+
+
+def test_a_folder_made_at_out_during_the_run_is_left_alone(tmp_path):
+    """The user makes --out and saves a file there while the job runs: at the swap the
+    folder is not the one checked at the start, so nothing there is moved or deleted;
+    the results stay in the temporary folder, and the error says where."""
+    out = tmp_path / "r2"
+    with pytest.raises(ValueError, match="was made while this run went on") as info:
+        with results_folder(str(out), "sweep") as tmp:
+            open(os.path.join(tmp, "results.json"), "w").write("{}")
+            out.mkdir()
+            (out / "thesis.tex").write_text("precious")
+    assert (out / "thesis.tex").read_text() == "precious"
+    assert sorted(p.name for p in out.iterdir()) == ["thesis.tex"]
+    assert os.path.isfile(os.path.join(tmp, "results.json")) and tmp in str(info.value)
+
+
+def test_a_results_folder_changed_during_an_overwrite_is_left_alone(tmp_path):
+    out = tmp_path / "r"
+    _write(out, text="first")
+    with pytest.raises(ValueError, match="changed while this run went on"):
+        with results_folder(str(out), "sweep", True) as tmp:
+            open(os.path.join(tmp, "a.json"), "w").write("second")
+            (out / "notes.txt").write_text("mine")
+    assert (out / "notes.txt").read_text() == "mine" and (out / "a.json").read_text() == "first"
+
+
+def test_two_jobs_on_one_out_the_second_is_refused_naming_the_first(tmp_path):
+    """A second run on the same --out while the first runs is refused at its start with
+    the first one's job and process; the first's results land whole."""
+    out = tmp_path / "both"
+    code = (
+        "import sys, time, os\n"
+        "from jaxik._jobs.results import results_folder\n"
+        "with results_folder(sys.argv[1], 'sweep') as tmp:\n"
+        "    open(os.path.join(tmp, 'results.json'), 'w').write('first')\n"
+        "    print('in', flush=True)\n"
+        "    time.sleep(float(sys.argv[2]))\n"
+    )
+    first = subprocess.Popen(
+        [sys.executable, "-c", code, str(out), "4"], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert first.stdout.readline().strip() == "in"
+        with pytest.raises(
+            ValueError, match=rf"being written by 'jaxik sweep' \(process {first.pid}\)"
+        ):
+            _write(out, text="second")
+        with pytest.raises(ValueError, match="being written by"):
+            _write(out, job="animate", text="second")
+    finally:
+        assert first.wait(timeout=60) == 0
+    assert (out / "results.json").read_text() == "first"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["both"]  # lock and tmp gone
+
+
+def test_a_lock_left_by_a_dead_process_is_taken(tmp_path):
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    )
+    out = tmp_path / "r"
+    (tmp_path / ".r.jaxik-lock").write_text(json.dumps({"pid": int(dead.stdout), "job": "sweep"}))
+    _write(out)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+
+
+def test_a_forged_record_does_not_make_a_users_file_deletable(tmp_path):
+    out = tmp_path / "copied"
+    out.mkdir()
+    (out / "thesis.tex").write_text("precious")
+    (out / "results.json").write_text("{}")
+    (out / MARKER).write_text(json.dumps({"job": "sweep", "files": ["thesis.tex", "results.json"]}))
+    with pytest.raises(ValueError, match="thesis.tex"):
+        _write(out, overwrite=True)
+    assert (out / "thesis.tex").read_text() == "precious"
+
+
+def test_a_symlink_loop_is_refused_at_the_start(tmp_path):
+    loop = tmp_path / "loop"
+    loop.symlink_to(loop)
+    with pytest.raises(ValueError, match="cannot be read"):
+        check_out(str(loop), "sweep")
+    dangling = tmp_path / "dangling"
+    dangling.symlink_to(tmp_path / "nowhere")
+    with pytest.raises(ValueError, match="symlink to nothing"):
+        check_out(str(dangling), "sweep")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dangling", "loop"]
