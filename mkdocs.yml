@@ -32,6 +32,7 @@ nav:
   - The model: model.md
   - Your own robot: robots.md
   - Solvers: solvers.md
+  - Vocabulary: vocabulary.md
   - Batching, devices and speed: performance.md
   - Differentiable IK: differentiable.md
   - Experiments:

@@ -126,6 +126,34 @@ def numpy_swing_twist(R: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, float, 
     return d, sigma, float(np.arctan2(c @ (T @ b), b @ (T @ b)))
 
 
+def numpy_within_limits(arm: jk.Arm, q, slack: float = 1e-9) -> bool:
+    """Whether a padded pose (n, 3) keeps one arm's limits, judged here in NumPy float64
+    from the arm's arrays alone (no jaxik code): slot boxes, a ball's |ω| ≤ θmax, and a
+    swing–twist ball's cone about its link and twist range (`numpy_swing_twist`)."""
+    q = np.asarray(q, np.float64)
+    types = np.asarray(arm.joint_types)
+    lo, hi = np.asarray(arm.lower, np.float64), np.asarray(arm.upper, np.float64)
+    if not ((q >= lo - slack) & (q <= hi + slack)).all():
+        return False
+    for i, t in enumerate(types):
+        if t != 2:
+            continue
+        if np.linalg.norm(q[i]) > float(arm.ball_limit[i]) + slack:
+            return False
+        swing, tlo, thi = (float(x[i]) for x in (arm.swing_limit, arm.twist_lower, arm.twist_upper))
+        if np.isfinite(swing) or np.isfinite(tlo):
+            link = np.asarray(arm.links[i], np.float64)
+            _, sigma, tau = numpy_swing_twist(numpy_rotation(q[i]), link / np.linalg.norm(link))
+            if sigma > swing + slack:
+                return False
+            if np.isfinite(tlo):
+                mid, half = 0.5 * (tlo + thi), 0.5 * (thi - tlo)
+                off = (tau - mid + np.pi) % (2 * np.pi) - np.pi
+                if abs(off) > half + slack:
+                    return False
+    return True
+
+
 def numpy_frames(arm: jk.Arm, q) -> tuple[np.ndarray, np.ndarray]:
     """Joint positions p_0 … p_n and rotations R_0 … R_n by an FK written here in NumPy
     float64, independent of jaxik's kernel: per joint a 4×4 homogeneous transform (hinge:

@@ -1,12 +1,14 @@
 import math
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 import jaxik as jk
-from helpers import CODES
+from helpers import CODES, numpy_within_limits
 
 
 def test_all_27_codes_and_their_dof():
@@ -138,3 +140,85 @@ def test_concat_arms_joins_batches_with_and_without_swing_twist_limits():
         jk.concat_arms([plain, jk.Arm.from_code("HH")])
     with pytest.raises(ValueError, match="at least one"):
         jk.concat_arms([])
+
+
+# -- edits: a static fact cannot disagree with the arrays ---------------------------
+_EDITED = jk.Arm.from_code("BHB")
+_INF = jnp.full(3, jnp.inf)
+
+
+def _swing_twist_edit(swing, twist):
+    return dict(
+        swing_limit=jnp.asarray([swing, jnp.inf, swing]),
+        twist_lower=jnp.asarray([-twist, -jnp.inf, -twist]),
+        twist_upper=jnp.asarray([twist, jnp.inf, twist]),
+        ball_limit=_INF,
+    )
+
+
+@pytest.mark.parametrize(
+    "edit, fragment",
+    [
+        (_swing_twist_edit(0.4, 0.3), "has_swing_twist is False"),
+        (dict(joint_types=jnp.asarray([0, 0, 2], jnp.int32)), "does not match joint_types"),
+        (dict(joint_types=jnp.asarray([7, 0, 2], jnp.int32)), "joint_types must be 0"),
+        (dict(lower=_EDITED.lower.at[1, 0].set(jnp.nan)), "must not be NaN"),
+        (dict(lower=_EDITED.lower.at[1, 0].set(3.0)), "joint 1 (H): lower limit 3.0 >"),
+    ],
+)
+def test_an_arm_edited_through_tree_at_is_refused_by_every_entry_point(edit, fragment):
+    names = tuple(edit)
+    arm = eqx.tree_at(lambda a: tuple(getattr(a, n) for n in names), _EDITED, tuple(edit.values()))
+    q = jnp.zeros(_EDITED.n_dof)
+    pattern = fragment.replace("(", r"\(").replace(")", r"\)")
+    for call in (
+        lambda: jk.solve(arm, jnp.array([1.0, 1.0, 0.5])),
+        lambda: jk.solve_batch(arm, jnp.ones((2, 3))),
+        lambda: jk.follow(arm, jnp.ones((2, 3))),
+        lambda: jk.project(arm, q),
+        lambda: jk.within_limits(arm, q),
+        lambda: jk.forward(arm, q),
+        lambda: jk.jacobian(arm, q),
+    ):
+        with pytest.raises(ValueError, match=pattern):
+            call()
+
+
+def test_replace_derives_the_static_facts_again():
+    st_arm = _EDITED.replace(**_swing_twist_edit(0.4, 0.3))
+    assert st_arm.has_swing_twist and st_arm.code == "BHB"
+    hinges = jk.Arm.from_code("HHH")
+    slid = hinges.replace(joint_types=jnp.asarray([0, 1, 0], jnp.int32))
+    assert slid.code == "HPH" and slid.n_dof == 3
+    with pytest.raises(TypeError, match="unknown field"):
+        hinges.replace(lenghts=1.0)
+    with pytest.raises(ValueError, match="lower limit"):
+        hinges.replace(lower=hinges.lower.at[0, 0].set(9.0))
+
+
+@settings(max_examples=12, deadline=None)
+@given(
+    swing=st.floats(0.1, 3.0),
+    twist=st.floats(0.05, 3.0),
+    hinge=st.floats(0.05, 2.5),
+    seed=st.integers(0, 2**31 - 1),
+)
+def test_limits_edited_through_replace_hold_for_every_returned_pose(swing, twist, hinge, seed):
+    """Limits set with `Arm.replace` hold for solve's and project's answers, judged by
+    the NumPy check in helpers (not jaxik's `within_limits`); the goals come from
+    unlimited poses, so many lie outside the new limits' reach."""
+    arm = _EDITED.replace(
+        **_swing_twist_edit(swing, twist),
+        lower=_EDITED.lower.at[1, 0].set(-hinge),
+        upper=_EDITED.upper.at[1, 0].set(hinge),
+    )
+    rng = np.random.default_rng(seed)
+    q_wild = rng.uniform(-3.0, 3.0, (4, arm.n_dof))
+    for q in q_wild:
+        assert numpy_within_limits(arm, arm.to_padded(jk.project(arm, q)))
+    goals = np.stack(
+        [np.asarray(jk.end_effector(jk.Arm.from_code("BHB", limits=False), q)) for q in q_wild]
+    )
+    sol = jk.solve_batch(arm, goals, max_steps=20, max_restarts=1)
+    for q in np.asarray(sol.q):
+        assert numpy_within_limits(arm, q)

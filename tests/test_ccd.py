@@ -25,7 +25,7 @@ def test_one_sweep_leaves_the_base_joint_at_its_best(batch):
     (a dense scan of its range, the other joints held) brings E nearer the goal; a ball
     base joint inside its limit points E − base straight at the goal."""
     arms, goals, q0, labels = batch
-    sol = jk.solve_batch(arms, goals, q0, solver="ccd", max_steps=1, restarts=0)
+    sol = jk.solve_batch(arms, goals, q0, solver="ccd", max_steps=1, max_restarts=0)
     q = np.asarray(sol.q)
     g = np.asarray(goals)
     err = np.linalg.norm(numpy_effector(arms, q) - g, axis=1)
@@ -50,7 +50,7 @@ def test_one_sweep_leaves_the_base_joint_at_its_best(batch):
 
 def test_a_sweep_never_increases_the_error_and_limits_hold(batch):
     arms, goals, q0, labels = batch
-    sol = jk.solve_batch(arms, goals, q0, solver="ccd", restarts=0, history=True)
+    sol = jk.solve_batch(arms, goals, q0, solver="ccd", max_restarts=0, history=True)
     h = np.asarray(sol.history)
     assert np.all(np.diff(h, axis=1) <= 0.0)
     assert np.all(h[:, -1] < h[:, 0])  # and every lane made progress

@@ -23,7 +23,7 @@ from jaxik._cli import main
         (["animate", "--start-goal", "1,1,1"], "both --start-goal and --end-goal"),
         (["animate", "--start", "nan"], "finite numbers"),
         (["track", "--paths", "spiral"], "unknown path"),
-        (["track", "--steps", "0"], "must be ≥ 1"),
+        (["track", "--max-steps", "0"], "must be ≥ 1"),
         (["bench", "--solvers", "newton"], "unknown solver"),
         (["bench", "--dtypes", "float16"], "--dtypes"),
         (["view", "--port", "70000"], "port must be 0…65535"),
@@ -139,15 +139,15 @@ def test_animate_writes_gif_and_arrays(tmp_path):
 def test_track_writes_rows_figures_and_gif(tmp_path):
     out = tmp_path / "track"
     argv = ["track", "--codes", "HHH,BHH", "--paths", "eight,outside", "--solvers", "jt,dls"]
-    argv += ["--steps", "1,4", "--frames", "12", "--no-progress", "--out", str(out)]
+    argv += ["--max-steps", "1,4", "--frames", "12", "--no-progress", "--out", str(out)]
     assert main(argv) == 0
     results = json.loads((out / "tracking.json").read_text())
     rows = results["rows"]
     assert len(rows) == 2 * 2 * 2 * 2
-    assert results["provenance"]["config"]["steps"] == [1, 4]
-    err = {(r["code"], r["path"], r["solver"], r["steps"]): r for r in rows}
+    assert results["provenance"]["config"]["max_steps"] == [1, 4]
+    err = {(r["code"], r["path"], r["solver"], r["max_steps"]): r for r in rows}
     for code in ("HHH", "BHH"):
-        # the seed's Jᵀ gap, and the outside path's forced distance
+        # the report's Jᵀ gap, and the outside path's forced distance
         assert (
             err[(code, "eight", "jt", 1)]["mean_error"]
             > err[(code, "eight", "dls", 1)]["mean_error"]
@@ -163,7 +163,7 @@ def test_track_writes_rows_figures_and_gif(tmp_path):
 def test_track_says_when_it_writes_no_gif():
     from jaxik._jobs.tracking import TrackConfig, _gif_note
 
-    config = TrackConfig(codes=("BHH",), paths=("eight",), steps=(1,))
+    config = TrackConfig(codes=("BHH",), paths=("eight",), max_steps=(1,))
     note = _gif_note(config, [("BHH", "eight", 1)])
     assert note.startswith("no tracking.gif") and "HHH on the eight path at k=1" in note
 

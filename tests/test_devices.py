@@ -38,10 +38,10 @@ SCRIPT = textwrap.dedent(
             "restarted": int(jnp.sum(two.restarts > 0)),
         }
     paths = goals[:, None] + jnp.linspace(0.0, 0.2, 5)[None, :, None]
-    m = jk.follow_batch(arms, paths, solver="dls", steps=5)
+    m = jk.follow_batch(arms, paths, solver="dls", max_steps=5)
     ref = jax.tree_util.tree_map(lambda x: x[:40], m)
     m1 = jk.follow_batch(
-        jax.tree_util.tree_map(lambda x: x[:40], arms), paths[:40], solver="dls", steps=5
+        jax.tree_util.tree_map(lambda x: x[:40], arms), paths[:40], solver="dls", max_steps=5
     )
     out["follow"] = float(jnp.abs(ref.q - m1.q).max())
     print(json.dumps(out))

@@ -5,7 +5,6 @@ The scripted solver moves the three slides of a PPP arm (limits off, links 1 alo
 so that the end effector closes a fixed fraction of its distance to a goal on the y
 axis each step: after k steps the error is exactly s·factorᵏ for a start error s."""
 
-import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -52,7 +51,7 @@ def test_convergence_steps_and_history_are_exact():
 
 def test_budget_runs_out_and_the_last_pose_is_scored():
     sol = jk.solve_batch(
-        ARM, goals(0.5), solver=Scripted(0.9), max_steps=5, restarts=0, patience=100
+        ARM, goals(0.5), solver=Scripted(0.9), max_steps=5, max_restarts=0, patience=100
     )
     assert int(sol.steps[0]) == 5 and int(sol.result[0]) == jk.Result.MAX_STEPS
     np.testing.assert_allclose(sol.error[0], 0.5 * 0.9**5, rtol=1e-9)
@@ -62,7 +61,7 @@ def test_budget_runs_out_and_the_last_pose_is_scored():
 def test_an_attempt_that_does_not_halve_its_error_stalls():
     # 0.9ᵏ first drops below 1/2 at k = 7: with patience 3 the attempt stops first
     sol = jk.solve_batch(
-        ARM, goals(0.5), solver=Scripted(0.9), max_steps=50, restarts=0, patience=3
+        ARM, goals(0.5), solver=Scripted(0.9), max_steps=50, max_restarts=0, patience=3
     )
     assert int(sol.result[0]) == jk.Result.STALLED
     assert 3 <= int(sol.steps[0]) <= 4
@@ -70,7 +69,9 @@ def test_an_attempt_that_does_not_halve_its_error_stalls():
 
 
 def test_a_nan_step_keeps_the_best_finite_pose():
-    sol = jk.solve_batch(ARM, goals(0.5), solver=Scripted(0.5, nan_at=3), max_steps=50, restarts=0)
+    sol = jk.solve_batch(
+        ARM, goals(0.5), solver=Scripted(0.5, nan_at=3), max_steps=50, max_restarts=0
+    )
     assert int(sol.result[0]) == jk.Result.NONFINITE
     assert bool(jnp.all(jnp.isfinite(sol.q)))
     np.testing.assert_allclose(sol.error[0], 0.5 * 0.5**2, rtol=1e-9)  # the pose after 2
@@ -81,7 +82,7 @@ def test_a_nan_step_keeps_the_best_finite_pose():
 def test_restart_rounds_run_only_for_the_lanes_above_tol():
     solver = Scripted(0.9)
     sol = jk.solve_batch(
-        ARM, goals(0.5, 0.0), solver=solver, max_steps=4, restarts=2, copies=3, patience=100
+        ARM, goals(0.5, 0.0), solver=solver, max_steps=4, max_restarts=2, copies=3, patience=100
     )
     # lane 0 never reaches tol: attempt 0 (4 steps) + round 1's 2 copies and round 2's
     # 3 (min(copies, 2^r)) × 4 steps
@@ -89,14 +90,16 @@ def test_restart_rounds_run_only_for_the_lanes_above_tol():
     # lane 1 starts on its goal: converged with no step and no restart
     assert int(sol.restarts[1]) == 0 and int(sol.steps[1]) == 0 and bool(sol.converged[1])
     # restarting never makes a lane worse than its first attempt
-    first = jk.solve_batch(ARM, goals(0.5), solver=solver, max_steps=4, restarts=0, patience=100)
+    first = jk.solve_batch(
+        ARM, goals(0.5), solver=solver, max_steps=4, max_restarts=0, patience=100
+    )
     assert float(sol.error[0]) <= float(first.error[0])
     np.testing.assert_allclose(first.error[0], 0.5 * 0.9**4, rtol=1e-9)
 
 
 def test_a_lane_does_not_depend_on_the_other_lanes():
     solver = Scripted(0.9)
-    kw = dict(solver=solver, max_steps=4, restarts=2, copies=3, patience=100)
+    kw = dict(solver=solver, max_steps=4, max_restarts=2, copies=3, patience=100)
     alone = jk.solve_batch(ARM, goals(0.3), **kw)
     mixed = jk.solve_batch(ARM, goals(0.7, 0.3, 0.0, -0.2), **kw)
     for field in ("error", "steps", "restarts", "result"):
@@ -104,9 +107,8 @@ def test_a_lane_does_not_depend_on_the_other_lanes():
     np.testing.assert_allclose(mixed.q[1], alone.q[0], atol=1e-14)
 
 
-def test_a_scripted_solver_is_a_module():
-    assert isinstance(Scripted(), eqx.Module)
-    with pytest.raises(ValueError, match="unknown option"):
+def test_a_solver_setting_passed_as_an_option_is_an_unknown_keyword():
+    with pytest.raises(TypeError, match=r"unknown keyword\(s\) \['max_step'\]"):
         jk.solve_batch(ARM, goals(0.1), solver=Scripted(), max_step=3)
 
 
@@ -117,7 +119,7 @@ def test_a_lane_that_stops_between_its_target_and_tol_is_restarted():
     arm = jk.Arm.from_code("PPP", limits=False, dtype=jnp.float32)
     g = jnp.asarray([[0.0, 3.8, 0.0]], jnp.float32)
     kw = dict(solver=Scripted(0.5), max_steps=19, copies=2, patience=100)
-    once = jk.solve_batch(arm, g, restarts=0, **kw)
+    once = jk.solve_batch(arm, g, max_restarts=0, **kw)
     assert 5e-7 < float(once.error[0]) <= 1e-6 and bool(once.converged[0])
-    sol = jk.solve_batch(arm, g, restarts=1, **kw)
+    sol = jk.solve_batch(arm, g, max_restarts=1, **kw)
     assert int(sol.restarts[0]) == 1 and float(sol.error[0]) <= 5e-7

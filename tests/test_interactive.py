@@ -39,7 +39,7 @@ def test_arm_from_specs_matches_from_code_with_types_as_data():
 
 
 def test_target_moves_the_arm_and_edits_do_not_recompile():
-    s = Session("HHH", solver="dls", steps=20)
+    s = Session("HHH", solver="dls", max_steps=20)
     goal = _reachable("HHH", 1)
     s.move_target(goal)
     for _ in range(20):
@@ -55,7 +55,7 @@ def test_target_moves_the_arm_and_edits_do_not_recompile():
     s.set_joint(1, type="B")
     s.set_joint(2, type="p")  # letters in either case
     s.set_joint(0, lower=-90.0, upper=90.0, length=1.3)
-    s.set_solver(damping=0.3, steps=3, tol=1e-8)
+    s.set_solver(damping=0.3, max_steps=3, tol=1e-8)
     assert s.code == "HBP"
     g2 = _reachable("HBP", 2)
     s.move_target(g2)
@@ -85,7 +85,7 @@ def test_jacobian_transpose_leaves_the_seeds_gap_that_dls_closes():
     path = [np.asarray(jk.end_effector(jk.Arm.from_code("HHH"), q)) for q in _path_poses()]
     lag = {}
     for solver in ("jt-buss", "dls"):
-        s = Session("HHH", solver=solver, steps=1)
+        s = Session("HHH", solver=solver, max_steps=1)
         errors = []
         for goal in path:
             s.move_target(goal)
@@ -108,7 +108,7 @@ def _path_poses():
     seed=st.integers(0, 2**16),
 )
 def test_poses_stay_within_limits_and_finite(code, limited, seed):
-    s = Session("HHH", solver="dls", steps=5)
+    s = Session("HHH", solver="dls", max_steps=5)
     for i, (t, on) in enumerate(zip(code, limited, strict=True)):
         s.set_joint(i, type=t, limited=on)
         if t == "H":
@@ -126,7 +126,7 @@ def test_poses_stay_within_limits_and_finite(code, limited, seed):
 
 
 def test_keys_and_replay_in_joint_and_task_space():
-    s = Session("BHH", solver="dls", steps=20, frames=12)
+    s = Session("BHH", solver="dls", max_steps=20, frames=12)
     s.move_target(_reachable("BHH", 4))
     for _ in range(30):
         s.step()
@@ -185,8 +185,7 @@ def test_reset_returns_to_the_default_pose_and_clears_keys():
         (lambda s: s.set_joint(2, length=0.0), "link length must be a positive"),
         (lambda s: s.set_solver("newton"), "unknown live solver"),
         (lambda s: s.set_solver(alpha=-1.0), "α (alpha) must be a positive"),
-        (lambda s: s.set_solver(steps=0), "steps per frame must be an integer 1…10000"),
-        (lambda s: s.set_solver(steps=2.5), "steps per frame must be an integer"),
+        (lambda s: s.set_solver(max_steps=0), "max_steps must be an integer 1…10000"),
         (lambda s: s.set_solver(tol=0.0), "tolerance must be a positive"),
         (lambda s: s.move_target([1.0, 2.0]), "the target must be 3 finite numbers"),
         (lambda s: s.move_target([1.0, np.inf, 0.0]), "the target must be 3 finite numbers"),
@@ -196,20 +195,28 @@ def test_reset_returns_to_the_default_pose_and_clears_keys():
     ],
 )
 def test_bad_input_is_rejected_and_changes_nothing(call, fragment):
+    _rejected(call, fragment, ValueError)
+
+
+def test_a_wrong_type_is_a_type_error_and_changes_nothing():
+    _rejected(lambda s: s.set_solver(max_steps=2.5), "max_steps must be an integer", TypeError)
+
+
+def _rejected(call, fragment, error):
     s = Session("HHH")
     specs, q, goal = s.specs, np.asarray(s.q).copy(), s.goal.copy()
-    with pytest.raises(ValueError, match=fragment.replace("(", r"\(").replace(")", r"\)")):
+    with pytest.raises(error, match=fragment.replace("(", r"\(").replace(")", r"\)")):
         call(s)
     assert s.specs == specs
     np.testing.assert_array_equal(np.asarray(s.q), q)
     np.testing.assert_array_equal(s.goal, goal)
-    assert s.solver_name == "jt-buss" and s.steps == 10
+    assert s.solver_name == jk.DEFAULT_SOLVER and s.max_steps == 10
 
 
 def test_a_swing_twist_ball_joint_is_the_arm_the_spec_says_and_shares_the_frame():
     from jaxik import _solve
 
-    s = Session("HBH", solver="dls", steps=5)
+    s = Session("HBH", solver="dls", max_steps=5)
     s.step()
     traces = dict(_solve._TRACES)
     s.set_joint(1, ball_kind="swing-twist", swing_limit=30.0, twist_lower=-10.0, twist_upper=45.0)
@@ -237,7 +244,7 @@ def _sample_target(s: Session, seed: int) -> np.ndarray:
 
 
 def test_a_pose_target_on_a_urdf_arm_is_reached_in_an_independent_fk():
-    s = _sample_session(steps=20, frames=6)
+    s = _sample_session(max_steps=20, frames=6)
     assert not s.editable and s.code == "HPHH"
     np.testing.assert_allclose(s.goal_rotation, s.tip_rotation)  # reset: the target on the tip
     assert s.orientation_error == pytest.approx(0.0, abs=1e-7)

@@ -73,7 +73,7 @@ def test_ball_slerp_stays_inside_a_wide_limit():
 def test_task_frames_follow_the_straight_path(code):
     arm = jk.Arm.from_code(code)
     q0, q1 = poses(arm, 2, seed=11)
-    m = jk.animate(arm, q0, q1, 30, mode="task", solver="dls", steps=50, tol=1e-6)
+    m = jk.animate(arm, q0, q1, 30, mode="task", solver="dls", max_steps=50, tol=1e-6)
     np.testing.assert_array_equal(m.q[0], q0)
     np.testing.assert_allclose(m.goals[-1], jk.end_effector(arm, q1), atol=1e-12)
     assert float(m.error[0]) < 1e-12 and int(m.steps[0]) == 0  # frame 0 is the start key
@@ -130,7 +130,7 @@ def test_follow_batch_matches_a_step_by_step_reference():
     t = jnp.linspace(0, 1, 6)[:, None]
     goals = jnp.stack([jk.end_effector(a, a.default_pose()) + t * 0.3 for a in singles])
     ks = jnp.array([1, 3, 2])
-    m = follow_batch(arms, goals, solver="dls", steps=ks, tol=1e-6)
+    m = follow_batch(arms, goals, solver="dls", max_steps=ks, tol=1e-6)
     assert m.q.shape == (3, 6, 3, 3) and m.error.shape == (3, 6)
     solver = jk.get_solver("dls")
     for i, arm in enumerate(singles):
@@ -151,9 +151,9 @@ def test_nearby_batch_sizes_share_a_tracking_compilation():
     t = jnp.linspace(0, 1, 5)[None, :, None]
     goals = starts[:, None, :] + 0.2 * t
     before = compile_count("follow_batch")
-    full = follow_batch(arms, goals, solver="sdls", steps=3)
+    full = follow_batch(arms, goals, solver="sdls", max_steps=3)
     part = follow_batch(jax.tree_util.tree_map(lambda x: x[:13], arms), goals[:13],
-                        solver="sdls", steps=3)  # fmt: skip
+                        solver="sdls", max_steps=3)  # fmt: skip
     assert compile_count("follow_batch") - before == 1
     assert part.q.shape == (13, 5, 3, 3) and part.steps.shape == (13, 5)
     np.testing.assert_allclose(part.error, full.error[:13], rtol=1e-9, atol=1e-12)
@@ -161,13 +161,13 @@ def test_nearby_batch_sizes_share_a_tracking_compilation():
 
 
 def test_more_steps_track_closer_and_jt_lags_dls():
-    """The seed's Jᵀ gap: at one step per frame Jᵀ trails the goal, DLS keeps up."""
+    """The report's Jᵀ gap: at one step per frame Jᵀ trails the goal, DLS keeps up."""
     arm = jk.Arm.from_code("HHH")
     a = jnp.linspace(0, 2 * jnp.pi, 40)
     goals = jnp.stack([0.6 * jnp.sin(a), 1.65 - 0.6 * jnp.cos(a), 0 * a], axis=1)
     q0 = jk.solve(arm, goals[0]).q
     err = {
-        (s, k): float(follow(arm, goals, q0, solver=s, steps=k).error.mean())
+        (s, k): float(follow(arm, goals, q0, solver=s, max_steps=k).error.mean())
         for s in ("jt", "dls")
         for k in (1, 8)
     }
@@ -184,7 +184,7 @@ def test_optimistix_moves_on_every_frame_and_resumes_its_trust_region():
     a = jnp.linspace(0, 2 * jnp.pi, 40)
     goals = jnp.stack([0.6 * jnp.sin(a), 1.65 - 0.6 * jnp.cos(a), 0 * a], axis=1)
     q0 = jk.solve(arm, goals[0]).q
-    m = follow(arm, goals, q0, solver="optx-lm", steps=1)
+    m = follow(arm, goals, q0, solver="optx-lm", max_steps=1)
     moved = np.abs(np.diff(np.asarray(m.q), axis=0)).max(axis=(1, 2)) > 0
     assert moved.mean() > 0.9, moved
     frozen = np.linalg.norm(np.asarray(goals) - np.asarray(jk.end_effector(arm, q0)), axis=1)
@@ -230,8 +230,8 @@ def test_bad_input_is_rejected():
         interpolate(arm, q0, q1, 5, timing="cubic")
     with pytest.raises(ValueError, match="mode"):
         jk.animate(arm, q0, q1, 5, mode="cartesian")  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="steps"):
-        follow(arm, jnp.ones((4, 3)), steps=0)
+    with pytest.raises(ValueError, match="max_steps"):
+        follow(arm, jnp.ones((4, 3)), max_steps=0)
     with pytest.raises(ValueError, match="goals must have shape"):
         follow(arm, jnp.ones((4, 2)))
     with pytest.raises(ValueError, match="arms for"):
@@ -256,7 +256,7 @@ def test_a_path_of_tip_poses_is_tracked_and_scored_in_an_independent_fk():
     path = np.stack([numpy_tip_pose(arm, q) for q in interpolate(arm, q0, q1, 8)])
     runs = np.stack([path, path[::-1]])  # two runs: there and back
     starts = jnp.stack([q0, q1])
-    m = follow_batch(arm, runs, starts, solver="lm", steps=60)  # the back run needs 44
+    m = follow_batch(arm, runs, starts, solver="lm", max_steps=60)  # the back run needs 44
     assert m.goals.shape == m.effector.shape == (2, 8, 4, 4)
     np.testing.assert_allclose(m.goals, runs, atol=1e-12)
     for run in range(2):
@@ -269,7 +269,7 @@ def test_a_path_of_tip_poses_is_tracked_and_scored_in_an_independent_fk():
             theta = np.arccos(np.clip(cos, -1.0, 1.0))
             assert float(m.error[run, t]) == pytest.approx(np.hypot(d, theta), abs=1e-7)
     assert float(m.error.max()) <= 1e-6
-    one = follow(arm, path, q0, solver="lm", steps=60)  # one run: the batch's first lane
+    one = follow(arm, path, q0, solver="lm", max_steps=60)  # one run: the batch's first lane
     np.testing.assert_allclose(one.q, m.q[0], atol=1e-12)
     with pytest.raises(ValueError, match="solves position goals only"):
         follow(arm, path, solver="ccd")

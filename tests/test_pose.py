@@ -125,7 +125,7 @@ def test_every_pose_solver_reaches_pose_goals_of_a_ball_chain(name):
     on), scored by the NumPy FK; one shared batch shape."""
     arm = jk.Arm.from_code("BHB", lengths=[1.0, 0.8, 0.5])
     goals = np.stack([numpy_tip_pose(arm, q) for q in jk_poses(arm, 16, seed=41)])
-    sol = jk.solve_batch(arm, goals, solver=name, max_steps=200, restarts=6)
+    sol = jk.solve_batch(arm, goals, solver=name, max_steps=200, max_restarts=6)
     rate = float(np.mean(sol.converged))
     assert rate >= (0.8 if name == "jt-buss" else 1.0), (name, rate)
     for i, (q, G) in enumerate(zip(np.asarray(sol.q), goals, strict=True)):

@@ -4,6 +4,7 @@ solver), and the behaviour of `solve` / `solve_batch` around it.
 Every number checked here comes from outside the solver: an FK written in NumPy
 (`helpers.numpy_effector`), distances worked out by hand, or a dense sampling."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -120,13 +121,15 @@ def test_single_solve_is_a_lane_of_the_batch_and_works_under_jit_and_vmap():
     vm = f(goals)
     np.testing.assert_allclose(vm.error, batch.error, atol=1e-12)
     # `solve` caches a named solver's static key after its first call: the cached path,
-    # the solver object, explicit defaults and a padded q0 (padded q back) all agree
+    # the solver object, explicit defaults and a padded q0 all agree, and all answer in
+    # the arm's flat layout (one rule, whatever q0's layout)
     padded = jk.solve(arm, goals[2], arm.default_pose())
-    assert padded.q.shape == (arm.n_joints, 3)
+    assert padded.q.shape == (arm.n_dof,)
+    padded = eqx.tree_at(lambda s: s.q, padded, arm.to_padded(padded.q))
     for other in (
         jk.solve(arm, goals[2]),
         jk.solve(arm, goals[2], solver=jk.get_solver("lm")),
-        jk.solve(arm, goals[2], tol=jk.DEFAULT_TOL, restarts=8),
+        jk.solve(arm, goals[2], tol=jk.DEFAULT_TOL, max_restarts=8),
     ):
         np.testing.assert_array_equal(arm.to_padded(other.q), padded.q)
         assert int(other.steps) == int(padded.steps)
@@ -148,7 +151,7 @@ def test_jacobian_transpose_buss_is_monotone_on_small_steps(code):
     arm = jk.Arm.from_code(code)
     goals, _ = jk.reachable_goals(key(12), arm, 32)
     small = jk.JacobianTranspose(alpha="buss", max_step=0.01)
-    sol = jk.solve_batch(arm, goals, solver=small, max_steps=200, restarts=0, history=True)
+    sol = jk.solve_batch(arm, goals, solver=small, max_steps=200, max_restarts=0, history=True)
     h = np.asarray(sol.history)
     assert np.all(np.diff(h, axis=1) <= 1e-12), np.max(np.diff(h, axis=1))
     assert np.all(h[:, -1] < h[:, 0])
@@ -157,7 +160,7 @@ def test_jacobian_transpose_buss_is_monotone_on_small_steps(code):
 def test_jacobian_transpose_leaves_the_seeds_gap_on_a_short_budget():
     arm = jk.Arm.from_code("HHH")
     goals, _ = jk.reachable_goals(key(13), arm, 100)
-    kw = dict(max_steps=20, restarts=0, history=True)
+    kw = dict(max_steps=20, max_restarts=0, history=True)
     jt = jk.solve_batch(arm, goals, solver="jt-buss", **kw)
     lm = jk.solve_batch(arm, goals, solver="lm", **kw)
     gap = float(np.median(np.asarray(jt.error)))
@@ -220,7 +223,7 @@ def test_limits_never_violated_no_nan_shapes_and_dtypes(problem, solver, f32):
     )
     sol = jk.solve_batch(
         arms, jnp.asarray(goals, dtype), jnp.asarray(q0, dtype), solver=solver, max_steps=30,
-        restarts=1, history=True,
+        max_restarts=1, history=True,
     )  # fmt: skip
     assert sol.q.shape == (1, arms.n_joints, 3) and sol.q.dtype == dtype
     assert sol.error.dtype == dtype and sol.history.dtype == dtype
@@ -291,7 +294,7 @@ def test_the_error_clamp_bounds_each_step_of_the_textbook_dls():
     goal = numpy_effector(arm, arm.to_padded(jnp.asarray([0.9, -0.7, 1.1])))
     q0 = np.asarray([-0.6, 0.4, -0.3])
     solver = jk.DampedLeastSquares(clamp=0.1, settle=False)
-    sol = jk.solve(arm, goal, q0, solver=solver, max_steps=60, restarts=0, history=True)
+    sol = jk.solve(arm, goal, q0, solver=solver, max_steps=60, max_restarts=0, history=True)
     assert bool(sol.converged)
     h = np.asarray(sol.history)[: int(sol.steps) + 1]
     assert h[0] > 2.0 and np.all(-np.diff(h) <= 0.1 + 0.01), np.diff(h)
@@ -368,10 +371,12 @@ def _rows(arms, count):
         (dict(solver="newton"), "unknown solver"),
         (dict(max_steps=0), "max_steps"),
         (dict(max_steps=np.int64(0)), "max_steps"),
+        (dict(max_steps=2**31), r"max_steps must be an integer 1…1073741824, got 2147483648"),
+        (dict(max_steps=2**63), "max_steps must be an integer"),
+        (dict(history=True, max_steps=10**9), r"needs ~[0-9.]+ GiB, more than a quarter"),
         (dict(tol=-1.0), "tol"),
         (dict(tol=float("nan")), "tol"),
-        (dict(loop="scan"), "unknown option"),
-        (dict(restarts=-1), "restarts"),
+        (dict(max_restarts=-1), "restarts"),
         (dict(copies=0), "copies"),
         (dict(devices=[]), "devices"),
         (dict(goal=jnp.zeros(2)), "goal must have shape"),
@@ -388,6 +393,38 @@ def test_bad_input_raises_value_error(kwargs, match):
     goal = kwargs.pop("goal", jnp.asarray([1.0, 1.0, 1.0]))
     with pytest.raises(ValueError, match=match):
         jk.solve(arm, goal, **kwargs)
+
+
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda arm, g: jk.solve(arm, g, loop="scan"), r"unknown keyword\(s\) \['loop'\]"),
+        (lambda arm, g: jk.solve_batch(arm, g[None], restarts=2), "unknown keyword"),
+        (lambda arm, g: jk.solve(arm, g, max_steps=2.5), "max_steps must be an integer"),
+        (lambda arm, g: jk.solve(arm, g, history=1), "history must be True or False"),
+        (lambda arm, g: jk.solve(arm, g, solver=3), "solver must be a short name"),
+        (lambda arm, g: jk.solve(arm, g, options={"tol": 1e-3}), "options must be a jaxik.Options"),
+        (lambda arm, g: jk.solve("BHH", g), "arm must be a jaxik.Arm"),
+        (lambda arm, g: jk.follow(arm, g[None], steps=3), "unexpected keyword"),
+        (lambda arm, g: jk.follow(arm, g[None], max_steps=2.5), "max_steps must be an integer"),
+    ],
+)
+def test_a_wrong_type_or_keyword_raises_type_error(call, match):
+    arm = jk.Arm.from_code("BHH")
+    with pytest.raises(TypeError, match=match):
+        call(arm, jnp.asarray([1.0, 1.0, 1.0]))
+
+
+def test_options_pass_as_one_object_or_as_keywords_alike():
+    arm = jk.Arm.from_code("BHH")
+    goal = jnp.asarray([1.0, 1.2, 0.8])
+    opts = jk.Options(max_steps=7, max_restarts=0, tol=1e-9)
+    a = jk.solve(arm, goal, options=opts)
+    b = jk.solve(arm, goal, max_steps=7, max_restarts=0, tol=1e-9)
+    c = jk.solve(arm, goal, options=jk.Options(max_steps=3), max_steps=7, max_restarts=0, tol=1e-9)
+    for other in (b, c):
+        np.testing.assert_array_equal(a.q, other.q)
+        assert int(a.steps) == int(other.steps) <= 7
 
 
 def test_bad_batch_input_names_the_problem():
@@ -413,7 +450,7 @@ def test_bad_batch_input_names_the_problem():
         jk.DampedLeastSquares(clamp=-0.1)
     with pytest.raises(ValueError, match="max_step"):
         jk.PseudoInverse(max_step=float("inf"))
-    with pytest.raises(ValueError, match="settle"):
+    with pytest.raises(TypeError, match="settle"):
         jk.PseudoInverse(settle="no")
     with pytest.raises(ValueError, match="mu"):
         jk.LevenbergMarquardt(mu=-1.0)
@@ -421,7 +458,7 @@ def test_bad_batch_input_names_the_problem():
         jk.LevenbergMarquardt(up=0.5)
     with pytest.raises(ValueError, match="down"):
         jk.LevenbergMarquardt(down=float("nan"))
-    with pytest.raises(ValueError, match="curvature"):
+    with pytest.raises(TypeError, match="curvature"):
         jk.LevenbergMarquardt(curvature=1)
 
 
@@ -502,7 +539,7 @@ def test_goals_with_a_ball_on_its_limit_converge_in_the_first_attempt():
     scale = np.where(ball, np.asarray(arms.ball_limit), 1.0) / np.where(norm > 0, norm, 1.0)
     q = np.where(ball[:, :, None], q * scale[:, :, None], q)
     goals = numpy_effector(arms, q)
-    sol = jk.solve_batch(arms, goals, restarts=0)
+    sol = jk.solve_batch(arms, goals, max_restarts=0)
     err = np.linalg.norm(numpy_effector(arms, np.asarray(sol.q)) - goals, axis=1)
     assert np.mean(err <= 1e-6) >= 0.93, np.mean(err <= 1e-6)
 

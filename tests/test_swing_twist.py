@@ -241,7 +241,7 @@ def test_swing_twist_limits_are_for_ball_joints_with_a_link():
         dataclasses.replace(base, swing_limit=jnp.asarray([1.0, 1.0]))
     with pytest.raises(ValueError, match="must not be zero"):
         dataclasses.replace(base, links=base.links.at[1].set(0.0))
-    with pytest.raises(ValueError, match="has_swing_twist=False"):
+    with pytest.raises(ValueError, match="has_swing_twist is False"):
         dataclasses.replace(base, has_swing_twist=False)
 
 

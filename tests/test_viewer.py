@@ -67,10 +67,10 @@ def test_gui_edits_reach_the_session_and_errors_stay_in_the_gui(viewer):
     assert viewer._thread.is_alive()
     controls.upper.value = 120.0  # the second edit makes it valid: error cleared
     assert viewer.last_error is None and s.specs[0].upper == 120.0
-    viewer.steps.value = 3
+    viewer.max_steps.value = 3
     viewer.damping.value = 0.2
     viewer.solver.value = "jt-buss"
-    assert (s.solver_name, s.steps, s.damping) == ("jt-buss", 3, 0.2)
+    assert (s.solver_name, s.max_steps, s.damping) == ("jt-buss", 3, 0.2)
     viewer.alpha.value = -1.0
     assert "α (alpha) must be a positive" in viewer.last_error
     assert any("α (alpha)" in line for line in viewer.logged)
@@ -78,7 +78,7 @@ def test_gui_edits_reach_the_session_and_errors_stay_in_the_gui(viewer):
 
 def test_target_drag_solves_and_the_loop_keeps_solving(viewer):
     s = viewer.session
-    viewer.steps.value = 1  # one DLS step per frame: one frame cannot reach the goal
+    viewer.max_steps.value = 1  # one DLS step per frame: one frame cannot reach the goal
     arm = jk.Arm.from_code("HHH")
     goal = np.asarray(jk.end_effector(arm, jk.random_pose(key(7), arm)))
     with viewer._lock:  # hold the loop back to look at the first frame alone
@@ -130,11 +130,11 @@ def test_buttons_store_keys_and_play_the_replay(viewer):
 
 def test_a_urdf_arm_with_a_pose_target_turns_the_target_and_draws_the_joint_axes():
     arm = jk.Arm.from_urdf(URDF_SAMPLE, tip="tool")
-    v = Viewer(Session(arm=arm, pose=True, solver="dls", steps=20), port=free_port())
+    v = Viewer(Session(arm=arm, pose=True, solver="dls", max_steps=20), port=free_port())
     try:
         s = v.session
         assert v.joint_controls == [] and "ccd" not in v.solver.options
-        assert v.solver.options == ("jt", "jt-buss", "pinv", "dls", "sdls", "lm")
+        assert v.solver.options == ("lm", "jt", "jt-buss", "pinv", "dls", "sdls")
         # a target a drag away (a 4-joint arm reaches few poses): turned by the rings
         nudge = jnp.asarray([[0.2, 0, 0], [0.05, 0, 0], [-0.2, 0, 0], [0.1, 0, 0]])
         q = jk.project(arm, s.q + nudge)

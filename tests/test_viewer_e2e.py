@@ -79,7 +79,7 @@ def test_the_page_draws_the_arm_and_follows_the_server():
     arm = jk.Arm.from_code("BPH")
     q1 = arm.to_padded(jnp.asarray([-0.3, 0.0, -0.4, -0.2, -0.7]))
     q2 = arm.to_padded(jnp.asarray([0.2, 0.4, 0.6, 0.2, 0.9]))  # the README's pose
-    viewer = Viewer(Session("BPH", solver="dls", steps=20), port=free_port())
+    viewer = Viewer(Session("BPH", solver="dls", max_steps=20), port=free_port())
     try:
         viewer.set_target(np.asarray(jk.end_effector(arm, q1)))
         _settle(viewer)

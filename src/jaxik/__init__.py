@@ -32,6 +32,12 @@ if TYPE_CHECKING:
         stack_arms as stack_arms,
         urdf_joints as urdf_joints,
     )
+    from ._constraints import (
+        from_unconstrained as from_unconstrained,
+        project as project,
+        to_unconstrained as to_unconstrained,
+        within_limits as within_limits,
+    )
     from ._jacobian import (
         ball_jacobian_map as ball_jacobian_map,
         heuristic_ball_axis as heuristic_ball_axis,
@@ -44,12 +50,6 @@ if TYPE_CHECKING:
         forward as forward,
         frames as frames,
     )
-    from ._limits import (
-        from_unconstrained as from_unconstrained,
-        project as project,
-        to_unconstrained as to_unconstrained,
-        within_limits as within_limits,
-    )
     from ._motion import (
         Motion as Motion,
         animate as animate,
@@ -57,6 +57,7 @@ if TYPE_CHECKING:
         follow_batch as follow_batch,
         interpolate as interpolate,
     )
+    from ._registry import SOLVERS as SOLVERS, get_solver as get_solver
     from ._sample import (
         mixed_batch as mixed_batch,
         random_pose as random_pose,
@@ -65,9 +66,8 @@ if TYPE_CHECKING:
     from ._solution import Result as Result, Solution as Solution
     from ._solve import (
         DEFAULT_TOL as DEFAULT_TOL,
-        SOLVERS as SOLVERS,
+        MAX_STEPS as MAX_STEPS,
         Options as Options,
-        get_solver as get_solver,
         solve as solve,
         solve_batch as solve_batch,
     )
@@ -85,6 +85,7 @@ if TYPE_CHECKING:
     )
     from ._viewer.server import Viewer as Viewer
     from ._viewer.session import JointSpec as JointSpec, Session as Session
+    from ._vocabulary import DEFAULT_SOLVER as DEFAULT_SOLVER
     from .robots import PANDA_URDF as PANDA_URDF
 
 _MODULES = {  # where each public name lives
@@ -104,11 +105,13 @@ _MODULES = {  # where each public name lives
     ),
     "._jacobian": ("ball_jacobian_map", "heuristic_ball_axis", "jacobian"),
     "._kinematics": ("Frames", "end_effector", "end_pose", "forward", "frames"),
-    "._limits": ("from_unconstrained", "project", "to_unconstrained", "within_limits"),
+    "._constraints": ("from_unconstrained", "project", "to_unconstrained", "within_limits"),
     "._motion": ("Motion", "animate", "follow", "follow_batch", "interpolate"),
     "._sample": ("mixed_batch", "random_pose", "reachable_goals"),
     "._solution": ("Result", "Solution"),
-    "._solve": ("DEFAULT_TOL", "Options", "SOLVERS", "get_solver", "solve", "solve_batch"),
+    "._registry": ("SOLVERS", "get_solver"),
+    "._vocabulary": ("DEFAULT_SOLVER",),
+    "._solve": ("DEFAULT_TOL", "MAX_STEPS", "Options", "solve", "solve_batch"),
     "._solver": (
         "AbstractDifferentialSolver",
         "AbstractSolver",

@@ -16,6 +16,7 @@ field. A stacked batch of arms (see `stack_arms`) has ``code=None`` and takes pa
 
 import dataclasses
 import math
+import weakref
 from collections.abc import Sequence
 
 import equinox as eqx
@@ -29,7 +30,7 @@ from ._limits import project
 
 _DOF = {HINGE: 1, PRISMATIC: 1, BALL: 3}
 
-#: Default limits of `Arm.from_code` (the seed's joint constraints).
+#: Default limits of `Arm.from_code` (the report's joint constraints).
 DEFAULT_HINGE_LIMITS = (-5 * math.pi / 6, 5 * math.pi / 6)  # ±150°
 DEFAULT_PRISMATIC_LIMITS = (-0.5, 0.5)  # link length 1 ± 0.5
 
@@ -136,99 +137,23 @@ class Arm(eqx.Module):
             )
 
     def __check_init__(self):
-        if not all(_is_concrete(x) for x in arm_fields(self)):
-            return
-        t = np.asarray(self.joint_types)
-        if t.ndim != 1:
-            return  # a stacked batch; each member was checked when built
-        n = t.shape[0]
-        for name, x, shape in [
-            ("axes", self.axes, (n, 3)),
-            ("links", self.links, (n, 3)),
-            ("lower", self.lower, (n, 3)),
-            ("upper", self.upper, (n, 3)),
-            ("ball_limit", self.ball_limit, (n,)),
-            ("swing_limit", self.swing_limit, (n,)),
-            ("twist_lower", self.twist_lower, (n,)),
-            ("twist_upper", self.twist_upper, (n,)),
-            ("base", self.base, (3,)),
-            ("tip", self.tip, (3, 3)),
-        ]:
-            if tuple(x.shape) != shape:
-                raise ValueError(f"Arm.{name} must have shape {shape}, got {tuple(x.shape)}")
-        if not np.isin(t, [HINGE, PRISMATIC, BALL]).all():
-            raise ValueError(f"joint_types must be 0 (H), 1 (P) or 2 (B), got {t}")
-        links, axes = np.asarray(self.links), np.asarray(self.axes)
-        if not np.isfinite(links).all():
-            raise ValueError(f"link offsets must be finite, got {links.tolist()}")
-        if not np.isfinite(axes).all():
-            raise ValueError(f"joint axes must be finite, got {axes.tolist()}")
-        if not np.isfinite(np.asarray(self.base)).all():
-            raise ValueError(f"the base position must be finite, got {np.asarray(self.base)}")
-        tip = np.asarray(self.tip, np.float64)
-        if not np.isfinite(tip).all() or not np.allclose(tip @ tip.T, np.eye(3), atol=1e-5):
-            raise ValueError(f"the tip rotation must be a rotation matrix, got {tip.tolist()}")
-        if np.linalg.det(tip) < 0:
-            raise ValueError(f"the tip rotation must have determinant +1, got {tip.tolist()}")
-        norms = np.linalg.norm(axes, axis=1)
-        if not np.allclose(norms[t != BALL], 1.0, atol=1e-5):
-            raise ValueError(f"hinge and prismatic axes must be unit vectors, norms {norms}")
-        lo, hi = np.asarray(self.lower), np.asarray(self.upper)
-        if np.isnan(lo).any() or np.isnan(hi).any():
-            raise ValueError("joint limits must not be NaN (use ±inf to switch one off)")
-        if (lo > hi).any():
-            i, _ = np.argwhere(lo > hi)[0]
-            raise ValueError(
-                f"joint {i} ({'HPB'[t[i]]}): lower limit {lo[i, 0]} > upper limit {hi[i, 0]}"
-            )
-        if (np.isfinite(lo) != np.isfinite(hi)).any():
-            raise ValueError(
-                "a joint limit must be finite on both sides or switched off on both "
-                f"(got lower={lo[:, 0].tolist()}, upper={hi[:, 0].tolist()})"
-            )
-        bl = np.asarray(self.ball_limit)
-        if np.isnan(bl).any() or (bl <= 0).any():
-            raise ValueError(f"ball limits must be > 0 (inf switches off), got {bl}")
-        bb = bl[t == BALL]
-        if (np.isfinite(bb) & (bb > math.pi + 1e-6)).any():
-            raise ValueError(f"a ball limit |ω| ≤ θmax needs θmax ≤ π, got {bl[t == BALL]}")
-        self._check_swing_twist(t, bl)
-        if self.code is not None:
-            if len(self.code) != n or [_LETTERS.get(c, -1) for c in self.code] != t.tolist():
-                raise ValueError(f"code {self.code!r} does not match joint_types {t}")
+        if all(_is_concrete(x) for x in arm_fields(self)):
+            validate(self)
 
-    def _check_swing_twist(self, t: np.ndarray, ball_limit: np.ndarray) -> None:
-        sw = np.asarray(self.swing_limit)
-        lo, hi = np.asarray(self.twist_lower), np.asarray(self.twist_upper)
-        if np.isnan(sw).any() or np.isnan(lo).any() or np.isnan(hi).any():
-            raise ValueError("swing and twist limits must not be NaN (use inf to switch off)")
-        if (sw <= 0).any() or (np.isfinite(sw) & (sw > math.pi + 1e-6)).any():
-            raise ValueError(f"a swing limit is a cone half-angle in (0, π], got {sw.tolist()}")
-        if (np.isfinite(lo) != np.isfinite(hi)).any() or (lo >= hi).any():
-            raise ValueError(
-                "twist limits must be finite on both sides with lower < upper, or off on "
-                f"both (got lower={lo.tolist()}, upper={hi.tolist()})"
-            )
-        finite = np.isfinite(lo)
-        if (lo[finite] < -math.pi - 1e-6).any() or (hi[finite] > math.pi + 1e-6).any():
-            raise ValueError(f"twist limits must lie in [−π, π], got {lo.tolist()}, {hi.tolist()}")
-        st = np.isfinite(sw) | finite
-        if st.any() and not self.has_swing_twist:
-            raise ValueError("has_swing_twist=False, but a joint has swing–twist limits")
-        for i in np.flatnonzero(st):
-            kind = "HPB"[t[i]]
-            if t[i] != BALL:
-                raise ValueError(f"joint {i} ({kind}): swing–twist limits are for ball joints")
-            if np.isfinite(ball_limit[i]):
-                raise ValueError(
-                    f"joint {i} (B): a ball joint has either an angle limit |ω| ≤ θmax or "
-                    "swing–twist limits, not both"
-                )
-            if not np.linalg.norm(np.asarray(self.links)[i]) > 0:
-                raise ValueError(
-                    f"joint {i} (B): swing–twist limits are about the following link, "
-                    "which must not be zero"
-                )
+    def replace(self, **fields) -> "Arm":
+        """A copy with ``fields`` replaced, checked like a new arm, its static facts
+        (``has_swing_twist``; ``code`` where ``joint_types`` change) derived again.
+
+        Use this, not ``eqx.tree_at``, to edit an arm: a ``tree_at`` edit changes an
+        array but not the static fields derived from it, which every entry point then
+        refuses (`checked`)."""
+        unknown = sorted(set(fields) - set(ARRAY_FIELDS) - {"code"})
+        if unknown:
+            raise TypeError(f"Arm.replace() got unknown field(s) {unknown}")
+        if "joint_types" in fields and "code" not in fields and self.code is not None:
+            types = np.asarray(fields["joint_types"])
+            fields["code"] = "".join("HPB"[t] if t in (0, 1, 2) else "?" for t in types.tolist())
+        return dataclasses.replace(self, has_swing_twist=None, **fields)
 
     # -- construction -----------------------------------------------------------
     @classmethod
@@ -246,7 +171,7 @@ class Arm(eqx.Module):
         limits: bool = True,
         dtype=None,
     ) -> "Arm":
-        """The seed's standard arm from a code over {H, P, B}, e.g. ``"BHH"``.
+        """The report's standard arm from a code over {H, P, B}, e.g. ``"BHH"``.
 
         Links of length ``lengths`` along local +y; hinges rotate about local +z;
         prismatic joints slide along local +y (lengthening the following link); ball
@@ -444,6 +369,153 @@ class Arm(eqx.Module):
         return project(self, q)
 
 
+def _joint_of(mask) -> str:
+    """Where a check failed: "joint i" (an arm) or "arm b, joint i" (a stacked batch)."""
+    where = tuple(int(x) for x in np.argwhere(mask)[0])
+    return f"joint {where[-1]}" if len(where) == 1 else f"arm {where[0]}, joint {where[-1]}"
+
+
+def validate(arm: "Arm") -> None:
+    """Every check of a concrete arm or stacked batch, in NumPy: shapes, joint types,
+    finite geometry, limits (boxes, |ω|, swing–twist), and that the static facts agree
+    with the arrays (``code`` with ``joint_types``; ``has_swing_twist`` where a joint
+    has swing–twist limits). A ``ValueError`` names the joint."""
+    t = np.asarray(arm.joint_types)
+    if t.ndim < 1:
+        raise ValueError(f"Arm.joint_types must have shape (n,), got {t.shape}")
+    lead, n = t.shape[:-1], t.shape[-1]
+    for name, shape in [
+        ("axes", (n, 3)),
+        ("links", (n, 3)),
+        ("lower", (n, 3)),
+        ("upper", (n, 3)),
+        ("ball_limit", (n,)),
+        ("swing_limit", (n,)),
+        ("twist_lower", (n,)),
+        ("twist_upper", (n,)),
+        ("base", (3,)),
+        ("tip", (3, 3)),
+    ]:
+        got = tuple(np.shape(getattr(arm, name)))
+        if got != lead + shape:
+            raise ValueError(f"Arm.{name} must have shape {lead + shape}, got {got}")
+    if not np.isin(t, [HINGE, PRISMATIC, BALL]).all():
+        raise ValueError(f"joint_types must be 0 (H), 1 (P) or 2 (B), got {t.tolist()}")
+    links, axes = np.asarray(arm.links, np.float64), np.asarray(arm.axes, np.float64)
+    if not np.isfinite(links).all():
+        raise ValueError(f"link offsets must be finite, got {links.tolist()}")
+    if not np.isfinite(axes).all():
+        raise ValueError(f"joint axes must be finite, got {axes.tolist()}")
+    if not np.isfinite(np.asarray(arm.base)).all():
+        raise ValueError(f"the base position must be finite, got {np.asarray(arm.base)}")
+    tip = np.asarray(arm.tip, np.float64)
+    eye = np.broadcast_to(np.eye(3), tip.shape)
+    if not np.isfinite(tip).all() or not np.allclose(
+        tip @ np.swapaxes(tip, -1, -2), eye, atol=1e-5
+    ):
+        raise ValueError(f"the tip rotation must be a rotation matrix, got {tip.tolist()}")
+    if (np.linalg.det(tip) < 0).any():
+        raise ValueError(f"the tip rotation must have determinant +1, got {tip.tolist()}")
+    with np.errstate(over="ignore"):
+        norms = np.linalg.norm(axes, axis=-1)
+    if not np.allclose(norms[t != BALL], 1.0, atol=1e-5):
+        bad = (t != BALL) & ~np.isclose(norms, 1.0, atol=1e-5)
+        raise ValueError(
+            f"hinge and prismatic axes must be unit vectors: {_joint_of(bad)} has "
+            f"{axes[tuple(np.argwhere(bad)[0])].tolist()}"
+        )
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    if np.isnan(lo).any() or np.isnan(hi).any():
+        raise ValueError("joint limits must not be NaN (use ±inf to switch one off)")
+    if (lo > hi).any():
+        at = tuple(np.argwhere(lo > hi)[0])
+        i = at[:-1]
+        raise ValueError(
+            f"{_joint_of((lo > hi).any(-1))} ({'HPB'[t[i]]}): lower limit {lo[at]} > "
+            f"upper limit {hi[at]}"
+        )
+    if (np.isfinite(lo) != np.isfinite(hi)).any():
+        raise ValueError(
+            "a joint limit must be finite on both sides or switched off on both: "
+            f"{_joint_of((np.isfinite(lo) != np.isfinite(hi)).any(-1))}"
+        )
+    bl = np.asarray(arm.ball_limit)
+    if np.isnan(bl).any() or (bl <= 0).any():
+        raise ValueError(f"ball limits must be > 0 (inf switches off), got {bl.tolist()}")
+    if (np.isfinite(bl) & (bl > math.pi + 1e-6) & (t == BALL)).any():
+        raise ValueError(f"a ball limit |ω| ≤ θmax needs θmax ≤ π, got {bl[t == BALL].tolist()}")
+    _validate_swing_twist(arm, t, bl, links)
+    if arm.code is not None:
+        if (
+            t.ndim != 1
+            or len(arm.code) != n
+            or [_LETTERS.get(c, -1) for c in arm.code] != t.tolist()
+        ):
+            raise ValueError(
+                f"Arm.code {arm.code!r} does not match joint_types {t.tolist()} (edit an "
+                "arm with Arm.replace, which derives the code again)"
+            )
+
+
+def _validate_swing_twist(arm: "Arm", t: np.ndarray, bl: np.ndarray, links: np.ndarray) -> None:
+    sw = np.asarray(arm.swing_limit)
+    lo, hi = np.asarray(arm.twist_lower), np.asarray(arm.twist_upper)
+    if np.isnan(sw).any() or np.isnan(lo).any() or np.isnan(hi).any():
+        raise ValueError("swing and twist limits must not be NaN (use inf to switch off)")
+    if (sw <= 0).any() or (np.isfinite(sw) & (sw > math.pi + 1e-6)).any():
+        raise ValueError(f"a swing limit is a cone half-angle in (0, π], got {sw.tolist()}")
+    if (np.isfinite(lo) != np.isfinite(hi)).any() or (lo >= hi).any():
+        raise ValueError(
+            "twist limits must be finite on both sides with lower < upper, or off on "
+            f"both (got lower={lo.tolist()}, upper={hi.tolist()})"
+        )
+    finite = np.isfinite(lo)
+    if (lo[finite] < -math.pi - 1e-6).any() or (hi[finite] > math.pi + 1e-6).any():
+        raise ValueError(f"twist limits must lie in [−π, π], got {lo.tolist()}, {hi.tolist()}")
+    st = np.isfinite(sw) | finite
+    if not st.any():
+        return
+    if (st & (t != BALL)).any():
+        raise ValueError(f"{_joint_of(st & (t != BALL))}: swing–twist limits are for ball joints")
+    if (st & np.isfinite(bl)).any():
+        raise ValueError(
+            f"{_joint_of(st & np.isfinite(bl))} (B): a ball joint has either an angle limit "
+            "|ω| ≤ θmax or swing–twist limits, not both"
+        )
+    if (st & ~(np.linalg.norm(links, axis=-1) > 0)).any():
+        raise ValueError(
+            f"{_joint_of(st & ~(np.linalg.norm(links, axis=-1) > 0))} (B): swing–twist "
+            "limits are about the following link, which must not be zero"
+        )
+    if not arm.has_swing_twist:
+        raise ValueError(
+            f"Arm.has_swing_twist is False, but {_joint_of(st)} has swing–twist limits: an "
+            "edit through eqx.tree_at does not update an arm's static fields; use "
+            "Arm.replace(...) (or build the arm again)"
+        )
+
+
+_CHECKED: dict[int, "weakref.ref[Arm]"] = {}
+
+
+def checked(arm, name: str = "arm") -> "Arm":
+    """``arm`` after `validate` — an entry point's check of what it was given: a
+    ``TypeError`` for a non-Arm, a ``ValueError`` where an edit left the arrays out of
+    the arm's limits' rules or its static facts. Concrete arms only (a traced arm was
+    checked where it was made); each arm object is checked once."""
+    if not isinstance(arm, Arm):
+        raise TypeError(f"{name} must be a jaxik.Arm, got {type(arm).__name__}")
+    ref = _CHECKED.get(id(arm))
+    if ref is not None and ref() is arm:
+        return arm
+    if all(_is_concrete(x) for x in arm_fields(arm)):
+        validate(arm)
+        if len(_CHECKED) > 4096:
+            _CHECKED.clear()
+        _CHECKED[id(arm)] = weakref.ref(arm)
+    return arm
+
+
 #: The arm's array fields, in order (what `_kinematics.Lanes` lays out lanes-last).
 ARRAY_FIELDS = (
     "joint_types",
@@ -466,7 +538,7 @@ def arm_fields(arm) -> tuple:
 
 
 #: `Arm.default_pose` of every arm of a stacked batch, (B, n, 3): one compiled call
-#: (eager, the vmap is traced again on every call — ~10 ms for 3,000 arms).
+#: (eager, the vmap would be traced again on every call).
 default_poses = jax.jit(jax.vmap(Arm.default_pose))
 
 
@@ -530,7 +602,7 @@ def urdf_joints(source, *, tip: str, base: str | None = None) -> list[str]:
 
 
 def all_codes(n: int = 3) -> list[str]:
-    """All 3ⁿ codes over H/P/B in lexicographic order (27 for the seed's arm)."""
+    """All 3ⁿ codes over H/P/B in lexicographic order (27 for the report's arm)."""
     import itertools
 
     return ["".join(p) for p in itertools.product("HPB", repeat=n)]

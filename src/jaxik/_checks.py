@@ -1,4 +1,6 @@
-"""Argument checks shared by the public functions: one message style, ValueError early.
+"""Argument checks shared by the public functions: one message style, raised early — a
+``TypeError`` for a value of the wrong type, a ``ValueError`` for a bad value of the
+right one (as Python's own functions do).
 
 Each returns the value as a plain Python int or float, so that callers can pass it on to
 jit as data or as a static setting without a second conversion.
@@ -11,12 +13,13 @@ import numpy as np
 
 
 def integer(name: str, value, least: int = 1, most: int | None = None) -> int:
-    """``value`` as an int in [least, most]; bools and floats are refused."""
+    """``value`` as an int in [least, most]; bools and floats are refused (TypeError)."""
     ok = isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
     if ok and value >= least and (most is None or value <= most):
         return int(value)
     span = f"≥ {least}" if most is None else f"{least}…{most}"
-    raise ValueError(f"{name} must be an integer {span}, got {value!r}")
+    error = ValueError if ok else TypeError
+    raise error(f"{name} must be an integer {span}, got {value!r}")
 
 
 def number(name: str, value, *, positive: bool = False) -> float:
@@ -31,7 +34,8 @@ def number(name: str, value, *, positive: bool = False) -> float:
     if ok and math.isfinite(value) and (not positive or value > 0):
         return float(value)
     kind = "a positive finite number" if positive else "a finite number"
-    raise ValueError(f"{name} must be {kind}, got {given!r}")
+    error = ValueError if ok else TypeError
+    raise error(f"{name} must be {kind}, got {given!r}")
 
 
 def distinct(name: str, values) -> None:

@@ -10,6 +10,8 @@ import math
 import os
 import sys
 
+from ._vocabulary import DEFAULT_SOLVER
+
 DEFAULT_OUT = os.path.join("results", "sweep")
 
 
@@ -120,8 +122,12 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--frames", type=_positive_int, default=60)
     an.add_argument("--mode", choices=["joint", "task", "both"], default="both")
     an.add_argument("--timing", choices=["minimum-jerk", "linear"], default="minimum-jerk")
-    an.add_argument("--solver", default="dls", help="task-space solver (default dls)")
-    an.add_argument("--steps", type=_positive_int, default=50, help="solver steps per frame")
+    an.add_argument(
+        "--solver", default=DEFAULT_SOLVER, help=f"task-space solver (default {DEFAULT_SOLVER})"
+    )
+    an.add_argument(
+        "--max-steps", type=_positive_int, default=50, help="step budget a frame (default 50)"
+    )
     an.add_argument("--seed", type=int, default=3)
     an.add_argument("--dtype", choices=["float32", "float64"], default="float64")
     an.add_argument("--out", default=os.path.join("results", "animate"))
@@ -147,11 +153,13 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--out", default=os.path.join("results", "bench"))
     _overwrite(be)
 
-    tr = sub.add_parser("track", help="solvers tracking a moving goal, k steps per frame")
+    tr = sub.add_parser("track", help="solvers tracking a moving goal, k steps a frame at most")
     tr.add_argument("--codes", type=_csv, default=("HHH", "BHH", "PHH"))
     tr.add_argument("--paths", type=_csv, default=("circle", "eight", "outside"))
-    tr.add_argument("--solvers", type=_csv, default=None, help="default: jt,…,lm,ccd,fabrik (8)")
-    tr.add_argument("--steps", type=_ints, default=(1, 3, 10), help="steps per frame, e.g. 1,3,10")
+    tr.add_argument("--solvers", type=_csv, default=None, help="default: every live solver (8)")
+    tr.add_argument(
+        "--max-steps", type=_ints, default=(1, 3, 10), help="step budgets a frame, e.g. 1,3,10"
+    )
     tr.add_argument("--frames", type=_positive_int, default=200)
     tr.add_argument("--dtype", choices=["float32", "float64"], default="float64")
     tr.add_argument("--out", default=os.path.join("results", "track"))
@@ -166,8 +174,12 @@ def build_parser() -> argparse.ArgumentParser:
     vi.add_argument(
         "--pose", action="store_true", help="the target is a full tip pose (turn it by its rings)"
     )
-    vi.add_argument("--solver", default="jt-buss", help="live solver (default jt-buss)")
-    vi.add_argument("--steps", type=_positive_int, default=10, help="solver steps per frame")
+    vi.add_argument(
+        "--solver", default=DEFAULT_SOLVER, help=f"live solver (default {DEFAULT_SOLVER})"
+    )
+    vi.add_argument(
+        "--max-steps", type=_positive_int, default=10, help="step budget a frame (default 10)"
+    )
     vi.add_argument("--alpha", type=float, default=0.05, help="Jᵀ's fixed step α (solver jt)")
     vi.add_argument("--damping", type=float, default=0.05, help="DLS damping λ (solver dls)")
     vi.add_argument("--tol", type=float, default=1e-6, help="a frame stops at error ≤ tol")
@@ -199,7 +211,7 @@ def _view(args) -> int:
         arm=arm,
         pose=args.pose,
         solver=args.solver,
-        steps=args.steps,
+        max_steps=args.max_steps,
         alpha=args.alpha,
         damping=args.damping,
         tol=args.tol,
@@ -301,7 +313,7 @@ def _animate(args) -> int:
         modes=MODES if args.mode == "both" else (args.mode,),
         timing=args.timing,
         solver=args.solver,
-        steps=args.steps,
+        max_steps=args.max_steps,
         seed=args.seed,
         dtype=args.dtype,
     )
@@ -396,7 +408,7 @@ def _track(args) -> int:
     config = TrackConfig(
         codes=tuple(c.upper() for c in args.codes),
         paths=args.paths,
-        steps=args.steps,
+        max_steps=args.max_steps,
         frames=args.frames,
         dtype=args.dtype,
         **solvers,
@@ -406,11 +418,11 @@ def _track(args) -> int:
     )
     print(f"mean tracking error (mean excess over static IK), {config.frames} frames")
     rows = results["rows"]
-    print(f"{'solver':>8} " + " ".join(f"{'k=' + str(k):>20}" for k in config.steps))
+    print(f"{'solver':>8} " + " ".join(f"{'k=' + str(k):>20}" for k in config.max_steps))
     for name in config.solvers:
         cells = []
-        for k in config.steps:
-            rs = [r for r in rows if r["solver"] == name and r["steps"] == k]
+        for k in config.max_steps:
+            rs = [r for r in rows if r["solver"] == name and r["max_steps"] == k]
             mean = sum(r["mean_error"] for r in rs) / len(rs)
             excess = sum(r["mean_excess"] for r in rs) / len(rs)
             cells.append(f"{mean:>9.2e} ({excess:.2e})")

@@ -17,7 +17,7 @@ A stopped lane no longer moves, so its result never depends on how long the othe
 keep the loop running. Its state is the explicit `_Loop` module.
 
 **Rounds and slots** (`solve_lanes`): attempt 0 runs every lane from q0; each of
-``restarts`` rounds after it takes the lanes still above their target (`_target`: a lane
+``max_restarts`` rounds after it takes the lanes still above their target (`_target`: a lane
 that stalled between it and tol is restarted too) in copies, round r in min(``copies``,
 2^r) (`round_copies`: 2, 4, 8, …): copy 0 continues from the lane's best pose, the
 others start from random in-limit poses (a fixed sequence per seed, round and copy, the
@@ -51,7 +51,7 @@ from ._solver import AbstractSolver
 from ._solver._base import max_leading
 
 _PROGRESS = 0.5  # an attempt must halve its error every `patience` steps
-_SLOTS = 128  # lanes stepped together (fewer for a smaller batch): measured fastest, README
+_SLOTS = 128  # lanes stepped together (fewer for a smaller batch): docs/performance.md
 
 
 def _select(mask: Bool[Array, " B"], new, old):
@@ -73,7 +73,9 @@ class _Loop(eqx.Module):
     result: Int[Array, " B"]
     target: Float[Array, " B"]  # the error the attempt stops at (`_target`)
     budget: Int[Array, " B"]
-    history: Float[Array, "H B"] | None
+    #: With a history: the error recorded for the last evaluation (row k − 1), which a
+    #: non-finite one repeats; the rows themselves are written per lane (`solve_lanes`).
+    last: Float[Array, " B"] | None
 
 
 def _target(goal: Float[Array, "3 B"], tol: Float[Array, ""]) -> Float[Array, " B"]:
@@ -85,7 +87,7 @@ def _target(goal: Float[Array, "3 B"], tol: Float[Array, ""]) -> Float[Array, " 
     return tol - jnp.minimum(tol / 2, 4 * eps * (1 + size))
 
 
-def _start(solver, arm, goal, q, budget, tol, history: int | None, carried=None):
+def _start(solver, arm, goal, q, budget, tol, history: bool = False, carried=None):
     """A fresh attempt from ``q`` (projected) with these budgets (−1: an idle lane) —
     resumed from what a tracking frame handed on, if ``carried`` — and returns its
     `_Loop` (arrays) and the solver state's static part."""
@@ -108,7 +110,7 @@ def _start(solver, arm, goal, q, budget, tol, history: int | None, carried=None)
         result=jnp.full(budget.shape, Result.MAX_STEPS, jnp.int32),
         target=_target(goal, tol),
         budget=budget,
-        history=None if history is None else jnp.zeros((history + 1,) + budget.shape, q.dtype),
+        last=jnp.zeros(budget.shape, q.dtype) if history else None,
     )
     return loop, static
 
@@ -134,11 +136,9 @@ def _advance(solver, arm, goal, c: _Loop, static, tol, patience) -> _Loop:
         jnp.where(~finite, Result.NONFINITE, jnp.where(stalled, Result.STALLED, Result.MAX_STEPS)),
     )
     take = live & ~stop
-    hist = c.history
-    if hist is not None:  # row k: the error after k steps (rows after the stop repeat it)
-        rows = jnp.arange(hist.shape[0])[:, None]
-        value = jnp.where(finite, err, hist[jnp.maximum(c.k - 1, 0), jnp.arange(err.shape[0])])
-        hist = jnp.where(live & (rows >= c.k), value, hist)
+    last = c.last  # row k of a history: the error after k steps (a NaN repeats row k − 1)
+    if last is not None:
+        last = jnp.where(live, jnp.where(finite, err, last), last)
     return eqx.tree_at(
         lambda c: (
             c.k,
@@ -151,7 +151,7 @@ def _advance(solver, arm, goal, c: _Loop, static, tol, patience) -> _Loop:
             c.since,
             c.steps,
             c.result,
-            c.history,
+            c.last,
         ),  # fmt: skip
         c,
         (
@@ -165,7 +165,7 @@ def _advance(solver, arm, goal, c: _Loop, static, tol, patience) -> _Loop:
             jnp.where(live, since, c.since),
             c.steps + take.astype(c.steps.dtype),
             jnp.where(stop, reason, c.result).astype(jnp.int32),
-            hist,
+            last,
         ),
         is_leaf=lambda x: x is None,
     )
@@ -179,28 +179,26 @@ def attempt(
     budget: Int[Array, " B"],
     tol: Float[Array, ""],
     patience: int | Int[Array, ""],
-    history: int | None = None,
     carried: Any = None,
 ):
     """Up to ``budget`` steps per lane from ``q`` (projected onto the limits; a lane with
     a negative budget stays idle), from a fresh solver state or, given ``carried``, one
     resumed from the last attempt's (`AbstractSolver.resume`, for tracking). Returns
-    each lane's best pose, its error, the steps taken, the `Result` code, with
-    ``history`` = H the error after every step (H + 1 rows, padded after the stop), and
-    what the final state hands on (`AbstractSolver.carry`).
+    each lane's best pose, its error, the steps taken, the `Result` code and what the
+    final state hands on (`AbstractSolver.carry`).
 
     Each iteration evaluates the error at the lane's iterate — from the solver's own
     forward kinematics (`evaluate_and_step`), one FK per step — then stops the lane or
     takes the step; so a lane with budget K is evaluated K + 1 times and the pose it
     ends on is always scored."""
-    loop, static = _start(solver, arm, goal, q, budget, tol, history, carried)
+    loop, static = _start(solver, arm, goal, q, budget, tol, carried=carried)
     out = jax.lax.while_loop(
         lambda c: jnp.any(c.active),
         lambda c: _advance(solver, arm, goal, c, static, tol, patience),
         loop,
     )
     handed = solver.carry(eqx.combine(out.state, static))
-    return out.best_q, out.best_err, out.steps, out.result, out.history, handed
+    return out.best_q, out.best_err, out.steps, out.result, handed
 
 
 def _take(tree, idx):
@@ -214,7 +212,7 @@ class Policy(eqx.Module):
     """The driver's static settings (see `_solve.Options`, which checks them)."""
 
     max_steps: int = eqx.field(static=True)
-    restarts: int = eqx.field(static=True)
+    max_restarts: int = eqx.field(static=True)
     copies: int = eqx.field(static=True)
     patience: int = eqx.field(static=True)
     history: bool = eqx.field(static=True)
@@ -248,7 +246,10 @@ class _Lanes(eqx.Module):
     steps: Int[Array, " B"]
     result: Int[Array, " B"]
     rounds: Int[Array, " B"]
+    #: Attempt 0's error after every step (H + 1 rows), written a row a tick, and how
+    #: many rows each lane wrote (rows after them repeat the last, filled in at the end).
     history: Float[Array, "H B"] | None
+    rows: Int[Array, " B"] | None
     copy: Int[Array, " B"]  # the copy that gave this round's best (−1: an earlier round)
 
 
@@ -306,7 +307,7 @@ def solve_lanes(
             r == 0, lambda: begun, lambda: jnp.where(copy == 0, begun, _fresh(arm_s, key, copy))
         )
         budget = jnp.where(new, policy.max_steps, -1).astype(jnp.int32)
-        fresh, _ = _start(solver, arm_s, goal_s, start, budget, tol, H)
+        fresh, _ = _start(solver, arm_s, goal_s, start, budget, tol, H is not None)
         shared = lambda x, y: x if x.shape[-1] == 1 else jnp.where(new, x, y)  # noqa: E731
         return _Slots(
             loop=_select(new, fresh, s.loop),
@@ -336,16 +337,17 @@ def solve_lanes(
         result = lanes.result.at[at].set(s.loop.result, mode="drop")
         ok = done & (jnp.take(err, jnp.minimum(lane, B - 1)) <= tol)
         result = result.at[jnp.where(ok, lane, B)].set(Result.CONVERGED, mode="drop")
-        hist = lanes.history
-        if hist is not None:  # attempt 0's history
-            hist = hist.at[:, jnp.where(r == 0, at, B)].set(s.loop.history, mode="drop")
+        rows = lanes.rows
+        if rows is not None:  # attempt 0's rows written
+            rows = rows.at[jnp.where(r == 0, at, B)].set(s.loop.k, mode="drop")
         return _Lanes(
             q=lanes.q.at[..., into].set(s.loop.best_q, mode="drop"),
             err=err,
             steps=lanes.steps.at[lane].add(s.loop.steps, mode="drop"),
             result=result,
             rounds=lanes.rounds.at[at].add((r > 0).astype(jnp.int32), mode="drop"),
-            history=hist,
+            history=lanes.history,
+            rows=rows,
             copy=lanes.copy.at[into].set(s.copy, mode="drop"),
         )
 
@@ -358,7 +360,14 @@ def solve_lanes(
         none = jnp.full((W,), -1, jnp.int32)
         # idle slots: a zero `_Loop` of the right structure (its start is never run)
         idle, static = eqx.filter_eval_shape(
-            _start, solver, _take(arm, none * 0), goal[:, :W], lanes.q[..., :W], none, tol, H
+            _start,
+            solver,
+            _take(arm, none * 0),
+            goal[:, :W],
+            lanes.q[..., :W],
+            none,
+            tol,
+            H is not None,
         )
         idle = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), idle)
         slots = _Slots(
@@ -381,6 +390,10 @@ def solve_lanes(
             )
             was = s.loop.active
             loop = _advance(solver, s.arm, s.goal, s.loop, static, tol, patience)
+            if H is not None:  # attempt 0's row k of every live slot: O(W) a tick
+                col = jnp.where(was & (r == 0), s.lane, B)
+                hist = lanes.history.at[jnp.minimum(s.loop.k, H), col].set(loop.last, mode="drop")
+                lanes = eqx.tree_at(lambda x: x.history, lanes, hist)
             s = eqx.tree_at(lambda s: s.loop, s, loop)
             return hand_in(r, lanes, s, was & ~loop.active), s
 
@@ -397,14 +410,19 @@ def solve_lanes(
         result=jnp.full((B,), Result.MAX_STEPS, jnp.int32),
         rounds=zeros,
         history=None if H is None else jnp.zeros((H + 1, B), q0.dtype),
+        rows=None if H is None else zeros,
         copy=zeros,
     )
 
     def more(c):  # rounds stop as soon as every lane is at its target
-        return (c[0] == 0) | ((c[0] <= policy.restarts) & jnp.any(c[1].err > aim))
+        return (c[0] == 0) | ((c[0] <= policy.max_restarts) & jnp.any(c[1].err > aim))
 
     _, out = jax.lax.while_loop(more, one_round, (jnp.asarray(0, jnp.int32), lanes))
-    return out.q, out.err, out.steps, out.result, out.rounds, out.history
+    hist, rows = out.history, out.rows
+    if hist is not None and rows is not None and H is not None:  # rows after a stop repeat
+        last = jnp.take_along_axis(hist, jnp.maximum(rows - 1, 0)[None], axis=0)
+        hist = jnp.where(jnp.arange(H + 1)[:, None] >= rows, last, hist)
+    return out.q, out.err, out.steps, out.result, out.rounds, hist
 
 
 def map_arms(fn, arms: Arm, lane_args, shared, chunk: int, devices: tuple):

@@ -1,5 +1,5 @@
-"""Position Jacobians of the end effector: autodiff, the seed's cross-product form, and
-the seed's ball-axis heuristic; plus the maps that relate them and the matching step.
+"""Position Jacobians of the end effector: autodiff, the report's cross-product form, and
+the report's ball-axis heuristic; plus the maps that relate them and the matching step.
 
 Slot columns (padded layout, a column per slot, zero for unused slots):
 
@@ -7,7 +7,7 @@ Slot columns (padded layout, a column per slot, zero for unused slots):
 - prismatic i: R_i a_i
 - ball i:      e_k × (E − p_{i-1}) for the world axes e_x, e_y, e_z ("analytic"), or one
   column A × (E − p_{i-1}) with A = V × (G − p_{i-1}) normalised ("heuristic", the
-  seed's choice: V the unit direction of the segment after the joint, G the goal).
+  report's choice: V the unit direction of the segment after the joint, G the goal).
 
 ``autodiff`` differentiates E with respect to the rotation vector ω itself, so its ball
 columns are the analytic ones times R_{i-1}·J_l(ω) (`ball_jacobian_map`). The analytic
@@ -28,7 +28,7 @@ from jaxtyping import Array, Float
 from . import _so3
 from ._arm import Arm
 from ._joints import BALL, HINGE, PRISMATIC, joint_type, pick
-from ._kinematics import Frames, Lanes, _check_q, chain, tip_rotation
+from ._kinematics import Frames, Lanes, chain, pose_input, tip_rotation
 
 JacobianMethod = Literal["autodiff", "analytic", "heuristic", "tangent"]
 _METHODS = ("autodiff", "analytic", "heuristic", "tangent")
@@ -42,7 +42,7 @@ def _safe_unit(v: Float[Array, "3 ..."]) -> Float[Array, "3 ..."]:
 
 
 def heuristic_axes(ps: list, goal: Float[Array, "3 ..."]) -> Float[Array, "n 3 ..."]:
-    """The seed's ball axis per joint: A_i = unit(V_i × (G − p_{i-1})), 0 if parallel."""
+    """The report's ball axis per joint: A_i = unit(V_i × (G − p_{i-1})), 0 if parallel."""
     axes = []
     for i in range(len(ps) - 1):
         V = _safe_unit(ps[i + 1] - ps[i])
@@ -139,7 +139,7 @@ def retract(
 def ball_jacobian_map(arm: Arm, q) -> Float[Array, "m m"]:
     """Block-diagonal M with J_autodiff = J_analytic · M (block R_{i-1}·J_l(ω_i) for a
     ball joint, identity otherwise); shape (n_dof, n_dof) for flat q, (3n, 3n) padded."""
-    qp = _check_q(arm, q)
+    qp = pose_input(arm, q)
     _, Rs = chain(arm, qp)
     n = arm.n_joints
     M = jnp.zeros((3 * n, 3 * n), qp.dtype)
@@ -172,7 +172,7 @@ def jacobian(
     world axes, for the analytic columns).
 
     ``"autodiff"``: `jax.jacfwd` of `end_effector` (and of the tip's rotation R, the
-    angular rows from dR·Rᵀ), any joint mix. ``"analytic"``: the seed's cross-product
+    angular rows from dR·Rᵀ), any joint mix. ``"analytic"``: the report's cross-product
     columns, world axes for ball joints. ``"heuristic"``: analytic, but a ball joint has
     the single seed column about A = V × (G − p) (needs ``goal``). ``"tangent"``:
     autodiff along `retract` at a zero step; equals ``"analytic"``.
@@ -180,15 +180,15 @@ def jacobian(
     if method not in _METHODS:
         raise ValueError(f"unknown Jacobian method {method!r}; choose one of {_METHODS}")
     if not isinstance(pose, bool):
-        raise ValueError(f"pose must be True or False, got {pose!r}")
+        raise TypeError(f"pose must be True or False, got {pose!r}")
     flat = jnp.ndim(q) == 1
-    qp = _check_q(arm, q)
+    qp = pose_input(arm, q)
     if goal is not None:
         goal = jnp.asarray(goal, qp.dtype)
         if goal.shape != (3,):
             raise ValueError(f"goal must have shape (3,) (the position), got {goal.shape}")
     if method == "heuristic" and goal is None:
-        raise ValueError("method='heuristic' needs the goal (the seed's ball axis uses it)")
+        raise ValueError("method='heuristic' needs the goal (the report's ball axis uses it)")
 
     def tip(x):  # the position, and for a pose Jacobian the tip's rotation
         ps, Rs = chain(arm, x)

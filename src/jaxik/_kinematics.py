@@ -25,7 +25,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
 from . import _so3
-from ._arm import ARRAY_FIELDS, Arm, arm_fields
+from ._arm import ARRAY_FIELDS, Arm, arm_fields, checked
 from ._joints import BALL, HINGE, PRISMATIC, joint_type, may_have_balls, pick
 
 
@@ -79,10 +79,20 @@ class Frames(eqx.Module):
     rotations: Float[Array, "n+1 3 3"]
 
 
-def _check_q(arm: Arm, q) -> Float[Array, "n 3"]:
+def pose_input(arm: Arm, q) -> Float[Array, "n 3"]:
+    """The public functions' check of (arm, q): one `checked` arm (a stacked batch is
+    refused: vmap over it) and q flat (n_dof,) or padded (n, 3), finite, in its dtype."""
+    checked(arm)
+    if arm.joint_types.ndim != 1:
+        raise ValueError(
+            "this function takes one arm; for a stacked batch, jax.vmap it over the "
+            "batch (arms and poses)"
+        )
+    if isinstance(q, str):
+        raise TypeError(f"q must be an array of numbers, got {q!r}")
     qp = arm.to_padded(q)
     if not jnp.issubdtype(qp.dtype, jnp.floating):
-        raise ValueError(f"q must be a floating array, got dtype {qp.dtype}")
+        raise TypeError(f"q must be a floating array, got dtype {qp.dtype}")
     if not isinstance(qp, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(qp))):
         raise ValueError(f"q must be finite, got {q}")
     return qp.astype(arm.dtype) if qp.dtype != arm.dtype else qp
@@ -138,7 +148,7 @@ def tip_rotation(arm: "Arm | Lanes", Rs: list) -> Float[Array, "3 3 *lanes"]:
 
 def frames(arm: Arm, q) -> Frames:
     """All joint frames for q (flat or padded)."""
-    ps, Rs = chain(arm, _check_q(arm, q))
+    ps, Rs = chain(arm, pose_input(arm, q))
     return Frames(positions=jnp.stack(ps), rotations=jnp.stack(Rs))
 
 
@@ -149,13 +159,13 @@ def forward(arm: Arm, q) -> Float[Array, "n+1 3"]:
 
 def end_effector(arm: Arm, q) -> Float[Array, "3"]:
     """The end-effector position E(q), shape (3,)."""
-    return effector(arm, _check_q(arm, q))
+    return effector(arm, pose_input(arm, q))
 
 
 def end_pose(arm: Arm, q) -> Float[Array, "4 4"]:
     """The tip's pose as a homogeneous transform [[R, E], [0, 1]], shape (4, 4): its
     orientation Rₙ·``arm.tip`` and its position E(q) (the target form of a pose goal)."""
-    ps, Rs = chain(arm, _check_q(arm, q))
+    ps, Rs = chain(arm, pose_input(arm, q))
     R = tip_rotation(arm, Rs)
     top = jnp.concatenate([R, ps[-1][:, None]], axis=1)
     bottom = jnp.asarray([[0, 0, 0, 1]], top.dtype)

@@ -11,8 +11,8 @@
   way round where it is free): the limit set is a disc times an interval there, which
   is convex, so every frame is within limits too.
 - **Task space** (`follow`, used by `animate(mode="task")` and for tracking): the goal
-  moves along a path, and each frame takes up to ``steps`` solver steps warm-started
-  from the previous frame's pose (the seed's "continually solving"): each frame is one
+  moves along a path, and each frame takes up to ``max_steps`` solver steps warm-started
+  from the previous frame's pose (the report's "continually solving"): each frame is one
   attempt of the one driver (`_driver.attempt`: its stopping rule, best iterate and
   chunking), in one ``lax.scan`` over frames; no restarts (a restart would jump). A
   path of positions (T, 3) or of tip poses (T, 4, 4) (`_goal`: the same packed goals as
@@ -31,9 +31,9 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from . import _checks as checks, _goal, _so3
-from ._arm import BALL, Arm, default_poses
+from ._arm import BALL, Arm, checked, default_poses
 from ._driver import attempt, map_arms
-from ._kinematics import Lanes, effector, end_effector, end_pose, lanes
+from ._kinematics import Lanes, effector, end_effector, end_pose, lanes, pose_input
 from ._limits import (
     from_swing_twist,
     project,
@@ -43,17 +43,19 @@ from ._limits import (
     within_limits,
     wrap_angle,
 )
+from ._registry import get_solver
 from ._solve import (
     _TRACES,
     DEFAULT_TOL,
+    MAX_STEPS,
     _first,
     append_copies,
     bucket,
-    get_solver,
     goal_input,
     solve,
 )
 from ._solver import AbstractSolver
+from ._vocabulary import DEFAULT_SOLVER
 
 TIMINGS: dict[str, Callable] = {
     "linear": lambda t: t,
@@ -179,7 +181,7 @@ def follow_lanes(solver: AbstractSolver, arm: Lanes, goals, q0, steps, tol):
 
     def one(c, goal):
         q, carried = c
-        q1, e, taken, _, _, carried1 = attempt(
+        q1, e, taken, _, carried1 = attempt(
             solver, arm, goal, q, steps, tol, _NO_PATIENCE, carried=carried
         )
         return (q1, carried1), (q1, e, taken)
@@ -220,10 +222,12 @@ def _follow_batch_jit(solver, arms, goals, q0, steps, tol, devices):
 _CHUNK = 4096  # tracking runs per chunk
 
 
-def _check_steps(steps) -> None:
-    arr = np.asarray(steps)
-    if not np.issubdtype(arr.dtype, np.integer) or (arr < 1).any():
-        raise ValueError(f"steps must be positive integers, got {steps!r}")
+def _check_max_steps(max_steps) -> None:
+    arr = np.asarray(max_steps)
+    if not np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.bool_):
+        raise TypeError(f"max_steps must be an integer (or integers), got {max_steps!r}")
+    if (arr < 1).any() or (arr > MAX_STEPS).any():
+        raise ValueError(f"max_steps must be integers in 1…{MAX_STEPS}, got {max_steps!r}")
 
 
 def _check_tol(tol) -> None:
@@ -243,21 +247,23 @@ def follow(
     goals: Float[Array, "T 3"] | Float[Array, "T 4 4"],
     q0: Float[Array, "..."] | None = None,
     *,
-    solver: "str | AbstractSolver" = "dls",
-    steps: int = 10,
+    solver: "str | AbstractSolver" = DEFAULT_SOLVER,
+    max_steps: int = 10,
     tol: float = DEFAULT_TOL,
     orientation_weight: float = 1.0,
 ) -> Motion:
-    """Track a moving goal: frame t takes up to ``steps`` solver steps from frame t−1's
-    pose (frame 0 from ``q0``, default `Arm.default_pose`). ``goals``: positions (T, 3)
-    or tip poses (T, 4, 4) (``orientation_weight`` as in `solve`). Compiled once per
-    (solver, arm code, goal kind, T); ``steps``, ``tol`` and the weight are data."""
+    """Track a moving goal: frame t takes up to ``max_steps`` solver steps from frame
+    t−1's pose (frame 0 from ``q0``, default `Arm.default_pose`; a ``q0`` outside the
+    limits is projected onto them, as in `solve`). ``goals``: positions (T, 3) or tip
+    poses (T, 4, 4) (``orientation_weight`` as in `solve`). Compiled once per (solver,
+    arm code, goal kind, T); ``max_steps``, ``tol`` and the weight are data."""
+    checked(arm)
     solver = get_solver(solver)
-    _check_steps(steps)
+    _check_max_steps(max_steps)
     _check_tol(tol)
     goals = _path_input(goals, solver, orientation_weight, arm.dtype, ("T",))
-    qp0 = arm.default_pose() if q0 is None else _key_pose(arm, q0, "q0")
-    k = jnp.asarray(steps, jnp.int32)[None]
+    qp0 = arm.default_pose() if q0 is None else project(arm, pose_input(arm, q0))
+    k = jnp.asarray(max_steps, jnp.int32)[None]
     tol_arr = jnp.asarray(tol, arm.dtype)
     m = _follow_batch_jit(
         solver, arm, goals[None], qp0[None], k, tol_arr, (jax.local_devices()[0],)
@@ -270,17 +276,18 @@ def follow_batch(
     goals: Float[Array, "batch T 3"] | Float[Array, "batch T 4 4"],
     q0: Float[Array, "batch n 3"] | None = None,
     *,
-    solver: "str | AbstractSolver" = "dls",
-    steps: "int | Int[Array, ' batch']" = 10,
+    solver: "str | AbstractSolver" = DEFAULT_SOLVER,
+    max_steps: "int | Int[Array, ' batch']" = 10,
     tol: float = DEFAULT_TOL,
     orientation_weight: float = 1.0,
 ) -> Motion:
     """Many tracking runs in one compiled call: ``arms`` one Arm or a stacked batch
     (any code mix), ``goals`` (batch, T, 3) positions or (batch, T, 4, 4) tip poses,
-    ``steps`` one count or one per run (the step counts are data: a sweep over them
-    does not recompile). q0: padded poses."""
+    ``max_steps`` one budget a frame or one per run (data: a sweep over them does not
+    recompile). q0: padded poses, projected onto the limits as in `solve`."""
+    checked(arms, "arms")
     solver = get_solver(solver)
-    _check_steps(steps)
+    _check_max_steps(max_steps)
     _check_tol(tol)
     goals = _path_input(goals, solver, orientation_weight, arms.dtype, ("batch", "T"))
     batch = goals.shape[0]
@@ -296,7 +303,7 @@ def follow_batch(
     q0 = jnp.asarray(q0)
     if q0.shape != (batch, arms.n_joints, 3):
         raise ValueError(f"q0 must be padded, shape {(batch, arms.n_joints, 3)}, got {q0.shape}")
-    k = jnp.broadcast_to(jnp.asarray(steps, jnp.int32), (batch,))
+    k = jnp.broadcast_to(jnp.asarray(max_steps, jnp.int32), (batch,))
     tol_arr = jnp.asarray(tol, arms.dtype)
     devices = tuple(jax.devices()) if solver.shardable else (jax.local_devices()[0],)
     size = bucket(batch, _CHUNK)  # nearby batch sizes share one compilation
@@ -329,8 +336,8 @@ def animate(
     keys: Literal["pose", "goal"] = "pose",
     pose: bool = False,
     timing: str = "minimum-jerk",
-    solver: "str | AbstractSolver" = "dls",
-    steps: int = 50,
+    solver: "str | AbstractSolver" = DEFAULT_SOLVER,
+    max_steps: int = 50,
     tol: float = DEFAULT_TOL,
     orientation_weight: float = 1.0,
 ) -> Motion:
@@ -349,7 +356,7 @@ def animate(
     if mode not in ("joint", "task"):
         raise ValueError(f"mode must be 'joint' or 'task', got {mode!r}")
     if not isinstance(pose, bool):
-        raise ValueError(f"pose must be True or False, got {pose!r}")
+        raise TypeError(f"pose must be True or False, got {pose!r}")
     weight = orientation_weight if pose else 1.0
     if keys == "goal":
         kind = "tip poses (4, 4)" if pose else "positions (3,)"
@@ -385,7 +392,7 @@ def animate(
             goals,
             q_start,
             solver=solver,
-            steps=steps,
+            max_steps=max_steps,
             tol=tol,
             orientation_weight=weight,
         )

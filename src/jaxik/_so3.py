@@ -3,9 +3,15 @@
 Every function takes vectors of shape (3, *lanes) and matrices (3, 3, *lanes): with
 ``lanes = ()`` they are the usual (3,) and (3, 3); with trailing batch axes the same
 code runs on a whole batch at once, and XLA fuses it into loops over the last axis
-(the layout jaxik's driver uses, see `_solve`). Small sums are written as adds of
-components, never as reductions over a short leading axis (XLA's CPU reductions over
-a non-minor axis of length 3 are many times slower than the same adds, fused).
+(the layout jaxik's driver uses, see `_solve`).
+
+**Adds or a reduction: the one rule.** XLA fuses a chain of adds into every op that reads
+it — recomputing it in each — and keeps a reduction (`jnp.sum` over an axis) a fusion of
+its own, computed once. So a small sum read once (a dot product, a matrix entry: every
+function here) is written as adds of components, which fuse into their one reader; a sum
+read by many ops (‖e‖² in a damping, the Gram matrix's entries, a weighted sum of
+eigenvectors) is a reduction. The measurements behind both halves are in
+docs/performance.md ("Where the speed comes from").
 
 Ball joints are parameterised by a rotation vector ω (R = exp([ω]×)); hinges reuse the
 same map with ω = θ·a. Every function that divides by the angle θ = |ω| switches to a
@@ -81,8 +87,8 @@ def _rodrigues(
     w: Float[Array, "3 ..."], a: Float[Array, "..."], b: Float[Array, "..."]
 ) -> Float[Array, "3 3 ..."]:
     """I + a[ω]× + b[ω]×², its nine entries written out ([ω]×² = ωωᵀ − θ²I, the
-    diagonal as 1 − b(θ² − ω_k²) from the other two squares): no 3×3 product, 13% fewer
-    traced ops in a solve and 10–23% less XLA compile time (docs/performance.md)."""
+    diagonal as 1 − b(θ² − ω_k²) from the other two squares): no 3×3 product, fewer
+    traced ops and a shorter compile (docs/performance.md)."""
     x, y, z = w[0], w[1], w[2]
     xx, yy, zz = x * x, y * y, z * z
     bxy, bxz, byz = b * (x * y), b * (x * z), b * (y * z)

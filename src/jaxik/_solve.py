@@ -6,76 +6,32 @@ types are data); ``tol`` is data (a new tolerance does not recompile). The optio
 one `Options` object, checked once, whatever the entry point.
 """
 
+import dataclasses
 import functools
-from collections.abc import Callable, Sequence
+import os
+from collections.abc import Sequence
 from typing import Any
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import lineax as lx
 import numpy as np
-import optimistix as optx
 from jaxtyping import Array, Float
 
 from . import _checks as checks, _goal
-from ._arm import Arm, default_poses
+from ._arm import Arm, checked, default_poses
 from ._driver import Policy, map_arms, solve_lanes
 from ._implicit import arm_tangents, implicit_solution
 from ._kinematics import chain, lanes
 from ._limits import project
+from ._registry import get_solver
 from ._solution import Result, Solution
-from ._solver import (
-    AbstractSolver,
-    CyclicCoordinateDescent,
-    DampedLeastSquares,
-    ForwardAndBackwardReaching,
-    JacobianTranspose,
-    LevenbergMarquardt,
-    Optimistix,
-    PseudoInverse,
-    SelectivelyDampedLeastSquares,
-)
+from ._solver import AbstractSolver
+from ._vocabulary import DEFAULT_SOLVER
 
 DEFAULT_TOL = 1e-6
-_OPTX_TOL = 1e-9  # optimistix's rtol/atol: a stall test, kept well below DEFAULT_TOL
-
-#: The solvers by their short names (the CLI's names), with jaxik's defaults. A name
-#: says where the method comes from: ``optx-…`` are optimistix's own solvers.
-SOLVERS: dict[str, Callable[[], AbstractSolver]] = {
-    "lm": lambda: LevenbergMarquardt(),
-    "jt": lambda: JacobianTranspose(alpha=0.05),
-    "jt-buss": lambda: JacobianTranspose(alpha="buss"),
-    "pinv": lambda: PseudoInverse(),
-    "dls": lambda: DampedLeastSquares(),
-    "sdls": lambda: SelectivelyDampedLeastSquares(),
-    "ccd": lambda: CyclicCoordinateDescent(),
-    "fabrik": lambda: ForwardAndBackwardReaching(),
-    "optx-lm": lambda: Optimistix(optx.LevenbergMarquardt(rtol=_OPTX_TOL, atol=_OPTX_TOL)),
-    # Gauss–Newton and Dogleg solve J δ = −r; planar or degenerate arms make J rank
-    # deficient (and padded slots add zero columns), so a minimum-norm SVD solve.
-    "optx-gn": lambda: Optimistix(
-        optx.GaussNewton(rtol=_OPTX_TOL, atol=_OPTX_TOL, linear_solver=lx.SVD())
-    ),
-    "optx-dogleg": lambda: Optimistix(
-        optx.Dogleg(rtol=_OPTX_TOL, atol=_OPTX_TOL, linear_solver=lx.SVD())
-    ),
-    "optx-bfgs": lambda: Optimistix(optx.BFGS(rtol=_OPTX_TOL, atol=_OPTX_TOL)),
-}
-
-
-def get_solver(solver: "str | AbstractSolver") -> AbstractSolver:
-    """A solver object from itself or its short name (see `SOLVERS`)."""
-    if isinstance(solver, AbstractSolver):
-        return solver
-    if isinstance(solver, str) and solver in SOLVERS:
-        return _named(solver)
-    raise ValueError(f"unknown solver {solver!r}; choose one of {sorted(SOLVERS)}")
-
-
-@functools.cache
-def _named(name: str) -> AbstractSolver:  # solvers are immutable: one object a name
-    return SOLVERS[name]()
+#: The largest step budget (``max_steps``): the driver counts steps in int32.
+MAX_STEPS = 2**30
 
 
 class Options(eqx.Module):
@@ -84,7 +40,7 @@ class Options(eqx.Module):
 
     - ``max_steps``: the steps of one attempt (default: the solver's own);
     - ``tol``: converged means error ≤ tol (data: changing it does not recompile);
-    - ``restarts``: rounds of restarts for the lanes still above tol (less an FK's
+    - ``max_restarts``: rounds of restarts for the lanes still above tol (less an FK's
       rounding, see `_driver`) after attempt 0;
       round r runs min(``copies``, 2^r) copies of such a lane (2, 4, 8, 8, …) — one
       continues from its best pose, the others start from random in-limit poses — and
@@ -101,7 +57,7 @@ class Options(eqx.Module):
 
     max_steps: int | None = None
     tol: float = DEFAULT_TOL
-    restarts: int = 8
+    max_restarts: int = 8
     copies: int = 8
     patience: int | None = None
     history: bool = False
@@ -112,14 +68,14 @@ class Options(eqx.Module):
 
     def __check_init__(self):
         if self.max_steps is not None:
-            checks.integer("max_steps", self.max_steps)
+            checks.integer("max_steps", self.max_steps, most=MAX_STEPS)
         checks.number("tol", self.tol, positive=True)
-        checks.integer("restarts", self.restarts, least=0)
+        checks.integer("max_restarts", self.max_restarts, least=0)
         checks.integer("copies", self.copies)
         if self.patience is not None:
             checks.integer("patience", self.patience)
         if not isinstance(self.history, bool):
-            raise ValueError(f"history must be True or False, got {self.history!r}")
+            raise TypeError(f"history must be True or False, got {self.history!r}")
         checks.integer("chunk", self.chunk)
         checks.integer("seed", self.seed, least=0)
         if self.devices is not None and len(self.devices) == 0:
@@ -131,7 +87,7 @@ class Options(eqx.Module):
         """The driver's static settings, the solver's defaults filled in."""
         return _policy(
             checks.integer("max_steps", self.max_steps or solver.default_max_steps),
-            int(self.restarts),
+            int(self.max_restarts),
             int(self.copies),
             int(self.patience or solver.default_patience),
             self.history,
@@ -156,16 +112,19 @@ def _policy(*fields) -> Policy:
 _DEFAULTS = Options()
 
 
-def options(**kwargs) -> Options:
-    """`Options` from keywords, with a clear error for an unknown one."""
+def make_options(options: "Options | None" = None, **kwargs) -> Options:
+    """The `Options` of a call: an ``options`` object, or keywords, or keywords that
+    replace some of an object's fields; a ``TypeError`` for an unknown keyword."""
+    if options is not None and not isinstance(options, Options):
+        raise TypeError(f"options must be a jaxik.Options, got {type(options).__name__}")
     if not kwargs:
-        return _DEFAULTS
+        return _DEFAULTS if options is None else options
     unknown = sorted(set(kwargs) - set(Options.__dataclass_fields__))
     if unknown:
-        raise ValueError(
-            f"unknown option(s) {unknown}; choose from {sorted(Options.__dataclass_fields__)}"
+        raise TypeError(
+            f"unknown keyword(s) {unknown}; the options are {sorted(Options.__dataclass_fields__)}"
         )
-    return Options(**kwargs)
+    return Options(**kwargs) if options is None else dataclasses.replace(options, **kwargs)
 
 
 def _float_input(name: str, x, dtype, shape_text: str, ndim: int) -> Array:
@@ -211,11 +170,6 @@ def _float_input(name: str, x, dtype, shape_text: str, ndim: int) -> Array:
     return arr.astype(dtype, copy=False)  # NumPy: the compiled call moves it (faster)
 
 
-def _check_arm(arm) -> None:
-    if not isinstance(arm, Arm):
-        raise ValueError(f"arm must be a jaxik.Arm, got {type(arm).__name__}")
-
-
 def goal_input(name: str, x, solver: AbstractSolver, weight, dtype, lead=()) -> Array:
     """Checked goals in the driver's form: positions (*lead, 3) as they are, pose goals
     (*lead, 4, 4) packed with the orientation ``weight`` (*lead, 13) (`_goal`). ``lead``
@@ -248,13 +202,13 @@ def goal_input(name: str, x, solver: AbstractSolver, weight, dtype, lead=()) -> 
 
 
 def _prepare(arm: Arm, goal, q0, solver: AbstractSolver, opts: Options):
-    _check_arm(arm)
+    checked(arm)
     if arm.joint_types.ndim != 1:
         raise ValueError("solve takes one arm; use solve_batch for a stacked arm batch")
     goal = goal_input("goal", goal, solver, opts.orientation_weight, arm.dtype)
+    flat = arm.code is not None  # q answers in the arm's layout, whatever q0's
     if q0 is None:  # the default pose is made inside the compiled call
-        return goal, None, arm.code is not None
-    flat = jnp.ndim(q0) == 1
+        return goal, None, flat
     q0 = _float_input("q0", q0, arm.dtype, "(n_dof,) or (n, 3)", jnp.ndim(q0))
     return goal, arm.to_padded(q0), flat
 
@@ -274,12 +228,14 @@ def _empty(arms: Arm, opts: Options, solver: AbstractSolver) -> Solution:
     )
 
 
-def prepare_batch(arms: Arm, goals, q0=None, *, solver="lm", **kwargs) -> tuple:
+def prepare_batch(
+    arms: Arm, goals, q0=None, *, solver=DEFAULT_SOLVER, options: "Options | None" = None, **kwargs
+) -> tuple:
     """Check a batch and fill in its defaults: the arguments of the compiled call
     (`compile_batch`), or None for an empty batch."""
     solver = get_solver(solver)
-    opts = options(**kwargs)
-    _check_arm(arms)
+    opts = make_options(options, **kwargs)
+    checked(arms, "arms")
     goals = goal_input("goals", goals, solver, opts.orientation_weight, arms.dtype, ("batch",))
     batch = goals.shape[0]
     arm_batched = arms.joint_types.ndim == 2
@@ -304,8 +260,33 @@ def prepare_batch(arms: Arm, goals, q0=None, *, solver="lm", **kwargs) -> tuple:
             q0 = jax.vmap(arms.to_padded)(q0)
     if batch == 0:
         return (_empty(arms, opts, solver),)
+    policy = opts.policy(solver)
+    check_history(policy, bucket(batch, opts.chunk), arms.dtype)
     tol = jnp.asarray(opts.tol, arms.dtype)
-    return solver, arms, goals, q0, tol, opts.policy(solver), opts.chunk, opts.device_tuple(solver)
+    return solver, arms, goals, q0, tol, policy, opts.chunk, opts.device_tuple(solver)
+
+
+def _memory() -> int:
+    """This machine's memory in bytes (a large number where it cannot be read)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return 1 << 50
+
+
+def check_history(policy: Policy, lanes: int, dtype) -> None:
+    """``history`` keeps max_steps + 1 errors a goal, in the compiled call and in the
+    `Solution` (and a copy between them): refused with the memory it would need when
+    that is more than a quarter of this machine's memory."""
+    if not policy.history:
+        return
+    need = 3 * lanes * (policy.max_steps + 1) * jnp.dtype(dtype).itemsize
+    if need > _memory() // 4:
+        raise ValueError(
+            f"history=True with max_steps={policy.max_steps} for {lanes} goal(s) needs "
+            f"~{need / 2**30:.1f} GiB, more than a quarter of this machine's "
+            f"{_memory() / 2**30:.0f} GiB: lower max_steps or turn history off"
+        )
 
 
 _TRACES: dict[str, int] = {}
@@ -401,7 +382,7 @@ def _solve_one(solver, arm, goal, q0, tol, policy, device, flat) -> Solution:
 class _Static:
     """`solve`'s static arguments (solver, policy, device, flat) hashed once: `jax.jit`
     hashes its static arguments on every call, and an equinox Module's hash walks its
-    fields in Python (~3 µs each here)."""
+    fields in Python."""
 
     __slots__ = ("args", "_hash")
 
@@ -430,7 +411,8 @@ def solve(
     goal: Float[Array, "3"] | Float[Array, "4 4"],
     q0: Float[Array, "..."] | None = None,
     *,
-    solver: "str | AbstractSolver" = "lm",
+    solver: "str | AbstractSolver" = DEFAULT_SOLVER,
+    options: "Options | None" = None,
     **kwargs,
 ) -> Solution:
     """IK: q within the joint limits minimising ‖r(q)‖ — for a position goal G (3,)
@@ -439,13 +421,17 @@ def solve(
     weighted by ``orientation_weight`` w; see `_goal`).
 
     ``q0`` (flat or padded) defaults to `Arm.default_pose` (a bent, non-singular pose);
-    a ``q0`` outside the limits is projected onto them. ``solver`` is a solver object
-    or a short name (`SOLVERS`; default ``"lm"``, jaxik's Levenberg–Marquardt). The
-    keywords are `Options`: ``max_steps``, ``tol``, ``restarts``, ``copies``,
-    ``patience``, ``history``, ``seed``, ``orientation_weight``.
+    a ``q0`` outside the limits is projected onto them. The returned ``q`` is in the
+    arm's flat layout (n_dof,) whatever q0's (`solve_batch` answers padded).
+    ``solver`` is a solver object or a short name (`SOLVERS`; default `DEFAULT_SOLVER`,
+    jaxik's Levenberg–Marquardt).
+    The settings are an ``options`` object (`Options`) or its fields as keywords (both:
+    the keywords replace the object's fields): ``max_steps``, ``tol``, ``max_restarts``,
+    ``copies``, ``patience``, ``history``, ``seed``, ``orientation_weight``; an unknown
+    keyword is a ``TypeError``.
 
     The driver (`_driver`) runs attempt 0 from q0 and, while the error is above tol,
-    up to ``restarts`` rounds of restarts; the returned q is the best iterate seen and
+    up to ``max_restarts`` rounds of restarts; the returned q is the best iterate seen and
     always within the limits. Works under jit and vmap.
 
     Differentiable: ``q`` and ``error`` carry derivatives with respect to the goal and
@@ -453,10 +439,13 @@ def solve(
     at the solution (`_implicit`: the minimum-norm derivative for redundant arms, zero
     along a clamped limit direction).
     """
-    name = solver if isinstance(solver, str) and not kwargs else None
+    name = solver if isinstance(solver, str) and not kwargs and options is None else None
     known = _KEYS.get(name) if name is not None else None
     # a named solver with default options: all but the input checks cached
-    chosen, opts = (get_solver(solver), options(**kwargs)) if known is None else known[:2]
+    if known is None:
+        chosen, opts = get_solver(solver), make_options(options, **kwargs)
+    else:
+        chosen, opts = known[:2]
     goal, qp0, flat = _prepare(arm, goal, q0, chosen, opts)
     tol = np.asarray(opts.tol, arm.dtype)
     if known is not None:
@@ -464,6 +453,7 @@ def solve(
     # (through the class: an equinox Module's bound method is a Module built per access)
     device = jax.local_devices()[0] if opts.devices is None else opts.devices[0]
     policy = Options.policy(opts, chosen)
+    check_history(policy, 1, arm.dtype)
     try:  # a hashable solver (no array fields) is static for plain jax.jit: less overhead
         hash(chosen)
     except TypeError:
@@ -474,14 +464,22 @@ def solve(
     return _solve_static(keys[flat], arm, goal, qp0, tol)
 
 
-def solve_batch(arms: Arm, goals: Float[Array, "batch ..."], q0=None, **kwargs) -> Solution:
+def solve_batch(
+    arms: Arm,
+    goals: Float[Array, "batch ..."],
+    q0=None,
+    *,
+    solver: "str | AbstractSolver" = DEFAULT_SOLVER,
+    options: "Options | None" = None,
+    **kwargs,
+) -> Solution:
     """Solve a batch in one compiled call: ``arms`` is one Arm (shared) or a stacked
     batch from `stack_arms` (any code mix; padded q); ``goals`` positions (batch, 3) or
     tip poses (batch, 4, 4), as in `solve`. ``q0`` (batch, n, 3), or flat
     (batch, n_dof) for one arm with a code. Keywords: ``solver`` and the `Options`, as
     in `solve`. Returns a batched `Solution` (q padded). Compiles once per (solver,
     options, `bucket` of the batch size); arm codes and ``tol`` never recompile."""
-    args = prepare_batch(arms, goals, q0, **kwargs)
+    args = prepare_batch(arms, goals, q0, solver=solver, options=options, **kwargs)
     if len(args) == 1:
         return args[0]
     batch = args[2].shape[0]
@@ -502,9 +500,8 @@ def bucket(batch: int, chunk: int) -> int:
     compilation: up to ``chunk``, the next multiple of an eighth of the enclosing power
     of two (at most 12.5% padding: 99 and 100 goals run one program for 112, 10,000 one
     for 10,240); beyond it the next multiple of ``chunk``, which the chunked batch pads
-    to anyway. (Against an unpadded call in the same run, 10,000 goals took 1.55× its
-    time padded to a power of two and 1.09× to an eighth: a lane costs the driver more
-    than its steps.)"""
+    to anyway. (An eighth, not a power of two: a padding lane costs the driver more than
+    its steps; docs/performance.md.)"""
     if batch > chunk:
         return -(-batch // chunk) * chunk
     step = 1 << max((batch - 1).bit_length() - 3, 0)
@@ -522,9 +519,8 @@ def _padded(args: tuple, size: int) -> tuple:
 @functools.partial(jax.jit, static_argnums=3)
 def _grow(arms: Arm, goals, q0, size: int):
     """Copies of the last arm, each at the last start pose with that pose's own end
-    effector (or tip pose) as its goal, so that a padding lane converges at its first evaluation and
-    costs no steps (one small compiled call: eager, its dozens of ops cost ~6 ms a
-    call)."""
+    effector (or tip pose) as its goal, so that a padding lane converges at its first
+    evaluation and costs no steps (one small compiled call, not dozens of eager ops)."""
     extra = size - goals.shape[0]
     batched = arms.joint_types.ndim == 2
     last = jax.tree_util.tree_map(lambda x: x[-1], arms) if batched else arms

@@ -18,8 +18,9 @@ import numpy as np
 from .._arm import Arm
 from .._kinematics import forward
 from .._motion import TIMINGS, animate
+from .._registry import SOLVERS
 from .._sample import random_pose
-from .._solve import SOLVERS
+from .._vocabulary import DEFAULT_SOLVER
 from .results import check_dtype, check_out, provenance, results_folder
 
 MODES = ("joint", "task")
@@ -35,8 +36,8 @@ class AnimateConfig:
     frames: int = 60
     modes: tuple[str, ...] = MODES
     timing: str = "minimum-jerk"
-    solver: str = "dls"
-    steps: int = 50
+    solver: str = DEFAULT_SOLVER
+    max_steps: int = 50
     tol: float = 1e-6
     seed: int = 3
     dtype: str = "float64"
@@ -63,8 +64,8 @@ class AnimateConfig:
             value = getattr(self, name)
             if value is not None and len(value) != 3:
                 raise ValueError(f"--{name.replace('_', '-')} takes x,y,z, got {list(value)}")
-        if self.steps < 1:
-            raise ValueError(f"--steps must be ≥ 1, got {self.steps}")
+        if self.max_steps < 1:
+            raise ValueError(f"--max-steps must be ≥ 1, got {self.max_steps}")
 
 
 def _keys(config: AnimateConfig, arm: Arm):
@@ -89,7 +90,7 @@ def _motions(config: AnimateConfig, arm: Arm, start, end, keys) -> dict:
             keys=keys,
             timing=config.timing,
             solver=config.solver,
-            steps=config.steps,
+            max_steps=config.max_steps,
             tol=config.tol,
         )
         for mode in config.modes

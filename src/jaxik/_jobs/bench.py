@@ -26,7 +26,7 @@ import subprocess
 import sys
 from dataclasses import asdict, dataclass
 
-from .._solve import SOLVERS
+from .._registry import SOLVERS
 from ..robots import PANDA_URDF
 
 SIZES = (1, 100, 10_000, 1_000_000)
@@ -43,10 +43,6 @@ URDF_PROBLEMS = {
 #: With ``--urdf FILE --tip LINK``: the user's chain, positions and tip poses.
 USER_PROBLEMS = ("urdf-position", "urdf-pose")
 PROBLEMS = ("HHH", "mixed", *URDF_PROBLEMS)
-#: Solvers that take pose goals (the others are skipped on pose problems).
-POSE_SOLVERS = ("lm", "jt", "jt-buss", "pinv", "dls", "sdls") + tuple(
-    s for s in SOLVERS if s.startswith("optx-")
-)
 
 
 @dataclass(frozen=True)

@@ -11,9 +11,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .._registry import look  # noqa: E402
 from .render import draw_arm, set_equal_box  # noqa: E402
 
-COLORS = [f"C{i}" for i in range(10)]
 FIGURES = [
     "convergence",
     "convergence_grid",
@@ -56,17 +56,20 @@ def _codes(results):
     return list(dict.fromkeys(r["code"] for r in results["rows"]))
 
 
-def _band(ax, q, label, color):
+def _band(ax, q, label):
     steps = np.arange(q.shape[1])
     floor = 1e-17
-    ax.fill_between(steps, np.maximum(q[0], floor), np.maximum(q[2], floor), color=color, alpha=0.2)
-    ax.plot(steps, np.maximum(q[1], floor), color=color, label=label, lw=1.4)
+    line = look(label)
+    ax.fill_between(
+        steps, np.maximum(q[0], floor), np.maximum(q[2], floor), color=line["color"], alpha=0.12
+    )
+    ax.plot(steps, np.maximum(q[1], floor), label=label, lw=1.4, **line)
 
 
 def convergence(results, hist, folder):
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for i, s in enumerate(_solvers(results)):
-        _band(ax, hist[f"{s}/all"], s, COLORS[i % 10])
+    for s in _solvers(results):
+        _band(ax, hist[f"{s}/all"], s)
     ax.set_yscale("log")
     ax.set_xscale("symlog", linthresh=10)
     ax.set_xlim(0, None)
@@ -86,11 +89,9 @@ def convergence_grid(results, hist, folder):
         rows, cols, figsize=(2.1 * cols, 2.0 * rows), sharey=True, squeeze=False
     )
     for ax, code in zip(axes.flat, codes, strict=False):
-        for i, s in enumerate(_solvers(results)):
+        for s in _solvers(results):
             q = hist[f"{s}/code/{code}"]
-            ax.plot(
-                np.arange(q.shape[1]), np.maximum(q[1], 1e-17), color=COLORS[i % 10], lw=1, label=s
-            )
+            ax.plot(np.arange(q.shape[1]), np.maximum(q[1], 1e-17), lw=1, label=s, **look(s))
         ax.set_yscale("log")
         ax.set_xscale("symlog", linthresh=10)
         ax.set_xlim(0, None)
@@ -159,7 +160,7 @@ def jacobian_check(results, folder):
     ax.set_yscale("log")
     ax.set_xticks(x, codes, rotation=90, fontsize=7)
     ax.set_ylabel(f"max abs over {rows[0]['poses']} poses")
-    ax.set_title("Jacobian check: autodiff vs the seed's cross-product columns")
+    ax.set_title("Jacobian check: autodiff vs the report's cross-product columns")
     ax.legend(fontsize=8)
     _save(fig, folder, "jacobian_check")
 
@@ -250,14 +251,14 @@ def plot_bench(results: dict, folder: str) -> str:
     fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 4), squeeze=False)
     solvers = list(dict.fromkeys(r["solver"] for r in rows))
     for ax, (problem, dtype) in zip(axes[0], panels, strict=True):
-        for c, s in enumerate(solvers):
+        for s in solvers:
             mine = (
                 r for r in rows if (r["solver"], r["problem"], r["dtype"]) == (s, problem, dtype)
             )
             rs = sorted(mine, key=lambda r: r["batch"])
             if rs:
-                ax.loglog([r["batch"] for r in rs], [r["solves_per_s"] for r in rs], "o-",
-                          color=f"C{c % 10}", label=s)  # fmt: skip
+                x, y = [r["batch"] for r in rs], [r["solves_per_s"] for r in rs]
+                ax.loglog(x, y, marker="o", label=s, **look(s))
         for p in results["peers"]:
             if "solves_per_s" in p and problem == "HHH":
                 ax.axhline(p["solves_per_s"], ls=":", color="k", lw=1)

@@ -6,7 +6,7 @@ Compute and save here; `plots` only reads the files this writes:
 - ``results.csv`` / ``results.json``: a row per (code, solver), plus provenance;
 - ``histories.npz``: per solver, the error-history quantiles per code and overall, and
   every reachable goal's final error (for the CDF);
-- ``poses.json``: the solved poses drawn as the seed's figures.
+- ``poses.json``: the solved poses drawn as the report's figures.
 """
 
 import csv
@@ -25,8 +25,9 @@ from .. import _checks as checks
 from .._arm import Arm, all_codes, repeat_arms, stack_arms
 from .._jacobian import ball_jacobian_map, jacobian
 from .._kinematics import end_effector, forward
+from .._registry import SOLVERS, get_solver
 from .._sample import random_pose
-from .._solve import SOLVERS, compile_batch, compile_count, get_solver, prepare_batch, solve_batch
+from .._solve import compile_batch, compile_count, prepare_batch, solve_batch
 from .results import check_dtype, provenance, results_folder
 
 COLUMNS = [
@@ -48,7 +49,7 @@ COLUMNS = [
 ]
 
 
-#: A ball joint's limits in each sweep variant (`--ball-limits`): the seed's |ω| ≤ 120°
+#: A ball joint's limits in each sweep variant (`--ball-limits`): the report's |ω| ≤ 120°
 #: (`Arm.from_code`'s default), or a swing cone of 60° about the link and a twist of
 #: ±90° about it, the kind of limit animators set on a shoulder or a hip.
 BALL_LIMITS: dict[str, dict] = {
@@ -72,7 +73,7 @@ class SweepConfig:
     tip: str | None = None
 
     def arm(self, code: str, dtype) -> Arm:
-        """The sweep's arm for ``code``: the seed's, with this variant's ball limits — or,
+        """The sweep's arm for ``code``: the report's, with this variant's ball limits — or,
         with ``urdf``, the URDF's chain to ``tip``."""
         if self.urdf is not None:
             return Arm.from_urdf(self.urdf, tip=self.tip or "", dtype=dtype)

@@ -14,7 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from .bench import BASELINE, POSE_SOLVERS, BenchConfig
+from .._registry import pose_solvers
+from .bench import BASELINE, BenchConfig
 from .peers import UrdfChain, cpu_seconds, hhh_goals, numpy_fk
 
 
@@ -225,7 +226,7 @@ def child(config: BenchConfig, dtype_name: str) -> dict:
                 row: dict = dict(problem=problem, solver=solver, dtype=dtype_name, batch=size)
                 spec = config.urdf_problem(problem)
                 pose = spec is not None and spec[2]
-                if pose and solver not in POSE_SOLVERS + (BASELINE,):
+                if pose and solver not in pose_solvers() + (BASELINE,):
                     row["skipped"] = "position goals only"
                     rows.append(row)
                     continue

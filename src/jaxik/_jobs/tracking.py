@@ -3,7 +3,7 @@
 For each arm code, each goal path and each steps-per-frame k, every solver tracks the
 goal from the pose that solves the path's first point (SDLS, to 1e-6). All lanes of one
 solver (codes × paths × k) run in one compiled call (`follow_batch`). The reading is
-the seed's Jᵀ gap as a number: the mean distance between goal and end effector while
+the report's Jᵀ gap as a number: the mean distance between goal and end effector while
 tracking, and its excess over a static solve of each goal (SDLS with restarts): the
 distance the workspace forces, which only the ``outside`` path makes non-zero.
 
@@ -28,7 +28,8 @@ from .. import _checks as checks
 from .._arm import Arm, repeat_arms
 from .._kinematics import forward
 from .._motion import follow_batch
-from .._solve import SOLVERS, get_solver, solve_batch
+from .._registry import LIVE_SOLVERS, SOLVERS, get_solver, look
+from .._solve import solve_batch
 from .results import check_dtype, provenance, results_folder
 
 PATHS = ("circle", "eight", "outside")
@@ -54,14 +55,14 @@ def path_points(name: str, reach: float, frames: int) -> np.ndarray:
 class TrackConfig:
     codes: tuple[str, ...] = ("HHH", "BHH", "PHH")
     paths: tuple[str, ...] = PATHS
-    solvers: tuple[str, ...] = ("jt", "jt-buss", "pinv", "dls", "sdls", "lm", "ccd", "fabrik")
-    steps: tuple[int, ...] = (1, 3, 10)
+    solvers: tuple[str, ...] = LIVE_SOLVERS
+    max_steps: tuple[int, ...] = (1, 3, 10)
     frames: int = 200
     tol: float = 1e-6
     dtype: str = "float64"
     gif_code: str = "HHH"
     gif_path: str = "eight"
-    gif_steps: int = 1
+    gif_max_steps: int = 1
     gif_solvers: tuple[str, ...] = ("jt", "dls")
 
     def validate(self) -> None:
@@ -73,7 +74,7 @@ class TrackConfig:
         checks.distinct("--codes", self.codes)
         checks.distinct("--paths", self.paths)
         checks.distinct("--solvers", self.solvers)
-        checks.distinct("--steps", self.steps)
+        checks.distinct("--max-steps", self.max_steps)
         if len({len(c) for c in self.codes}) != 1:
             raise ValueError(f"--codes must all have one length, got {list(self.codes)}")
         for c in self.codes:
@@ -84,8 +85,8 @@ class TrackConfig:
         unknown = [s for s in self.solvers if s not in SOLVERS]
         if unknown or not self.solvers:
             raise ValueError(f"unknown solver(s) {unknown}; choose from {sorted(SOLVERS)}")
-        if not self.steps or min(self.steps) < 1:
-            raise ValueError(f"--steps must be positive integers, got {list(self.steps)}")
+        if not self.max_steps or min(self.max_steps) < 1:
+            raise ValueError(f"--max-steps must be positive integers, got {list(self.max_steps)}")
 
 
 def _lanes(config: TrackConfig, dtype):
@@ -110,10 +111,10 @@ def _lanes(config: TrackConfig, dtype):
     )
     ref_err = np.asarray(ref.error, np.float64).reshape(len(pairs), T)
     ref_q0 = ref.q.reshape((len(pairs), T) + ref.q.shape[1:])[:, 0]
-    idx = np.repeat(np.arange(len(pairs)), len(config.steps))
-    ks = np.tile(np.asarray(config.steps), len(pairs))
+    idx = np.repeat(np.arange(len(pairs)), len(config.max_steps))
+    ks = np.tile(np.asarray(config.max_steps), len(pairs))
     labels = [pairs[i] + (int(k),) for i, k in zip(idx, ks, strict=True)]
-    arms = repeat_arms(arms1, [len(config.steps)] * len(pairs))
+    arms = repeat_arms(arms1, [len(config.max_steps)] * len(pairs))
     return arms, jnp.asarray(paths[idx], dtype), ks, labels, ref_q0[idx], ref_err[idx]
 
 
@@ -131,7 +132,9 @@ def run_tracking(
         arms, goals, ks, labels, q0, forced = _lanes(config, dtype)
         errors, moves, motions = {}, {}, {}
         for name in tqdm(config.solvers, disable=not show_progress, desc="tracking"):
-            m = follow_batch(arms, goals, q0, solver=name, steps=jnp.asarray(ks), tol=config.tol)
+            m = follow_batch(
+                arms, goals, q0, solver=name, max_steps=jnp.asarray(ks), tol=config.tol
+            )
             errors[name] = np.asarray(m.error, np.float64)
             moves[name] = np.asarray(m.largest_move(), np.float64)
             motions[name] = m
@@ -144,7 +147,7 @@ def run_tracking(
                         code=code,
                         path=path,
                         solver=name,
-                        steps=int(k),
+                        max_steps=int(k),
                         mean_error=float(e.mean()),
                         mean_excess=float(np.mean(e - forced[lane])),
                         p95_error=float(np.quantile(e, 0.95)),
@@ -164,7 +167,7 @@ def run_tracking(
             os.path.join(tmp, "tracking.npz"),
             goals=np.asarray(goals),
             forced=forced,
-            steps=ks,
+            max_steps=ks,
             codes=np.asarray([lab[0] for lab in labels]),
             paths=np.asarray([lab[1] for lab in labels]),
             **{f"{n}/error": e for n, e in errors.items()},  # type: ignore[arg-type]
@@ -176,19 +179,19 @@ def run_tracking(
 
 def _gif_note(config, labels) -> str:
     """tracking.gif, or why this run writes none (its lanes or solvers are not in it)."""
-    key = (config.gif_code, config.gif_path, config.gif_steps)
+    key = (config.gif_code, config.gif_path, config.gif_max_steps)
     if key in labels and any(n in config.solvers for n in config.gif_solvers):
         return "tracking.gif"
     return (
         f"no tracking.gif: it shows {config.gif_code} on the {config.gif_path} path at "
-        f"k={config.gif_steps} with {'/'.join(config.gif_solvers)}, which this run leaves out"
+        f"k={config.gif_max_steps} with {'/'.join(config.gif_solvers)}, which this run leaves out"
     )
 
 
 def _tracking_gif(config, labels, motions, arms, folder) -> None:
     from .render import save_animation
 
-    key = (config.gif_code, config.gif_path, config.gif_steps)
+    key = (config.gif_code, config.gif_path, config.gif_max_steps)
     if key not in labels:
         return
     lane = labels.index(key)
@@ -200,7 +203,7 @@ def _tracking_gif(config, labels, motions, arms, folder) -> None:
         m = motions[name]
         pos = jax.vmap(lambda q: forward(arm, q))(m.q[lane])
         mean = float(np.mean(np.asarray(m.error[lane])))
-        title = f"{name}, k={config.gif_steps}: mean error {mean:.3f}"
+        title = f"{name}, k={config.gif_max_steps}: mean error {mean:.3f}"
         panels.append(dict(positions=pos, goals=m.goals[lane], code=arm.code, title=title))
     if panels:
         step = max(1, config.frames // 100)  # at most ~100 frames in the GIF
@@ -224,7 +227,7 @@ def plot_tracking(folder: str) -> list[str]:
         results = json.load(f)
     data = dict(np.load(os.path.join(folder, "tracking.npz")))
     cfg = results["provenance"]["config"]
-    codes, paths, steps = cfg["codes"], cfg["paths"], cfg["steps"]
+    codes, paths, steps = cfg["codes"], cfg["paths"], cfg["max_steps"]
     solvers = list(dict.fromkeys(r["solver"] for r in results["rows"]))
     k_mid = steps[len(steps) // 2]
     fig, axes = plt.subplots(
@@ -235,11 +238,11 @@ def plot_tracking(folder: str) -> list[str]:
             ax = axes[i][j]
             lane = int(
                 np.flatnonzero(
-                    (data["codes"] == code) & (data["paths"] == path) & (data["steps"] == k_mid)
+                    (data["codes"] == code) & (data["paths"] == path) & (data["max_steps"] == k_mid)
                 )[0]
             )
-            for c, name in enumerate(solvers):
-                ax.semilogy(np.maximum(data[f"{name}/error"][lane], 1e-12), color=f"C{c}", lw=1.2)
+            for name in solvers:
+                ax.semilogy(np.maximum(data[f"{name}/error"][lane], 1e-12), lw=1.2, **look(name))
             if path == "outside":
                 ax.semilogy(np.maximum(data["forced"][lane], 1e-12), "k:", lw=1, label="static IK")
             ax.set_title(f"{code}, {path}, k={k_mid}", fontsize=9)
@@ -248,25 +251,25 @@ def plot_tracking(folder: str) -> list[str]:
                 ax.set_xlabel("frame")
             if j == 0:
                 ax.set_ylabel("‖goal − effector‖")
-    handles = [plt.Line2D([], [], color=f"C{c}", label=n) for c, n in enumerate(solvers)]
+    handles = [plt.Line2D([], [], label=n, **look(n)) for n in solvers]
     fig.legend(handles=handles, loc="upper center", ncol=len(solvers), frameon=False)
     fig.tight_layout(rect=(0, 0, 1, 0.95))
     written = _save(fig, folder, "tracking")
 
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
-    for c, name in enumerate(solvers):
+    for name in solvers:
         means = [
             np.mean(
                 [
                     r["mean_excess"]
                     for r in results["rows"]
-                    if r["solver"] == name and r["steps"] == k
+                    if r["solver"] == name and r["max_steps"] == k
                 ]
             )
             for k in steps
         ]
-        ax.loglog(steps, np.maximum(means, 1e-12), "o-", color=f"C{c}", label=name)
-    ax.set_xlabel("solver steps per frame k")
+        ax.loglog(steps, np.maximum(means, 1e-12), marker="o", label=name, **look(name))
+    ax.set_xlabel("step budget a frame k")
     ax.set_ylabel("mean excess tracking error")
     ax.set_title(f"{len(codes)} codes × {len(paths)} paths, {cfg['frames']} frames", fontsize=9)
     ax.legend(fontsize=8)

@@ -122,9 +122,9 @@ def transpose_times(
     C: Float[Array, "n 3 k ..."], v: Float[Array, "k ..."], reduce: bool = False
 ) -> Float[Array, "n 3 ..."]:
     """Jᵀ v, with J given by its columns C (n, 3 slots, k, …): a sum of k products, or
-    with ``reduce`` one reduction over k. Which one XLA fuses better depends on the
-    step around it (measured per solver, Panda, one arm shared by the lanes: the fixed-α
-    Jᵀ step 9.4 → 1.2 µs per lane-step as a reduction; DLS, LM and SDLS 2–2.5× slower)."""
+    with ``reduce`` one reduction over k (the rule: `_so3`'s docstring). Which one is
+    right depends on the step around it: the fixed-α Jᵀ step reads Jᵀe many times and
+    reduces; DLS, LM and SDLS read it once and add (measured: docs/performance.md)."""
     if reduce:
         return jnp.sum(C * v[None, None], axis=2)
     out = C[:, :, 0] * v[0]
@@ -303,7 +303,7 @@ class AbstractSettlingSolver(AbstractDifferentialSolver):
 
     def __check_init__(self):
         if not isinstance(self.settle, bool):
-            raise ValueError(f"settle must be True or False, got {self.settle!r}")
+            raise TypeError(f"settle must be True or False, got {self.settle!r}")
 
     def init(self, arm, goal, y):
         inf = jnp.full(goal.shape[1:], jnp.inf, y.dtype)

@@ -22,9 +22,7 @@ _SWEEPS = {3: 4, 6: 7}
 
 def gram(C: Float[Array, "n 3 k ..."]) -> list[list[Float[Array, "..."]]]:
     """JJᵀ for J given by its columns C (n, 3 slots, k, …), as a nested k×k list.
-    The entries are reductions: XLA keeps a reduction a fusion of its own, while a chain
-    of adds is fused into (and recomputed in) each of its uses — measured 3.5× slower per
-    step once the damping depends on e (LM)."""
+    The entries are reductions, read by many ops (the rule: `_so3`'s docstring)."""
     cols = C.reshape((-1,) + C.shape[2:])  # (m, k, …)
     k = cols.shape[1]
     A: list[list] = [[None] * k for _ in range(k)]
@@ -105,10 +103,8 @@ def spd_solve(A: list[list[Float[Array, "..."]]], b: Float[Array, "k ..."]):
 def combine(
     U: list[list[Float[Array, "..."]]], coef: list[Float[Array, "..."]]
 ) -> Float[Array, "3 ..."]:
-    """Σₖ coefₖ uₖ, the eigenvectors weighted, summed as a reduction over k: XLA keeps a
-    reduction a fusion of its own, so the Jacobi rotations are computed once, where a
-    sum of adds would be inlined into (and the rotations recomputed in) every use of the
-    result — measured 3.8× slower per pseudo-inverse step."""
+    """Σₖ coefₖ uₖ, the eigenvectors weighted, summed as a reduction over k, so that the
+    Jacobi rotations are computed once, not in every use of the result (`_so3`'s rule)."""
     k = len(U)
     terms = [jnp.stack([coef[j] * U[i][j] for i in range(k)]) for j in range(k)]
     return jnp.sum(jnp.stack(terms), axis=0)

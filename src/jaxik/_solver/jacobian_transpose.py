@@ -1,4 +1,4 @@
-"""The seed's method: Jacobian transpose, Δq = α Jᵀ e."""
+"""The report's method: Jacobian transpose, Δq = α Jᵀ e."""
 
 from typing import ClassVar, Literal
 
@@ -16,12 +16,12 @@ class JacobianTranspose(AbstractSettlingSolver):
     ``alpha`` is a fixed step, or ``"buss"`` for Buss's (2004) greedy step
     α = ⟨e, JJᵀe⟩ / ⟨JJᵀe, JJᵀe⟩, the α that minimises ‖e − α JJᵀ e‖² under the
     linearisation. Buss caps the step at 30° (``max_step``). Jᵀ is cheap but converges
-    linearly; on a short budget it leaves the seed's "gap" between goal and effector.
+    linearly; on a short budget it leaves the report's "gap" between goal and effector.
     A fixed ``alpha`` may be a JAX scalar: it is then data, and changing it does not
     recompile (the interactive viewer relies on this).
     """
 
-    alpha: float | jax.Array | Literal["buss"] = "buss"
+    alpha: float | jax.Array | Literal["buss"] = 0.05
     jacobian: str = "analytic"
     max_step: float | None = 0.5235987755982988  # 30°, Buss's MaxAngleJtranspose
     clamp: float | None = None

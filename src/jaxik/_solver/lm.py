@@ -65,7 +65,7 @@ class LevenbergMarquardt(AbstractDifferentialSolver):
             if value < 1:
                 raise ValueError(f"{name} must be ≥ 1 (LM's damping adaptation), got {value}")
         if not isinstance(self.curvature, bool):
-            raise ValueError(f"curvature must be True or False, got {self.curvature!r}")
+            raise TypeError(f"curvature must be True or False, got {self.curvature!r}")
 
     def spin_rows(self):
         return self.curvature
@@ -79,8 +79,7 @@ class LevenbergMarquardt(AbstractDifferentialSolver):
 
     def evaluate_and_step(self, arm, goal, y, state):
         frame, e, err = self.evaluate(arm, goal, y)
-        # from ‖e‖² as a reduction, not from err (a chain of adds that XLA would inline
-        # into each of the step's uses of λ²: the Panda's pose step cost 33% more so)
+        # ‖e‖² as a reduction, not from err's chain of adds (`_so3`'s rule)
         sq = jnp.sum(e * e, axis=0)
         up, down = jnp.asarray(self.up, y.dtype), jnp.asarray(self.down, y.dtype)
         factor = jnp.where(sq > state.sq, state.factor * up, state.factor / down)
@@ -91,9 +90,7 @@ class LevenbergMarquardt(AbstractDifferentialSolver):
 
     def lam2(self, e):
         """Chan's λ² = μ‖e‖² (μ carrying f) + √tiny."""
-        # ‖e‖² as a reduction, not a chain of adds: with one arm shared by the lanes (a
-        # Panda) the chain made XLA's fused step 5.4× slower (7.0 → 1.3 µs per
-        # lane-step; a barrier on the chain does not help, the reduction does)
+        # ‖e‖² as a reduction: λ² is read by every op of the step (`_so3`'s rule)
         sq = jnp.sum(e * e, axis=0)
         return jnp.asarray(self.mu, e.dtype) * sq + jnp.finfo(e.dtype).tiny ** 0.5
 

@@ -1,4 +1,4 @@
-"""`jaxik view`: the seed's interactive arm in a web browser, drawn with viser.
+"""`jaxik view`: the report's interactive arm in a web browser, drawn with viser.
 
 The viewer owns no IK logic: it draws a `Session` (`session.py`) and forwards the
 user's edits to it. The target is a drag gizmo (with rotation rings for a pose target,
@@ -87,7 +87,7 @@ def _align(u: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 #: The axis of each joint shape as viser draws it: a hinge's disc about z, a slider's
-#: block along y (the seed's axes, so the seed's arm needs no extra turn).
+#: block along y (the report's axes, so the report's arm needs no extra turn).
 _SHAPE_AXIS = {"H": np.array([0.0, 0.0, 1.0]), "P": np.array([0.0, 1.0, 0.0])}
 
 
@@ -224,14 +224,14 @@ class Viewer:
     # -- scene -----------------------------------------------------------------------
     def _build_scene(self) -> None:
         scene, s = self.server.scene, self.session
-        if s.specs is not None:  # the seed's arm, y up
+        if s.specs is not None:  # the report's arm, y up
             reach = sum(x.length + max(x.upper, 0.0) * (x.type == "P") for x in s.specs)
             self._size = 1.0
             scene.set_up_direction("+y")
             scene.add_grid("/grid", width=2 * reach, height=2 * reach, plane="xz", cell_size=0.25)
             self.server.initial_camera.position = (0.5 * reach, 0.8 * reach, 1.3 * reach)
             self.server.initial_camera.look_at = (0.0, 0.35 * reach, 0.0)
-        else:  # a URDF arm: z up (REP 103); shapes scaled to its reach (the seed's is 3)
+        else:  # a URDF arm: z up (REP 103); shapes scaled to its reach (the report's is 3)
             reach = s.arm.reach()
             self._size = reach / 3.0
             scene.set_up_direction("+z")
@@ -402,10 +402,10 @@ class Viewer:
             self.solver = gui.add_dropdown("solver", offered, initial_value=s.solver_name)
             self.alpha = gui.add_number("α (jt)", s.alpha, min=1e-6, step=0.01)
             self.damping = gui.add_number("λ (dls)", s.damping, min=1e-6, step=0.01)
-            self.steps = gui.add_slider("steps / frame", 1, 100, 1, min(s.steps, 100))
+            self.max_steps = gui.add_slider("max steps / frame", 1, 100, 1, min(s.max_steps, 100))
             self.tol = gui.add_number("tolerance", s.tol, min=1e-12, step=1e-6)
             self.live = gui.add_checkbox("solve continually", True)
-        for handle in (self.solver, self.alpha, self.damping, self.steps, self.tol):
+        for handle in (self.solver, self.alpha, self.damping, self.max_steps, self.tol):
             handle.on_update(lambda _: self._guarded(self._on_solver))
         with gui.add_folder("Keys and replay"):
             buttons = {
@@ -488,7 +488,7 @@ class Viewer:
             self.solver.value,
             alpha=self.alpha.value,
             damping=self.damping.value,
-            steps=int(self.steps.value),
+            max_steps=int(self.max_steps.value),
             tol=self.tol.value,
         )
 

@@ -9,11 +9,11 @@ No recompiles while the user plays: the arm is held with ``code=None`` (joint ty
 integer data; limits and lengths float data), the solver's α and λ are JAX scalars, and
 the steps per frame and the tolerance are arrays. A type change, a new limit, a new α or
 a new step count reuses the compiled frame; only choosing another solver compiles, once
-per solver. A frame is the seed's "continual solving": up to ``steps`` solver steps from
+per solver. A frame is the report's "continual solving": up to ``max_steps`` solver steps from
 the current pose towards the target (`_motion.frame`), so the Jacobian transpose's gap
 between target and effector shows while the target moves.
 
-A session holds either the seed's editable arm (joint specs, ``Session("BHH")``) or a
+A session holds either the report's editable arm (joint specs, ``Session("BHH")``) or a
 fixed arm — a URDF chain, ``Session(arm=Arm.from_urdf(...))`` — whose joints come from
 its file. With ``pose=True`` the target is a full tip pose (position and orientation:
 the packed goal of `_goal`) and only the solvers that take pose goals are offered.
@@ -41,12 +41,12 @@ from .._arm import (
 from .._kinematics import frames
 from .._limits import project
 from .._motion import Motion, animate, frame
-from .._solve import DEFAULT_TOL, get_solver
+from .._registry import LIVE_SOLVERS, get_solver
+from .._solve import DEFAULT_TOL
 from .._solver import AbstractSolver, DampedLeastSquares, JacobianTranspose
+from .._vocabulary import DEFAULT_SOLVER
 
 JOINT_TYPES = ("H", "P", "B")
-#: The solvers the viewer offers (short names of `jaxik.SOLVERS`).
-LIVE_SOLVERS = ("jt", "jt-buss", "pinv", "dls", "sdls", "lm", "ccd", "fabrik")
 MAX_STEPS_PER_FRAME = 10_000
 #: A ball joint's two kinds of limit: |ω| ≤ angle, or a swing cone and a twist range.
 BALL_KINDS = ("angle", "swing-twist")
@@ -74,7 +74,7 @@ class JointSpec:
 
     @classmethod
     def default(cls, joint_type: str, length: float = 1.0, limited: bool = True) -> "JointSpec":
-        """The seed's limits for a joint type: hinge ±150°, prismatic ±0.5, ball 120°."""
+        """The report's limits for a joint type: hinge ±150°, prismatic ±0.5, ball 120°."""
         if joint_type == "P":
             lo, hi = DEFAULT_PRISMATIC_LIMITS
         else:
@@ -184,16 +184,16 @@ class Session:
         *,
         arm: Arm | None = None,
         pose: bool = False,
-        solver: str = "jt-buss",
+        solver: str = DEFAULT_SOLVER,
         alpha: float = 0.05,
         damping: float = 0.05,
-        steps: int = 10,
+        max_steps: int = 10,
         tol: float = DEFAULT_TOL,
         frames: int = 60,
         dtype=None,
     ):
         if not isinstance(pose, bool):
-            raise ValueError(f"pose must be True or False, got {pose!r}")
+            raise TypeError(f"pose must be True or False, got {pose!r}")
         self.pose = pose
         self.specs: tuple[JointSpec, ...] | None
         if arm is None:
@@ -210,10 +210,10 @@ class Session:
             if self.dtype != arm.dtype:
                 raise ValueError(f"dtype {self.dtype} does not match the arm's {arm.dtype}")
             self.specs, self.arm = None, arm
-        self.solver_name, self.alpha, self.damping = "jt-buss", 0.05, 0.05
-        self.steps, self.tol = 10, DEFAULT_TOL
-        self.solver: AbstractSolver = get_solver("jt-buss")
-        self.set_solver(solver, alpha=alpha, damping=damping, steps=steps, tol=tol)
+        self.solver_name, self.alpha, self.damping = DEFAULT_SOLVER, 0.05, 0.05
+        self.max_steps, self.tol = 10, DEFAULT_TOL
+        self.solver: AbstractSolver = get_solver(DEFAULT_SOLVER)
+        self.set_solver(solver, alpha=alpha, damping=damping, max_steps=max_steps, tol=tol)
         self.frames = _frames(frames)
         self.start: Key | None = None
         self.end: Key | None = None
@@ -235,7 +235,7 @@ class Session:
 
     @property
     def editable(self) -> bool:
-        """Whether the joints can be edited (the seed's arm; not a fixed URDF arm)."""
+        """Whether the joints can be edited (the report's arm; not a fixed URDF arm)."""
         return self.specs is not None
 
     @property
@@ -326,12 +326,13 @@ class Session:
         *,
         alpha: float | None = None,
         damping: float | None = None,
-        steps: int | None = None,
+        max_steps: int | None = None,
         tol: float | None = None,
     ) -> None:
         """Choose the live solver (`LIVE_SOLVERS`) and its settings: ``alpha`` (Jᵀ's
-        fixed step), ``damping`` (DLS's λ), ``steps`` per frame, ``tol`` (stop a frame at
-        error ≤ tol). α, λ, steps and tol are data: changing them does not recompile."""
+        fixed step), ``damping`` (DLS's λ), ``max_steps`` a frame, ``tol`` (stop a frame
+        at error ≤ tol). α, λ, max_steps and tol are data: changing them does not
+        recompile."""
         name = self.solver_name if name is None else name
         offered = live_solvers(self.pose)
         if name not in offered:
@@ -342,8 +343,8 @@ class Session:
         damping = self.damping if damping is None else damping
         damping = checks.number("λ (damping)", damping, positive=True)
         tol = checks.number("tolerance", self.tol if tol is None else tol, positive=True)
-        steps = self.steps if steps is None else steps
-        steps = checks.integer("steps per frame", steps, most=MAX_STEPS_PER_FRAME)
+        max_steps = self.max_steps if max_steps is None else max_steps
+        max_steps = checks.integer("max_steps", max_steps, most=MAX_STEPS_PER_FRAME)
         if name == "jt":
             solver: AbstractSolver = JacobianTranspose(alpha=jnp.asarray(alpha, self.dtype))
         elif name == "dls":
@@ -351,7 +352,7 @@ class Session:
         else:
             solver = get_solver(name)
         self.solver_name, self.alpha, self.damping = name, alpha, damping
-        self.steps, self.tol, self.solver = int(steps), tol, solver
+        self.max_steps, self.tol, self.solver = int(max_steps), tol, solver
         self._moved = True
 
     def move_target(self, goal, rotation=None) -> None:
@@ -383,7 +384,7 @@ class Session:
         return jnp.asarray(_goal.pack(T, 1.0), self.dtype)  # type: ignore[arg-type]
 
     def step(self) -> bool:
-        """One frame: up to ``steps`` solver steps from the current pose towards the
+        """One frame: up to ``max_steps`` solver steps from the current pose towards the
         target. Returns whether the pose changed (False once converged or stalled)."""
         if not self._moved:  # nothing changed since a frame that did not move the arm
             return False
@@ -392,7 +393,7 @@ class Session:
             self.arm,
             self._packed_goal(),
             self.q,
-            jnp.asarray(self.steps, jnp.int32),
+            jnp.asarray(self.max_steps, jnp.int32),
             jnp.asarray(self.tol, self.dtype),
         )
         self.q = q
@@ -445,7 +446,7 @@ class Session:
             mode=mode,
             pose=self.pose,
             solver=self.solver,
-            steps=self.steps,
+            max_steps=self.max_steps,
             tol=self.tol,
         )
         self.show(0)
