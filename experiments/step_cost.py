@@ -1,4 +1,4 @@
-"""What one solver step costs, alone: `evaluate_and_step` compiled on its own over a
+"""What one solver step costs, alone: `step` compiled on its own over a
 benchmark problem (default: the mixed 27-code batch), lanes-last as the driver runs it
 (a problem's one arm shared by every lane, a mixed batch's arms one per lane), float32,
 one device.
@@ -28,7 +28,7 @@ def measure(name: str, n: int, problem: str) -> str:
     s = jk.get_solver(name)
 
     def step(L, g, q):
-        return s.evaluate_and_step(L, g, q, s.init(L, g, q))
+        return s.step(L, g, q, s.init(L, g, q))
 
     compiled = jax.jit(step).lower(L, goals, q).compile()
     text = compiled.as_text()

@@ -25,7 +25,7 @@ class Scripted(jk.AbstractSolver):
         residual = goal[1] - (3.0 + y[0, 0] + y[1, 0] + y[2, 0])
         y1 = y.at[:, 0].add((1.0 - self.factor) * residual / 3.0)
         y1 = jnp.where(state + 1 == self.nan_at, jnp.nan, y1)
-        return y1, state + 1
+        return self.error(arm, goal, y), y1, state + 1
 
     def terminate(self, arm, goal, y, state):
         return jnp.zeros(goal.shape[1:], bool)

@@ -23,7 +23,7 @@ def one_step(arms, goals, q0):
     """One FABRIK step from q0, lanes-last as the driver calls it (no best-iterate)."""
     solver, arm = jk.ForwardAndBackwardReaching(), lanes(arms)
     g, y = jnp.asarray(goals).T, jnp.moveaxis(jnp.asarray(q0), 0, -1)
-    y_new, _ = solver.step(arm, g, y, solver.init(arm, g, y))
+    _, y_new, _ = solver.step(arm, g, y, solver.init(arm, g, y))
     return np.asarray(jnp.moveaxis(y_new, -1, 0))
 
 

@@ -46,7 +46,7 @@ def test_pseudo_inverse_direction_is_numpys_pinv():
     from jaxik import PseudoInverse
 
     C, e = _random_columns(12)
-    dq = np.asarray(PseudoInverse(rcond=0.01).direction(jnp.asarray(C), jnp.asarray(e)))
+    dq = np.asarray(PseudoInverse(rcond=0.01).direction(jnp.asarray(C), jnp.asarray(e), None))
     for b in range(C.shape[-1]):
         J = C[..., b].reshape(9, 3).T  # column (joint, slot) = C[joint, slot, :]
         ref = np.linalg.pinv(J, rcond=0.01) @ e[:, b]
@@ -61,7 +61,7 @@ def test_sdls_direction_is_buss_and_kims_from_the_svd():
 
     C, e = _random_columns(13)
     sdls = SelectivelyDampedLeastSquares()
-    dq = np.asarray(sdls.direction(jnp.asarray(C), jnp.asarray(e)))
+    dq = np.asarray(sdls.direction(jnp.asarray(C), jnp.asarray(e), None))
     for b in range(C.shape[-1]):
         J = C[..., b].reshape(9, 3).T
         U, S, Vt = np.linalg.svd(J, full_matrices=False)

@@ -113,7 +113,7 @@ def _reference_follow(solver, arm, goals, q, steps, tol):
         for _ in range(steps):
             if best_e <= tol:
                 break
-            y, state = solver.step(L, g[:, None], y, state)
+            _, y, state = solver.step(L, g[:, None], y, state)
             qk = solver.to_q(L, y)[..., 0]
             e = float(jnp.linalg.norm(g - jk.end_effector(arm, qk)))
             if e < best_e:

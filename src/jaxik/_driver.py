@@ -119,7 +119,7 @@ def _advance(solver, arm, goal, c: _Loop, static, tol, patience) -> _Loop:
     """One iteration of every live lane: evaluate the error at its iterate (from the
     solver's own FK), then stop the lane (the rule in the module docstring) or step."""
     full = eqx.combine(c.state, static)
-    err, y1, full1 = solver.evaluate_and_step(arm, goal, c.y, full)
+    err, y1, full1 = solver.step(arm, goal, c.y, full)
     q = solver.to_q(arm, c.y)
     live = c.active
     finite = jnp.isfinite(err) & jnp.isfinite(max_leading(jnp.abs(q)))
@@ -188,7 +188,7 @@ def attempt(
     final state hands on (`AbstractSolver.carry`).
 
     Each iteration evaluates the error at the lane's iterate — from the solver's own
-    forward kinematics (`evaluate_and_step`), one FK per step — then stops the lane or
+    forward kinematics (`AbstractSolver.step`), one FK per step — then stops the lane or
     takes the step; so a lane with budget K is evaluated K + 1 times and the pose it
     ends on is always scored."""
     loop, static = _start(solver, arm, goal, q, budget, tol, carried=carried)

@@ -178,7 +178,7 @@ def _flops_per_step(config: BenchConfig, dtype, problem) -> float:
     B = 1024
     L, goals, q = step_inputs(config, problem, B, dtype)
     lm = jk.get_solver("lm")
-    step = lambda L, g, q: lm.evaluate_and_step(L, g, q, lm.init(L, g, q))  # noqa: E731
+    step = lambda L, g, q: lm.step(L, g, q, lm.init(L, g, q))  # noqa: E731
     cost: Any = jax.jit(step).lower(L, goals, q).compile().cost_analysis()
     cost = cost[0] if isinstance(cost, list) else cost
     return float(cost["flops"]) / B

@@ -78,8 +78,13 @@ class AbstractSolver(eqx.Module):
         """The initial solver state at iterate y."""
 
     @abc.abstractmethod
-    def step(self, arm: Lanes, goal: Float[Array, "3 B"], y: Any, state: Any) -> tuple[Any, Any]:
-        """One iteration: the next iterate and state."""
+    def step(
+        self, arm: Lanes, goal: Float[Array, "3 B"], y: Any, state: Any
+    ) -> tuple[Float[Array, " B"], Any, Any]:
+        """The one method the driver calls each iteration: (‖r(q(y))‖, the next
+        iterate, the next state). The error is the goal's residual at y by the kernel's
+        FK (`error`), which a step that computes the FK anyway reuses; the driver
+        decides on it (stop, keep the best) — so it must be that, not an estimate."""
 
     @abc.abstractmethod
     def terminate(
@@ -97,13 +102,10 @@ class AbstractSolver(eqx.Module):
         last frame handed on (`carry`); by default `init`."""
         return self.init(arm, goal, y)
 
-    def evaluate_and_step(self, arm: Lanes, goal: Float[Array, "3 B"], y: Any, state: Any):
-        """(‖r(q(y))‖, next y, next state), r the goal's residual (`_goal.residual`):
-        what the driver calls each iteration. A solver whose step computes the FK anyway
-        overrides this to reuse it."""
-        e = _goal.residual(arm, goal, *chain(arm, self.to_q(arm, y)))
-        y1, state1 = self.step(arm, goal, y, state)
-        return _goal.norm(e), y1, state1
+    def error(self, arm: Lanes, goal: Float[Array, "3 B"], y: Any) -> Float[Array, " B"]:
+        """‖r(q(y))‖, r the goal's residual (`_goal.residual`) by the kernel's FK: the
+        error `step` returns, for a step that does not compute the FK itself."""
+        return _goal.norm(_goal.residual(arm, goal, *chain(arm, self.to_q(arm, y))))
 
 
 def unmoved(change: Float[Array, " B"], y: Float[Array, "n 3 B"]) -> Bool[Array, " B"]:
@@ -165,8 +167,9 @@ class AbstractDifferentialSolver(AbstractSolver):
     exactly on the manifold for ball joints (additive in ω with ``jacobian="autodiff"``).
     ``max_step`` caps the largest joint change of one step (the whole step is scaled,
     as in Buss's reference code); ``clamp`` caps ‖e‖ (Buss & Kim's target clamping).
-    A joint held at a box limit by the step is frozen for that step, and a ball joint
-    pushed outward on its angle limit keeps only the step's part along the limit sphere
+    A joint already at a box limit that the step pushes outward is frozen for that step
+    (the step is recomputed without it), and a ball joint on its angle limit pushed
+    outward keeps only the step's part along the limit sphere
     (one active-set pass, `tangent_at_rim`). The state is the size of the last step:
     the solve has stalled when it no longer moves q in floating point.
     """
@@ -185,18 +188,20 @@ class AbstractDifferentialSolver(AbstractSolver):
 
     @abc.abstractmethod
     def direction(
-        self, C: Float[Array, "n s k B"], e: Float[Array, "k B"]
+        self, C: Float[Array, "n s k B"], e: Float[Array, "k B"], state: Any
     ) -> Float[Array, "n s B"]:
         """The joint step Δq for the Jacobian's columns C and the (clamped) error e
         (k = 3 rows, or 6 for a pose goal; for a position goal 6 with `spin_rows`), in
-        C's slot layout: s = 3 slots per joint, or 1 for an arm without balls (`move`)."""
+        C's slot layout: s = 3 slots per joint, or 1 for an arm without balls (`move`).
+        ``state`` is the solver's per-lane state for this step (what `step` hands to
+        `move`: LM's damping factor, for one); a stateless rule ignores it."""
 
     def trial_direction(
-        self, C: Float[Array, "n s k B"], e: Float[Array, "k B"]
+        self, C: Float[Array, "n s k B"], e: Float[Array, "k B"], state: Any
     ) -> Float[Array, "n s B"]:
         """The trial step whose signs pick the joints a step pushes against their limits
         (the active set, `move`): `direction` unless a solver has a cheaper stand-in."""
-        return self.direction(C, e)
+        return self.direction(C, e, state)
 
     def spin_rows(self) -> bool:
         """Whether `direction` is given a position goal's columns with their angular
@@ -208,11 +213,8 @@ class AbstractDifferentialSolver(AbstractSolver):
         return jnp.full(goal.shape[1:], jnp.inf, y.dtype)
 
     def step(self, arm, goal, y, state):
-        return self.evaluate_and_step(arm, goal, y, state)[1:]
-
-    def evaluate_and_step(self, arm, goal, y, state):
         frame, e, err = self.evaluate(arm, goal, y)
-        y_new, change = self.move(arm, goal, y, frame, e, err)
+        y_new, change = self.move(arm, goal, y, frame, e, err, state=state)
         return err, y_new, change
 
     def evaluate(self, arm, goal, y):
@@ -223,9 +225,10 @@ class AbstractDifferentialSolver(AbstractSolver):
         e = _goal.residual(arm, goal, ps, Rs)
         return (ps, Rs), e, _goal.norm(e)
 
-    def move(self, arm, goal, y, frame, e, err, cap=None):
+    def move(self, arm, goal, y, frame, e, err, cap=None, state=None):
         """The next iterate from y (given `evaluate`'s values there) and the size of
-        the step. ``cap`` (per lane) replaces ``clamp`` as the bound on ‖e‖."""
+        the step. ``cap`` (per lane) replaces ``clamp`` as the bound on ‖e‖; ``state``
+        is handed to `direction`."""
         ps, Rs = frame
         cap = self.clamp if cap is None else cap
         if cap is not None:
@@ -249,7 +252,7 @@ class AbstractDifferentialSolver(AbstractSolver):
         # which 2n are zero (XLA does not fold a float times a zero).
         used = 3 if arm.has_balls else 1
         C, yu, lower, upper = C[:, :used], y[:, :used], arm.lower[:, :used], arm.upper[:, :used]
-        dq = self.trial_direction(C, e)
+        dq = self.trial_direction(C, e, state)
         # Active set, one pass: a joint at a box limit that the step pushes outward is
         # frozen (its column removed) and the step recomputed, so the other joints take
         # up its share instead of losing it to the projection.
@@ -261,7 +264,7 @@ class AbstractDifferentialSolver(AbstractSolver):
         manifold = self.jacobian != "autodiff"
         if axis is None and arm.has_balls:
             C = tangent_at_rim(arm, y, Rs if manifold else None, dq, C)
-        dq = jnp.where(blocked, 0.0, self.direction(C, e))
+        dq = jnp.where(blocked, 0.0, self.direction(C, e, state))
         if self.max_step is not None:
             biggest = max_leading(jnp.abs(dq))
             dq = dq * jnp.minimum(1.0, self.max_step / jnp.where(biggest > 0, biggest, 1.0))
@@ -313,7 +316,7 @@ class AbstractSettlingSolver(AbstractDifferentialSolver):
     def terminate(self, arm, goal, y, state):
         return unmoved(state.change, y)
 
-    def evaluate_and_step(self, arm, goal, y, state):
+    def step(self, arm, goal, y, state):
         frame, e, err = self.evaluate(arm, goal, y)
         sq, cap = state.sq, state.cap
         if self.settle:
@@ -325,5 +328,8 @@ class AbstractSettlingSolver(AbstractDifferentialSolver):
             # reachable goal's last steps (float32 near tol) would shrink for nothing
             floor = 16 * jnp.finfo(y.dtype).eps * (1 + _goal.norm(goal[:3]))
             cap = jnp.maximum(cap, jnp.minimum(floor, top))
-        y_new, change = self.move(arm, goal, y, frame, e, err, cap if self.settle else None)
-        return err, y_new, _Settling(change=change, sq=sq, cap=cap)
+        new = _Settling(change=state.change, sq=sq, cap=cap)
+        y_new, change = self.move(
+            arm, goal, y, frame, e, err, cap if self.settle else None, state=new
+        )
+        return err, y_new, eqx.tree_at(lambda s: s.change, new, change)

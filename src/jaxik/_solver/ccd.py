@@ -31,9 +31,6 @@ class CyclicCoordinateDescent(AbstractSolver):
         return jnp.full(goal.shape[1:], jnp.inf, y.dtype)
 
     def step(self, arm, goal, y, state):
-        return self.evaluate_and_step(arm, goal, y, state)[1:]
-
-    def evaluate_and_step(self, arm, goal, y, state):
         ps, Rs = chain(arm, y)
         E = ps[-1]
         err = norm(goal - E)

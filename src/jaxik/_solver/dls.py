@@ -65,5 +65,5 @@ class DampedLeastSquares(AbstractSettlingSolver):
         if not isinstance(self.damping, jax.core.Tracer):
             checks.number("damping λ", self.damping, positive=True)
 
-    def direction(self, C, e):
+    def direction(self, C, e, state):
         return damped_step(C, e, jnp.asarray(self.damping, e.dtype) ** 2)

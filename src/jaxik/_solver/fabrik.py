@@ -149,9 +149,6 @@ class ForwardAndBackwardReaching(AbstractSolver):
         return jnp.full(goal.shape[1:], jnp.inf, y.dtype)
 
     def step(self, arm, goal, y, state):
-        return self.evaluate_and_step(arm, goal, y, state)[1:]
-
-    def evaluate_and_step(self, arm, goal, y, state):
         n, t = y.shape[0], arm.joint_types
         rows = [y[j] for j in range(n)]
         ps, _ = chain(arm, y)

@@ -38,7 +38,7 @@ class JacobianTranspose(AbstractSettlingSolver):
         elif not isinstance(self.alpha, jax.core.Tracer):
             checks.number("alpha (a fixed step; or 'buss')", self.alpha, positive=True)
 
-    def direction(self, C, e):
+    def direction(self, C, e, state):
         if not isinstance(self.alpha, str):
             return jnp.asarray(self.alpha, e.dtype) * transpose_times(C, e, reduce=True)
         g = transpose_times(C, e)

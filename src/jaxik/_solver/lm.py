@@ -77,30 +77,31 @@ class LevenbergMarquardt(AbstractDifferentialSolver):
     def terminate(self, arm, goal, y, state):
         return unmoved(state.change, y)
 
-    def evaluate_and_step(self, arm, goal, y, state):
+    def step(self, arm, goal, y, state):
         frame, e, err = self.evaluate(arm, goal, y)
         # ‖e‖² as a reduction, not from err's chain of adds (`_so3`'s rule)
         sq = jnp.sum(e * e, axis=0)
         up, down = jnp.asarray(self.up, y.dtype), jnp.asarray(self.down, y.dtype)
         factor = jnp.where(sq > state.sq, state.factor * up, state.factor / down)
         factor = jnp.maximum(factor, 1.0)
-        damped = eqx.tree_at(lambda s: s.mu, self, jnp.asarray(self.mu, y.dtype) * factor)
-        y_new, change = damped.move(arm, goal, y, frame, e, err)
-        return err, y_new, _State(change=change, sq=sq, factor=factor)
+        new = _State(change=state.change, sq=sq, factor=factor)
+        y_new, change = self.move(arm, goal, y, frame, e, err, state=new)
+        return err, y_new, eqx.tree_at(lambda s: s.change, new, change)
 
-    def lam2(self, e):
-        """Chan's λ² = μ‖e‖² (μ carrying f) + √tiny."""
+    def lam2(self, e, state):
+        """Chan's λ² = f·μ‖e‖² + √tiny, f the lane's damping factor (``state.factor``)."""
         # ‖e‖² as a reduction: λ² is read by every op of the step (`_so3`'s rule)
         sq = jnp.sum(e * e, axis=0)
-        return jnp.asarray(self.mu, e.dtype) * sq + jnp.finfo(e.dtype).tiny ** 0.5
+        mu = jnp.asarray(self.mu, e.dtype) * state.factor
+        return mu * sq + jnp.finfo(e.dtype).tiny ** 0.5
 
-    def trial_direction(self, C, e):
+    def trial_direction(self, C, e, state):
         # the active set's trial step: Chan's, without the curvature passes (the
         # step's signs, not its length, are what the trial is for)
-        return damped_step(C[:, :, : e.shape[0]], e, self.lam2(e))
+        return damped_step(C[:, :, : e.shape[0]], e, self.lam2(e, state))
 
-    def direction(self, C, e):
-        lam2 = self.lam2(e)
+    def direction(self, C, e, state):
+        lam2 = self.lam2(e, state)
         k = e.shape[0]
         if C.shape[2] == k:  # a pose goal, or autodiff columns: Chan's damping alone
             return damped_step(C, e, lam2)

@@ -107,7 +107,7 @@ class Optimistix(AbstractSolver):
             u, s, _ = self.solver.step(self._fn, u, (a, g), {}, s, frozenset())
             return u, s
 
-        return per_lane(one, goal, y, state, arm=arm)
+        return self.error(arm, goal, y), *per_lane(one, goal, y, state, arm=arm)
 
     def terminate(self, arm, goal, y, state):
         def one(a, g, u, s):

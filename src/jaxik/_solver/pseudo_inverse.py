@@ -30,7 +30,7 @@ class PseudoInverse(AbstractSettlingSolver):
         if not 0 < self.rcond < 1:
             raise ValueError(f"rcond must lie in (0, 1), got {self.rcond}")
 
-    def direction(self, C, e):
+    def direction(self, C, e, state):
         w, U = eigh(gram(C))
         keep = resolved(w, self.rcond)
         coef = []

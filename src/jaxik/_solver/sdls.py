@@ -34,7 +34,7 @@ class SelectivelyDampedLeastSquares(AbstractSettlingSolver):
         if self.max_step is None or not self.max_step > 0:
             raise ValueError("SDLS needs a positive max_step (its γ_max)")
 
-    def direction(self, C, e):
+    def direction(self, C, e, state):
         gamma_max = self.max_step
         if gamma_max is None:  # excluded by __check_init__; narrows the type
             raise ValueError("SDLS needs a positive max_step (its γ_max)")
