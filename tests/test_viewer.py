@@ -161,3 +161,82 @@ def test_a_urdf_arm_with_a_pose_target_turns_the_target_and_draws_the_joint_axes
         assert v.wait_still(timeout=30) and v.last_error is None
     finally:
         v.close()
+
+
+# -- the gate: only the viewer's own pages load it or drive it ------------------------
+def _get(port: int, host_header: str, path: str = "/", cookie: str | None = None):
+    import http.client
+
+    c = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+    c.putrequest("GET", path, skip_host=True)
+    c.putheader("Host", host_header)
+    if cookie is not None:
+        c.putheader("Cookie", cookie)
+    c.endheaders()
+    r = c.getresponse()
+    r.read()
+    c.close()
+    return r.status, r.getheader("Set-Cookie")
+
+
+def _websocket(port: int, origin: str):
+    import viser
+    import websockets.sync.client as client
+
+    return client.connect(
+        f"ws://127.0.0.1:{port}",
+        origin=origin,
+        subprotocols=[f"viser-v{viser.__version__}"],
+        open_timeout=10,
+    )
+
+
+def test_a_foreign_origin_or_host_is_refused_and_moves_nothing(viewer):
+    """A websocket from another site's page, and a request under a foreign (DNS-rebound)
+    Host name, get 403 before viser sees them; the viewer's own origin gets through."""
+    import websockets.exceptions
+
+    port = viewer.server.get_port()
+    assert _get(port, f"127.0.0.1:{port}")[0] == 200
+    assert _get(port, f"localhost:{port}")[0] == 200
+    assert _get(port, "evil.example")[0] == 403
+    assert _get(port, f"evil.example:{port}")[0] == 403
+    with _websocket(port, f"http://localhost:{port}"):
+        pass
+    goal = viewer.session.goal.copy()
+    for origin in ("http://evil.example", f"http://evil.example:{port}", "null"):
+        with pytest.raises(websockets.exceptions.InvalidStatus, match="403"):
+            _websocket(port, origin)
+    np.testing.assert_array_equal(viewer.session.goal, goal)
+
+
+def test_off_loopback_every_request_needs_the_token():
+    v = Viewer(Session("HHH"), host="0.0.0.0", port=free_port())
+    try:
+        port, token = v.server.get_port(), v.gate.token
+        assert token and v.url.endswith(f"/?token={token}")
+        here = f"127.0.0.1:{port}"
+        assert _get(port, here)[0] == 403
+        assert _get(port, here, "/?token=wrong")[0] == 403
+        status, cookie = _get(port, here, f"/?token={token}")
+        assert status == 200 and cookie.startswith(f"jaxik-token={token};")
+        assert _get(port, here, cookie=cookie.split(";")[0])[0] == 200
+        assert _get(port, here, cookie="jaxik-token=guess")[0] == 403
+    finally:
+        v.close()
+
+
+def test_a_busy_port_moves_to_the_next_free_one_and_the_last_busy_port_is_one_line():
+    import socket
+
+    from jaxik._viewer.server import check_address
+
+    with socket.create_server(("127.0.0.1", 0)) as taken:
+        busy = taken.getsockname()[1]
+        assert check_address("127.0.0.1", busy) > busy
+    try:
+        last = socket.create_server(("127.0.0.1", 65535))
+    except OSError:
+        pytest.skip("port 65535 is in use on this machine")
+    with last, pytest.raises(ValueError, match="no free port on '127.0.0.1' from 65535"):
+        check_address("127.0.0.1", 65535)

@@ -12,6 +12,7 @@ logged, never raised into viser, so the server keeps running.
 """
 
 import contextlib
+import errno
 import math
 import socket
 import sys
@@ -23,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from .. import _checks as checks
+from .gate import Gate, guarding, is_loopback
 from .session import BALL_KINDS, Session, live_solvers
 
 #: Joint colours by type (hinge, prismatic, ball) — the legend in the GUI says the same.
@@ -91,19 +93,23 @@ def _align(u: np.ndarray, v: np.ndarray) -> np.ndarray:
 _SHAPE_AXIS = {"H": np.array([0.0, 0.0, 1.0]), "P": np.array([0.0, 1.0, 0.0])}
 
 
-def check_address(host: str, port: int) -> None:
-    """ValueError unless a server can listen on ``host`` (port 0: any free port). viser
-    itself would retry a failing address on port after port; a busy port is fine (viser
-    takes the next free one and `Viewer.url` says which)."""
+def check_address(host: str, port: int) -> int:
+    """The port to serve on: ``port`` itself, or where it is busy the next free one (0:
+    any free port; `Viewer.url` says which); a ValueError unless a server can listen on
+    ``host`` and some port from ``port`` to 65535 is free. (viser would retry a busy
+    port on the next one itself, past 65535 into a traceback in its thread.)"""
     if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
         raise ValueError(f"port must be 0…65535, got {port!r}")
-    try:
-        with socket.create_server((host, 0)):
-            pass
-    except OSError as exc:
-        raise ValueError(f"cannot serve on host {host!r}: {exc.strerror or exc}") from None
-    except OverflowError as exc:
-        raise ValueError(f"cannot serve on host {host!r}: {exc}") from None
+    for p in [0] if port == 0 else range(port, 65536):
+        try:
+            with socket.create_server((host, p)):
+                return p
+        except OverflowError as exc:
+            raise ValueError(f"cannot serve on host {host!r}: {exc}") from None
+        except OSError as exc:
+            if p == 0 or exc.errno != errno.EADDRINUSE:
+                raise ValueError(f"cannot serve on host {host!r}: {exc.strerror or exc}") from None
+    raise ValueError(f"no free port on {host!r} from {port} to 65535")
 
 
 class _JointControls:
@@ -196,7 +202,7 @@ class Viewer:
         log: Callable[[str], Any] | None = None,
     ):
         viser = _import_viser()
-        check_address(host, port)
+        port = check_address(host, port)
         if not rate > 0:
             raise ValueError(f"rate must be > 0 frames per second, got {rate!r}")
         self.session = session
@@ -206,7 +212,10 @@ class Viewer:
         self._playing = False
         self._frame = 0
         self.last_error: str | None = None
-        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        #: Who may load and drive the viewer (`gate`): its own pages only.
+        self.gate = Gate(host, lambda: self.server.get_port())
+        with guarding(self.gate):
+            self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self._build_scene()
         self._build_gui()
         self.redraw()
@@ -219,7 +228,9 @@ class Viewer:
     def url(self) -> str:
         host = self.server.get_host()
         host = "127.0.0.1" if host in ("0.0.0.0", "") else host
-        return f"http://{host}:{self.server.get_port()}"
+        host = f"[{host}]" if ":" in host else host
+        token = "" if self.gate.token is None else f"/?token={self.gate.token}"
+        return f"http://{host}:{self.server.get_port()}{token}"
 
     # -- scene -----------------------------------------------------------------------
     def _build_scene(self) -> None:
@@ -578,6 +589,13 @@ class Viewer:
 def serve(session: Session, host: str, port: int) -> None:
     """Run the viewer until Ctrl-C (the CLI's `jaxik view`)."""
     t0 = time.perf_counter()
+    if not is_loopback(host):
+        print(
+            f"jaxik: warning: serving on {host}, which other machines can reach; the URL "
+            "below carries the access token every request needs",
+            file=sys.stderr,
+            flush=True,
+        )
     viewer = Viewer(session, host, port)
     viewer.set_target(session.goal)  # compile the first frame before anyone drags
     busy = f" (port {port} was busy)" if port and viewer.server.get_port() != port else ""
