@@ -143,13 +143,17 @@ def _replace(old: str, new: str) -> str:
         ("<robot><link", "tool", None, "not valid XML"),
         ("<model/>", "tool", None, "root element is <robot>"),
         ("/no/such/file.urdf", "tool", None, "no URDF file at '/no/such/file.urdf'"),
-        (3.0, "tool", None, "a file path or an XML string"),
     ],
 )  # fmt: skip
 def test_urdf_errors_name_the_problem(source, tip, base, message):
     with pytest.raises(ValueError, match=None) as err:
         jk.Arm.from_urdf(source, tip=tip, base=base)
     assert message in str(err.value)
+
+
+def test_a_source_of_the_wrong_type_is_a_type_error():
+    with pytest.raises(TypeError, match="a file path, XML text or bytes, got float"):
+        jk.Arm.from_urdf(3.0, tip="tool")
 
 
 def test_a_urdf_file_path_and_bad_dtype(tmp_path):
@@ -196,3 +200,32 @@ def test_the_benchmarks_pruned_chain_keeps_the_tip_pose(tmp_path):
     assert "finger" not in text and text.count("<joint") == 9  # 7 moving, 2 fixed
     q = chain.goals(seed=4, count=1)[1][0]
     np.testing.assert_allclose(np.asarray(jk.end_pose(pruned, q)), chain.fk(q[None])[0], atol=1e-12)
+
+
+@pytest.mark.parametrize("encoding", ["utf-8", "utf-16", "iso-8859-1"])
+def test_a_file_in_its_declared_encoding_with_stray_bytes_reads_as_the_text(tmp_path, encoding):
+    """A URDF file is handed to the XML parser as bytes, which follows its declaration
+    (as pybullet's reader does); a trailing NUL byte and CRLF line ends are read too."""
+    text = SAMPLE.replace('<robot name="sample">', '<robot name="sample"><!-- Müller -->')
+    declared = f'<?xml version="1.0" encoding="{encoding}"?>\n' + text.replace("\n", "\r\n")
+    data = declared.encode(encoding) + (b"\x00" if encoding != "utf-16" else b"")
+    path = tmp_path / f"arm-{encoding}.urdf"
+    path.write_bytes(data)
+    want = jk.Arm.from_urdf(SAMPLE, tip="tool")
+    for source in (str(path), data):
+        got = jk.Arm.from_urdf(source, tip="tool")
+        assert got.code == want.code
+        for name in ("axes", "links", "lower", "upper", "base", "tip"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+
+
+def test_an_axis_of_huge_entries_is_its_direction_and_undecodable_bytes_are_one_line():
+    huge = SAMPLE.replace('<axis xyz="1 0 0"/>', '<axis xyz="1e308 1e308 0"/>')
+    arm = jk.Arm.from_urdf(huge, tip="tool")
+    plain = jk.Arm.from_urdf(
+        SAMPLE.replace('<axis xyz="1 0 0"/>', '<axis xyz="1 1 0"/>'), tip="tool"
+    )
+    np.testing.assert_allclose(arm.axes, plain.axes, atol=1e-15)
+    bad = b'<?xml version="1.0" encoding="utf-8"?>\n<robot name="\xff\xfe"/>'
+    with pytest.raises(ValueError, match="not valid XML|cannot be decoded"):
+        jk.Arm.from_urdf(bad, tip="tool")

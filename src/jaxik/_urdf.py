@@ -57,23 +57,30 @@ def rpy_matrix(rpy) -> np.ndarray:
 
 
 def _root(source) -> ET.Element:
-    text = None
+    """The <robot> element of a file path, XML text or bytes. A file is read as bytes and
+    handed to the XML parser, which follows its declared encoding (UTF-16, ISO-8859-1,
+    …) as pybullet's reader does; trailing NUL bytes of a UTF-8 file are dropped."""
+    data: str | bytes
     if isinstance(source, bytes):
-        text = source.decode()
+        data = source
     elif isinstance(source, str) and source.lstrip().startswith("<"):
-        text = source
+        data = source
     elif isinstance(source, str | os.PathLike):
         if not os.path.isfile(source):
             raise ValueError(f"no URDF file at {os.fspath(source)!r}")
-        with open(source, encoding="utf-8") as f:
-            text = f.read()
+        with open(source, "rb") as f:
+            data = f.read()
     else:
         kind = type(source).__name__
-        raise ValueError(f"a URDF source is a file path or an XML string, got {kind}")
+        raise TypeError(f"a URDF source is a file path, XML text or bytes, got {kind}")
+    if isinstance(data, bytes) and not data.startswith((b"\xff\xfe", b"\xfe\xff")):
+        data = data.rstrip(b"\x00")
     try:
-        root = ET.fromstring(text)
+        root = ET.fromstring(data)
     except ET.ParseError as err:
         raise ValueError(f"the URDF is not valid XML: {err}") from None
+    except (UnicodeError, LookupError) as err:
+        raise ValueError(f"the URDF's text cannot be decoded: {err}") from None
     if root.tag != "robot":
         raise ValueError(f"a URDF's root element is <robot>, got <{root.tag}>")
     return root
@@ -167,6 +174,7 @@ def parse(source, *, tip: str, base: str | None = None) -> Chain:
         if kind == "fixed":
             continue
         axis = _numbers(j.find("axis"), "xyz", (1, 0, 0), where)
+        axis = axis / max(np.max(np.abs(axis)), 1e-300)  # no overflow in the norm
         norm = np.linalg.norm(axis)
         if not norm > 0:
             raise ValueError(f"{where}: its axis must be non-zero")
