@@ -92,6 +92,21 @@ def test_plot_on_malformed_results_is_one_line_and_keeps_old_figures(
     assert not [p for p in os.listdir(folder) if p.startswith(".jaxik-plots")]
 
 
+def test_plot_into_a_folder_it_cannot_write_is_one_line(sweep_dir, capsys, monkeypatch):
+    """(A read-only folder, as root can write anywhere: the temporary folder refused.)"""
+    import tempfile
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "mkdtemp", refuse)
+    assert main(["plot", str(sweep_dir)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        f"jaxik: error: cannot write the figures into {str(sweep_dir)!r}: Permission denied"
+    ]
+
+
 def test_same_seed_same_results(sweep_dir, tmp_path):
     out = tmp_path / "again"
     assert main(["sweep", *TINY, "--out", str(out)]) == 0

@@ -415,6 +415,19 @@ def test_a_wrong_type_or_keyword_raises_type_error(call, match):
         call(arm, jnp.asarray([1.0, 1.0, 1.0]))
 
 
+def test_a_non_finite_goal_under_jit_is_a_nonfinite_lane_and_a_scalar_q0_is_refused():
+    """Concrete goals are checked at the call (ValueError); under jit a NaN goal cannot
+    be, and its lane ends NONFINITE with a NaN error, the other lanes untouched."""
+    arm = jk.Arm.from_code("BHH")
+    goals = jnp.asarray([[jnp.nan, 1.0, 1.0], [1.0, 1.0, 1.0]])
+    sol = jax.jit(lambda g: jk.solve_batch(arm, g))(goals)
+    assert int(sol.result[0]) == jk.Result.NONFINITE and bool(jnp.isnan(sol.error[0]))
+    assert bool(sol.converged[1]) and not bool(sol.converged[0])
+    assert bool(jk.within_limits(arm, sol.q[0]))
+    with pytest.raises(ValueError, match=r"q0 must have shape \(batch, n, 3\)"):
+        jk.solve_batch(arm, goals[1:], q0=0.5)
+
+
 def test_options_pass_as_one_object_or_as_keywords_alike():
     arm = jk.Arm.from_code("BHH")
     goal = jnp.asarray([1.0, 1.2, 0.8])

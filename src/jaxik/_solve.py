@@ -156,9 +156,8 @@ def _float_input(name: str, x, dtype, shape_text: str, ndim: int) -> Array:
         and not isinstance(x, list | tuple | float | int)
     ):
         raise ValueError(f"{name} dtype {arr.dtype} does not match the arm's {jnp.dtype(dtype)}")
-    if isinstance(arr, jax.core.Tracer):
-        arr = arr.astype(dtype)
-        return eqx.error_if(arr, ~jnp.all(jnp.isfinite(arr)), f"{name} must be finite")
+    if isinstance(arr, jax.core.Tracer):  # a value under jit: a non-finite one is
+        return arr.astype(dtype)  # the driver's NONFINITE result, with a NaN error
     if not np.isfinite(arr).all():
         rows = arr.reshape(len(arr), int(np.prod(arr.shape[1:]))) if ndim > 1 else arr[None]
         bad = ~np.isfinite(rows).all(axis=-1)
@@ -250,7 +249,8 @@ def prepare_batch(
         else:
             q0 = jnp.broadcast_to(arms.default_pose(), (batch, n, 3))
     else:
-        q0 = _float_input("q0", q0, arms.dtype, "(batch, n, 3) or (batch, n_dof)", jnp.ndim(q0))
+        nd = jnp.ndim(q0) if jnp.ndim(q0) in (2, 3) else 3  # else: the shape error below
+        q0 = _float_input("q0", q0, arms.dtype, "(batch, n, 3) or (batch, n_dof)", nd)
         if q0.shape[0] != batch:
             raise ValueError(f"q0 has {q0.shape[0]} rows for {batch} goals")
         if q0.shape[1:] != (n, 3):

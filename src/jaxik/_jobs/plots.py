@@ -222,7 +222,10 @@ def plot_results(folder: str) -> list[str]:
     made in a temporary folder beside them and moved in only when all are made, so files
     of the wrong shape leave the old figures as they were (and a one-line ValueError)."""
     results, hist, poses = load(folder)
-    tmp = tempfile.mkdtemp(prefix=".jaxik-plots-", dir=folder)
+    try:
+        tmp = tempfile.mkdtemp(prefix=".jaxik-plots-", dir=folder)
+    except OSError as exc:
+        raise ValueError(f"cannot write the figures into {folder!r}: {exc.strerror}") from None
     try:
         try:
             convergence(results, hist, tmp)

@@ -213,7 +213,10 @@ def _lock(path: str, out: str, job: str) -> str:
     """Claim ``path`` for this run: a lock file beside it, made atomically; another
     running job's lock is a one-line refusal naming that job, a dead one's is taken."""
     lock = _lock_path(path)
-    os.makedirs(os.path.dirname(path), exist_ok=True)
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"cannot write to --out {out!r}: {exc.strerror}") from None
     for _ in range(2):
         try:
             fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
