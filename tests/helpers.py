@@ -3,6 +3,7 @@
 import signal
 import subprocess
 import sys
+import types
 
 import jax
 import jax.numpy as jnp
@@ -151,6 +152,27 @@ def numpy_within_limits(arm: jk.Arm, q, slack: float = 1e-9) -> bool:
                 off = (tau - mid + np.pi) % (2 * np.pi) - np.pi
                 if abs(off) > half + slack:
                     return False
+    return True
+
+
+_LIMIT_FIELDS = (
+    "joint_types", "lower", "upper", "ball_limit", "swing_limit", "twist_lower", "twist_upper",
+    "links",
+)  # fmt: skip
+
+
+def numpy_all_within(arms, qs, slack: float | None = None) -> bool:
+    """`numpy_within_limits` for every pose of a batch (B, n, 3): one arm shared, or a
+    stacked batch (one arm a pose). ``slack`` defaults to the poses' rounding."""
+    qs = np.asarray(qs)
+    if slack is None:
+        slack = 1e-9 if qs.dtype == np.float64 else 1e-5
+    fields = {f: np.asarray(getattr(arms, f)) for f in _LIMIT_FIELDS}
+    stacked = fields["joint_types"].ndim == 2
+    for b, q in enumerate(qs):
+        one = types.SimpleNamespace(**{f: (v[b] if stacked else v) for f, v in fields.items()})
+        if not numpy_within_limits(one, q, slack):
+            return False
     return True
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import jaxik as jk
-from helpers import CODES, key, numpy_effector
+from helpers import CODES, key, numpy_all_within, numpy_effector
 
 pytestmark = pytest.mark.xdist_group("ccd")
 
@@ -54,7 +54,7 @@ def test_a_sweep_never_increases_the_error_and_limits_hold(batch):
     h = np.asarray(sol.history)
     assert np.all(np.diff(h, axis=1) <= 0.0)
     assert np.all(h[:, -1] < h[:, 0])  # and every lane made progress
-    assert bool(jnp.all(jax.vmap(jk.within_limits)(arms, sol.q)))
+    assert numpy_all_within(arms, sol.q)
     err = np.linalg.norm(numpy_effector(arms, np.asarray(sol.q)) - np.asarray(goals), axis=1)
     assert np.mean(err <= jk.DEFAULT_TOL) > 0.8  # most lanes without a restart
 

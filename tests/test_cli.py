@@ -7,7 +7,7 @@ import os
 import numpy as np
 import pytest
 
-from helpers import URDF_SAMPLE, assert_cli_error
+from helpers import URDF_SAMPLE, assert_cli_error, numpy_all_within
 from jaxik._cli import main
 from jaxik._jobs.plots import FIGURES, plot_results
 
@@ -170,7 +170,6 @@ def test_failed_run_leaves_no_results_folder(tmp_path, monkeypatch):
 
 
 def test_sweep_ball_limit_variant_uses_swing_twist_arms(tmp_path):
-    import jax
     import jax.numpy as jnp
 
     import jaxik as jk
@@ -182,7 +181,7 @@ def test_sweep_ball_limit_variant_uses_swing_twist_arms(tmp_path):
     assert np.isinf(np.asarray(arms.ball_limit)).all()
     # its goals are reachable inside the cone: dls reaches them all, within the limits
     sol = jk.solve_batch(arms, goals, solver="dls")
-    assert bool(jnp.all(sol.converged)) and bool(jnp.all(jax.vmap(jk.within_limits)(arms, sol.q)))
+    assert bool(jnp.all(sol.converged)) and numpy_all_within(arms, sol.q)
     out = tmp_path / "st"
     args = [*TINY, "--solvers", "dls", "--ball-limits", "swing-twist", "--out", str(out)]
     assert main(["sweep", *args]) == 0

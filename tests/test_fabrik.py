@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import jaxik as jk
-from helpers import key, numpy_effector, numpy_frames
+from helpers import key, numpy_all_within, numpy_effector, numpy_frames
 from jaxik._kinematics import lanes
 
 pytestmark = pytest.mark.xdist_group("fabrik")
@@ -83,7 +83,7 @@ def test_base_slides_along_one_line_reach_any_reachable_goal_in_one_step(code, a
     arms = jk.stack_arms([arm] * 60)
     q0 = jax.vmap(jk.random_pose)(jax.random.split(key(62), 60), arms)
     q1 = one_step(arms, np.asarray(goals), q0)
-    assert bool(jnp.all(jax.vmap(jk.within_limits)(arms, jnp.asarray(q1))))
+    assert numpy_all_within(arms, q1)
     err = np.linalg.norm(numpy_effector(arms, q1) - np.asarray(goals), axis=1)
     assert err.max() < 1e-9, err.max()
 

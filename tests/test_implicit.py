@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import jaxik as jk
-from helpers import key
+from helpers import central_difference, key
 
 # One worker for the file: the tests share the compiled DLS solve and its derivatives
 # (HHH arms share a compile whatever their axes).
@@ -32,19 +32,13 @@ def _solve_q(arm, goal, **kw):
     return jk.solve(arm, goal, tol=1e-13, solver="dls", **kw).q
 
 
-def _central(f, x, h=1e-6):
-    cols = []
-    for i in range(x.size):
-        d = jnp.zeros_like(x).reshape(-1).at[i].set(h).reshape(x.shape)
-        cols.append((np.asarray(f(x + d)) - np.asarray(f(x - d))) / (2 * h))
-    return np.stack(cols, axis=-1)
-
-
 def test_goal_derivative_matches_central_differences_of_the_solve():
     goals, _ = _interior_goals(SPATIAL, 1, 1)
     for g in goals:
         D = jax.jacfwd(lambda g: _solve_q(SPATIAL, g))(g)  # (3 flat joints, 3)
-        np.testing.assert_allclose(D, _central(lambda g: _solve_q(SPATIAL, g), g), atol=1e-6)
+        np.testing.assert_allclose(
+            D, central_difference(lambda g: _solve_q(SPATIAL, g), g), atol=1e-6
+        )
         np.testing.assert_allclose(jax.jacrev(lambda g: _solve_q(SPATIAL, g))(g), D, atol=1e-12)
 
 
@@ -57,7 +51,7 @@ def test_link_derivative_matches_central_differences_of_the_solve():
 
     for g in goals:
         grad = jax.grad(objective)(SPATIAL.links, g)
-        fd = _central(lambda lk, g=g: objective(lk, g), SPATIAL.links)
+        fd = central_difference(lambda lk, g=g: objective(lk, g), SPATIAL.links)
         np.testing.assert_allclose(grad, fd.reshape(grad.shape), atol=1e-6)
         assert float(jnp.abs(grad).max()) > 1e-2  # not vacuous
 
@@ -108,14 +102,19 @@ def test_derivative_is_finite_at_a_singular_and_at_a_limit_active_solution():
 
 
 def test_vmap_of_grad_and_float32():
+    """float32, vmapped: the derivative of the solution moves the tip with the goal —
+    d E(q*(G)) / dG = I at a reached goal, whatever the (redundant) arm's minimum-norm
+    choice — and a vmapped grad is the grad of each lane."""
     arm = jk.Arm.from_code("BHH", dtype=jnp.float32)
     goals, _ = _interior_goals(arm, 6, 5)
-    f = lambda g: jnp.sum(jk.solve(arm, g, solver="dls").q ** 2)  # noqa: E731
+    solved = lambda g: jk.solve(arm, g, solver="dls").q  # noqa: E731
+    tip = jax.vmap(jax.jacfwd(lambda g: jk.end_effector(arm, solved(g))))(goals)
+    assert tip.shape == (6, 3, 3) and tip.dtype == jnp.float32
+    np.testing.assert_allclose(tip, np.broadcast_to(np.eye(3), (6, 3, 3)), atol=2e-3)
+    f = lambda g: jnp.sum(solved(g) ** 2)  # noqa: E731
     grads = jax.vmap(jax.grad(f))(goals)
-    assert grads.shape == (6, 3) and grads.dtype == jnp.float32
-    assert bool(jnp.all(jnp.isfinite(grads)))
-    one = jax.grad(f)(goals[2])
-    np.testing.assert_allclose(grads[2], one, rtol=1e-4, atol=1e-5)
+    assert grads.shape == (6, 3) and bool(jnp.all(jnp.isfinite(grads)))
+    np.testing.assert_allclose(grads[2], jax.grad(f)(goals[2]), rtol=1e-4, atol=1e-5)
 
 
 def test_unreachable_goal_derivatives_are_the_analytic_ones():

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import jaxik as jk
-from helpers import key, numpy_tip_pose, poses
+from helpers import key, numpy_all_within, numpy_tip_pose, poses
 from jaxik import _so3
 from jaxik._jobs.render import save_animation
 from jaxik._kinematics import lanes
@@ -27,7 +27,7 @@ def test_joint_frames_hit_the_keys_and_stay_in_limits(seed, timing):
     np.testing.assert_array_equal(q[0], q0)
     np.testing.assert_array_equal(q[-1], q1)
     assert bool(jnp.all(jnp.isfinite(q)))
-    assert bool(jnp.all(jax.vmap(lambda x: jk.within_limits(ARM_BHP, x))(q)))
+    assert numpy_all_within(ARM_BHP, q)
     # hinge and prismatic slots move linearly in the path fraction
     s = (q[:, 1, 0] - q0[1, 0]) / (q1[1, 0] - q0[1, 0])
     np.testing.assert_allclose((q[:, 2, 0] - q0[2, 0]) / (q1[2, 0] - q0[2, 0]), s, atol=1e-9)
@@ -88,7 +88,7 @@ def test_task_frames_follow_the_straight_path(code):
     s = (m.goals - e0) @ (e1 - e0) / jnp.sum((e1 - e0) ** 2)
     np.testing.assert_allclose(m.goals, e0 + s[:, None] * (e1 - e0), atol=1e-12)
     assert bool(jnp.all(jnp.diff(s) >= 0))
-    assert bool(jnp.all(jax.vmap(lambda x: jk.within_limits(arm, x))(m.q)))
+    assert numpy_all_within(arm, m.q)
     # no flips: warm-started frames move the joints by a bounded amount
     assert float(jnp.abs(jnp.diff(m.q, axis=0)).max()) < 0.5
 

@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import jaxik as jk
-from helpers import CODES, key, numpy_effector
+from helpers import CODES, key, numpy_all_within, numpy_effector
 
 ALL_SOLVERS = list(jk.SOLVERS)
 OWN = [s for s in ALL_SOLVERS if not s.startswith("optx-")]
@@ -85,8 +85,8 @@ def test_solver_contract(solver):
     sol = jk.solve_batch(arms, goals, q0, solver=solver)
     q = np.asarray(sol.q)
     assert np.all(np.isfinite(q)) and np.all(np.isfinite(np.asarray(sol.error)))
-    # limits hold exactly, whatever q0 was
-    assert bool(jnp.all(jax.vmap(jk.within_limits)(arms, sol.q)))
+    # limits hold, whatever q0 was (judged in NumPy, not by jaxik's own check)
+    assert numpy_all_within(arms, sol.q)
     # the error is the distance an independent FK gives, and converged says error ≤ tol
     err = np.linalg.norm(numpy_effector(arms, q) - np.asarray(goals), axis=1)
     np.testing.assert_allclose(np.asarray(sol.error), err, rtol=0, atol=1e-12)
@@ -229,6 +229,7 @@ def test_limits_never_violated_no_nan_shapes_and_dtypes(problem, solver, f32):
     assert sol.error.dtype == dtype and sol.history.dtype == dtype
     assert bool(jnp.all(jnp.isfinite(sol.q))) and bool(jnp.all(jnp.isfinite(sol.history)))
     assert bool(jnp.all(jax.vmap(jk.within_limits)(arms, sol.q)))  # exact: no slack
+    assert numpy_all_within(arms, sol.q)  # and by code the solver did not use
 
 
 def test_unreachable_off_plane_goal_matches_dense_workspace_sampling():
@@ -438,6 +439,9 @@ def test_options_pass_as_one_object_or_as_keywords_alike():
     for other in (b, c):
         np.testing.assert_array_equal(a.q, other.q)
         assert int(a.steps) == int(other.steps) <= 7
+    # tol is data like orientation_weight: a traced one is taken, and means the same
+    loose = jax.jit(lambda t: jk.solve(arm, goal, tol=t, max_restarts=0).steps)(1e-2)
+    assert int(loose) == int(jk.solve(arm, goal, tol=1e-2, max_restarts=0).steps)
 
 
 def test_bad_batch_input_names_the_problem():

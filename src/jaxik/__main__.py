@@ -1,9 +1,9 @@
 """``python -m jaxik``. A signal that comes while the command line's modules load, before
 `_cli.main` has its handlers in place, is kept and delivered once they are."""
 
-from ._jobs import interrupts
+from . import _early
 
-interrupts.hold_early()
+_early.hold()
 
 from ._cli import entry  # noqa: E402
 

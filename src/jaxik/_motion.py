@@ -231,7 +231,8 @@ def _check_max_steps(max_steps) -> None:
 
 
 def _check_tol(tol) -> None:
-    checks.number("tol", tol, positive=True)
+    if not isinstance(tol, jax.core.Tracer):  # data: a traced tol is taken as it is
+        checks.number("tol", tol, positive=True)
 
 
 def _path_input(goals, solver, weight, dtype, lead) -> Array:

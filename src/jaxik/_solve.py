@@ -69,7 +69,8 @@ class Options(eqx.Module):
     def __check_init__(self):
         if self.max_steps is not None:
             checks.integer("max_steps", self.max_steps, most=MAX_STEPS)
-        checks.number("tol", self.tol, positive=True)
+        if not isinstance(self.tol, jax.core.Tracer):  # data, like orientation_weight
+            checks.number("tol", self.tol, positive=True)
         checks.integer("max_restarts", self.max_restarts, least=0)
         checks.integer("copies", self.copies)
         if self.patience is not None:
@@ -266,6 +267,10 @@ def prepare_batch(
     return solver, arms, goals, q0, tol, policy, opts.chunk, opts.device_tuple(solver)
 
 
+def _traced(x) -> bool:
+    return isinstance(x, jax.core.Tracer)
+
+
 def _memory() -> int:
     """This machine's memory in bytes (a large number where it cannot be read)."""
     try:
@@ -447,7 +452,7 @@ def solve(
     else:
         chosen, opts = known[:2]
     goal, qp0, flat = _prepare(arm, goal, q0, chosen, opts)
-    tol = np.asarray(opts.tol, arm.dtype)
+    tol = jnp.asarray(opts.tol, arm.dtype) if _traced(opts.tol) else np.asarray(opts.tol, arm.dtype)
     if known is not None:
         return _solve_static(known[2][flat], arm, goal, qp0, tol)
     # (through the class: an equinox Module's bound method is a Module built per access)

@@ -15,6 +15,8 @@ import sys
 import threading
 from collections.abc import Iterator
 
+from .._early import EARLY as _EARLY, hold
+
 AGAIN_S = 0.5
 
 
@@ -44,15 +46,7 @@ class Delivery:
             _thread.interrupt_main(signal.Signals(signum))  # `handler` again, main thread
 
 
-_EARLY: list[int] = []
-
-
-def hold_early() -> None:
-    """Keep SIGINT and SIGTERM from process start until `deliver_early` (a program's
-    first lines, before its heavy imports: a signal there would print a traceback)."""
-    for s in (signal.SIGINT, signal.SIGTERM):
-        if signal.getsignal(s) != signal.SIG_IGN:
-            signal.signal(s, lambda signum, _: _EARLY.append(signum))
+hold_early = hold  # (kept under the name the programs call)
 
 
 def deliver_early() -> None:
