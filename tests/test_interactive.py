@@ -10,7 +10,7 @@ from hypothesis import given, settings, strategies as st
 
 import jaxik as jk
 from helpers import URDF_SAMPLE, key, numpy_effector, numpy_tip_pose
-from jaxik._solve import compile_count
+from jaxik._batching import compile_count
 from jaxik._viewer.session import JointSpec, Session, arm_from_specs
 
 pytestmark = pytest.mark.xdist_group("viewer")  # one worker: compiled frames are shared
@@ -214,11 +214,11 @@ def _rejected(call, fragment, error):
 
 
 def test_a_swing_twist_ball_joint_is_the_arm_the_spec_says_and_shares_the_frame():
-    from jaxik import _solve
+    from jaxik import _batching
 
     s = Session("HBH", solver="dls", max_steps=5)
     s.step()
-    traces = dict(_solve._TRACES)
+    traces = dict(_batching.TRACES)
     s.set_joint(1, ball_kind="swing-twist", swing_limit=30.0, twist_lower=-10.0, twist_upper=45.0)
     np.testing.assert_allclose(s.arm.swing_limit[1], np.radians(30.0))
     np.testing.assert_allclose([s.arm.twist_lower[1], s.arm.twist_upper[1]], np.radians([-10, 45]))
@@ -227,7 +227,7 @@ def test_a_swing_twist_ball_joint_is_the_arm_the_spec_says_and_shares_the_frame(
     for _ in range(20):
         s.step()
         assert bool(jk.within_limits(s.arm, s.q, slack=1e-9))
-    assert _solve._TRACES == traces  # no new compile for the new kind of limit
+    assert _batching.TRACES == traces  # no new compile for the new kind of limit
 
 
 def _sample_session(**kwargs) -> Session:

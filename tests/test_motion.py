@@ -143,9 +143,9 @@ def test_follow_batch_matches_a_step_by_step_reference():
 
 
 def test_nearby_batch_sizes_share_a_tracking_compilation():
-    """follow_batch pads to `_solve.bucket` sizes (padding runs take no steps): 13 and
+    """follow_batch pads to `_batching.bucket` sizes (padding runs take no steps): 13 and
     14 runs share one program, with the same results for the runs they share."""
-    from jaxik._solve import compile_count
+    from jaxik._batching import compile_count
 
     arms, starts, _ = jk.mixed_batch(key(40), ["BHH", "PHB"], 7)
     t = jnp.linspace(0, 1, 5)[None, :, None]

@@ -152,7 +152,7 @@ def test_orientation_weight_is_data_and_trades_position_for_orientation():
     G = np.eye(4)
     G[:3, 3] = [1.2, 0.9, 0.0]
     G[:3, :3] = numpy_rotation([0.0, 0.0, 2.5])
-    from jaxik._solve import compile_count
+    from jaxik._batching import compile_count
 
     light = jk.solve(arm, G, orientation_weight=0.01)
     before = compile_count("solve")

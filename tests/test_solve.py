@@ -328,7 +328,7 @@ def test_ball_joint_steps_stay_proper_rotation_vectors():
 
 
 def test_one_compilation_per_solver_for_any_code_mix_and_tol():
-    from jaxik._solve import compile_count
+    from jaxik._batching import compile_count
 
     a1, g1, _ = jk.mixed_batch(key(17), CODES, 2, random_lengths=True)
     a2, g2, _ = jk.mixed_batch(key(18), CODES[::-1], 2, random_lengths=True)
@@ -344,7 +344,7 @@ def test_one_compilation_per_solver_for_any_code_mix_and_tol():
 def test_batch_sizes_in_one_bucket_share_a_compilation():
     """solve_batch compiles per bucket of batch sizes: 100 and 99 goals run one program
     (the padding lanes start converged and change no real lane), 113 compiles again."""
-    from jaxik._solve import bucket, compile_count
+    from jaxik._batching import bucket, compile_count
 
     sizes = (1, 2, 3, 9, 16, 17, 99, 100, 112, 113, 1000, 1025, 2500)
     expected = [1, 2, 3, 10, 16, 20, 112, 112, 112, 128, 1024, 2048, 3072]

@@ -25,10 +25,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from ._joints import BALL, HINGE, LETTERS as _LETTERS, PRISMATIC, may_have_balls
+from ._joints import BALL, CODE, DOF as _DOF, HINGE, LETTERS as _LETTERS, PRISMATIC, may_have_balls
 from ._limits import project
-
-_DOF = {HINGE: 1, PRISMATIC: 1, BALL: 3}
 
 #: Default limits of `Arm.from_code` (the report's joint constraints).
 DEFAULT_HINGE_LIMITS = (-5 * math.pi / 6, 5 * math.pi / 6)  # ±150°
@@ -152,7 +150,7 @@ class Arm(eqx.Module):
             raise TypeError(f"Arm.replace() got unknown field(s) {unknown}")
         if "joint_types" in fields and "code" not in fields and self.code is not None:
             types = np.asarray(fields["joint_types"])
-            fields["code"] = "".join("HPB"[t] if t in (0, 1, 2) else "?" for t in types.tolist())
+            fields["code"] = "".join(CODE[t] if t in _DOF else "?" for t in types.tolist())
         return dataclasses.replace(self, has_swing_twist=None, **fields)
 
     # -- construction -----------------------------------------------------------
@@ -431,7 +429,7 @@ def validate(arm: "Arm") -> None:
         at = tuple(np.argwhere(lo > hi)[0])
         i = at[:-1]
         raise ValueError(
-            f"{_joint_of((lo > hi).any(-1))} ({'HPB'[t[i]]}): lower limit {lo[at]} > "
+            f"{_joint_of((lo > hi).any(-1))} ({CODE[t[i]]}): lower limit {lo[at]} > "
             f"upper limit {hi[at]}"
         )
     if (np.isfinite(lo) != np.isfinite(hi)).any():
@@ -605,4 +603,4 @@ def all_codes(n: int = 3) -> list[str]:
     """All 3ⁿ codes over H/P/B in lexicographic order (27 for the report's arm)."""
     import itertools
 
-    return ["".join(p) for p in itertools.product("HPB", repeat=n)]
+    return ["".join(p) for p in itertools.product(CODE, repeat=n)]

@@ -6,7 +6,11 @@ every URDF chain — traces only its own joints' formulas (`joint_type`, `pick`)
 import jax.numpy as jnp
 
 HINGE, PRISMATIC, BALL = 0, 1, 2
-LETTERS = {"H": HINGE, "P": PRISMATIC, "B": BALL}
+#: Each type's letter in an arm code, in type order: ``CODE[t]`` is type t's.
+CODE = "HPB"
+LETTERS = {c: t for t, c in enumerate(CODE)}
+#: The entries of a joint's type in the flat joint vector q (a ball's rotation vector: 3).
+DOF = {HINGE: 1, PRISMATIC: 1, BALL: 3}
 
 
 def static_types(code: str | None) -> tuple[int, ...] | None:

@@ -32,7 +32,9 @@ from jaxtyping import Array, Bool, Float, Int
 
 from . import _checks as checks, _goal, _so3
 from ._arm import BALL, Arm, checked, default_poses
+from ._batching import TRACES, append_copies, bucket, first_rows
 from ._driver import attempt, map_arms
+from ._inputs import goal_input
 from ._kinematics import Lanes, effector, end_effector, end_pose, lanes, pose_input
 from ._limits import (
     from_swing_twist,
@@ -44,16 +46,7 @@ from ._limits import (
     wrap_angle,
 )
 from ._registry import get_solver
-from ._solve import (
-    _TRACES,
-    DEFAULT_TOL,
-    MAX_STEPS,
-    _first,
-    append_copies,
-    bucket,
-    goal_input,
-    solve,
-)
+from ._solve import DEFAULT_TOL, MAX_STEPS, solve
 from ._solver import AbstractSolver
 from ._vocabulary import DEFAULT_SOLVER
 
@@ -204,7 +197,7 @@ def frame(solver: AbstractSolver, arm: Arm, goal, q, steps, tol):
 
 @eqx.filter_jit
 def _follow_batch_jit(solver, arms, goals, q0, steps, tol, devices):
-    _TRACES["follow_batch"] = _TRACES.get("follow_batch", 0) + 1
+    TRACES["follow_batch"] = TRACES.get("follow_batch", 0) + 1
 
     def chunk_fn(arm, args, tol):
         goals, q0, steps = args
@@ -236,7 +229,7 @@ def _check_tol(tol) -> None:
 
 
 def _path_input(goals, solver, weight, dtype, lead) -> Array:
-    """A path of goals in the driver's packed form (`_solve.goal_input`), ≥ 1 frame."""
+    """A path of goals in the driver's packed form (`_inputs.goal_input`), ≥ 1 frame."""
     goals = goal_input("goals", goals, solver, weight, dtype, lead)
     if goals.shape[len(lead) - 1] < 1:
         raise ValueError("goals must have at least one frame")
@@ -311,13 +304,13 @@ def follow_batch(
     if size != batch:
         arms, goals, q0, k = _grow_runs(arms, goals, q0, k, size)
     motion = _follow_batch_jit(solver, arms, goals, q0, k, tol_arr, devices)
-    return motion if size == batch else _first(motion, batch)
+    return motion if size == batch else first_rows(motion, batch)
 
 
 @functools.partial(jax.jit, static_argnums=4)
 def _grow_runs(arms: Arm, goals, q0, steps, size: int):
     """``size`` runs: copies of the last run with no steps a frame, so that a padding
-    run costs its frames' evaluations only (as `solve_batch` pads, `_solve.bucket`)."""
+    run costs its frames' evaluations only (as `solve_batch` pads, `_batching.bucket`)."""
     extra = size - goals.shape[0]
     if arms.joint_types.ndim == 2:
         arms = jax.tree_util.tree_map(lambda x: append_copies(x, x[-1], extra), arms)

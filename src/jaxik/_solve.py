@@ -10,7 +10,6 @@ import dataclasses
 import functools
 import os
 from collections.abc import Sequence
-from typing import Any
 
 import equinox as eqx
 import jax
@@ -20,10 +19,11 @@ from jaxtyping import Array, Float
 
 from . import _checks as checks, _goal
 from ._arm import Arm, checked, default_poses
+from ._batching import TRACES, bucket, first_rows, padded
 from ._driver import Policy, map_arms, solve_lanes
 from ._implicit import arm_tangents, implicit_solution
+from ._inputs import float_input, goal_input
 from ._kinematics import chain, lanes
-from ._limits import project
 from ._registry import get_solver
 from ._solution import Result, Solution
 from ._solver import AbstractSolver
@@ -128,79 +128,6 @@ def make_options(options: "Options | None" = None, **kwargs) -> Options:
     return Options(**kwargs) if options is None else dataclasses.replace(options, **kwargs)
 
 
-def _float_input(name: str, x, dtype, shape_text: str, ndim: int) -> Array:
-    """A real float array of ``ndim`` dims in ``dtype``; concrete values are checked
-    now (a bad row is named), traced ones at run time."""
-    if isinstance(x, str) or (isinstance(x, list | tuple) and any(isinstance(v, str) for v in x)):
-        raise ValueError(f"{name} must be numbers, got {x!r}")
-    arr: Any
-    if isinstance(x, jax.core.Tracer):
-        arr = x
-    else:
-        try:
-            arr = np.asarray(x)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name} must be a numeric array, got {x!r}") from None
-        if arr.dtype.kind == "c":
-            raise ValueError(f"{name} must be real, got complex values")
-        if arr.dtype.kind not in "biuf":
-            raise ValueError(f"{name} must be numbers, got dtype {arr.dtype}")
-    if arr.ndim != ndim:
-        raise ValueError(f"{name} must have shape {shape_text}, got {tuple(arr.shape)}")
-    if (
-        (
-            arr.dtype.kind == "f"
-            if isinstance(arr, np.ndarray)
-            else jnp.issubdtype(arr.dtype, jnp.floating)
-        )
-        and arr.dtype != dtype
-        and not isinstance(x, list | tuple | float | int)
-    ):
-        raise ValueError(f"{name} dtype {arr.dtype} does not match the arm's {jnp.dtype(dtype)}")
-    if isinstance(arr, jax.core.Tracer):  # a value under jit: a non-finite one is
-        return arr.astype(dtype)  # the driver's NONFINITE result, with a NaN error
-    if not np.isfinite(arr).all():
-        rows = arr.reshape(len(arr), int(np.prod(arr.shape[1:]))) if ndim > 1 else arr[None]
-        bad = ~np.isfinite(rows).all(axis=-1)
-        if ndim > 1:
-            rows = np.nonzero(bad)[0]
-            more = f" (and {len(rows) - 5} more)" if len(rows) > 5 else ""
-            raise ValueError(f"{name} must be finite: row(s) {rows[:5].tolist()}{more} are not")
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
-    return arr.astype(dtype, copy=False)  # NumPy: the compiled call moves it (faster)
-
-
-def goal_input(name: str, x, solver: AbstractSolver, weight, dtype, lead=()) -> Array:
-    """Checked goals in the driver's form: positions (*lead, 3) as they are, pose goals
-    (*lead, 4, 4) packed with the orientation ``weight`` (*lead, 13) (`_goal`). ``lead``
-    names the leading axes: () for one goal, ("batch",) for a batch, ("T",) for a path."""
-    k = len(lead)
-    shape = ", ".join(lead)
-    shapes = f"({shape}, 3) or ({shape}, 4, 4)" if k else "(3,) (a position) or (4, 4) (a pose)"
-    nd = x.ndim if isinstance(x, jax.core.Tracer) else np.ndim(x)
-    if nd == k + 2:  # pose goals
-        arr = _float_input(name, x, dtype, shapes, nd)
-        if arr.shape[-2:] != (4, 4):
-            raise ValueError(f"{name} must have shape {shapes}, got {tuple(arr.shape)}")
-        if not solver.pose_goals:
-            raise ValueError(
-                f"{type(solver).__name__} solves position goals only (shape "
-                f"{f'({shape}, 3)' if k else '(3,)'}); "
-                "for pose goals use one of lm, dls, pinv, sdls, jt, jt-buss or optx-*"
-            )
-        _goal.check_pose(name, arr, dtype)
-        return _goal.pack(arr, weight)
-    arr = _float_input(name, x, dtype, shapes, k + 1)
-    if arr.shape[-1] != 3:
-        raise ValueError(f"{name} must have shape {shapes}, got {tuple(arr.shape)}")
-    if not isinstance(weight, jax.core.Tracer) and weight != 1:
-        raise ValueError(
-            "orientation_weight weighs a pose goal's orientation error; these goals are "
-            f"positions (shape {tuple(arr.shape)})"
-        )
-    return arr
-
-
 def _prepare(arm: Arm, goal, q0, solver: AbstractSolver, opts: Options):
     checked(arm)
     if arm.joint_types.ndim != 1:
@@ -209,7 +136,7 @@ def _prepare(arm: Arm, goal, q0, solver: AbstractSolver, opts: Options):
     flat = arm.code is not None  # q answers in the arm's layout, whatever q0's
     if q0 is None:  # the default pose is made inside the compiled call
         return goal, None, flat
-    q0 = _float_input("q0", q0, arm.dtype, "(n_dof,) or (n, 3)", jnp.ndim(q0))
+    q0 = float_input("q0", q0, arm.dtype, "(n_dof,) or (n, 3)", jnp.ndim(q0))
     return goal, arm.to_padded(q0), flat
 
 
@@ -251,7 +178,7 @@ def prepare_batch(
             q0 = jnp.broadcast_to(arms.default_pose(), (batch, n, 3))
     else:
         nd = jnp.ndim(q0) if jnp.ndim(q0) in (2, 3) else 3  # else: the shape error below
-        q0 = _float_input("q0", q0, arms.dtype, "(batch, n, 3) or (batch, n_dof)", nd)
+        q0 = float_input("q0", q0, arms.dtype, "(batch, n, 3) or (batch, n_dof)", nd)
         if q0.shape[0] != batch:
             raise ValueError(f"q0 has {q0.shape[0]} rows for {batch} goals")
         if q0.shape[1:] != (n, 3):
@@ -292,14 +219,6 @@ def check_history(policy: Policy, lanes: int, dtype) -> None:
             f"~{need / 2**30:.1f} GiB, more than a quarter of this machine's "
             f"{_memory() / 2**30:.0f} GiB: lower max_steps or turn history off"
         )
-
-
-_TRACES: dict[str, int] = {}
-
-
-def compile_count(name: str = "solve_batch") -> int:
-    """How often the batch driver has been traced (compiled) in this process."""
-    return _TRACES.get(name, 0)
 
 
 def _solutions(solver, arms, goals, q0, tol, policy, chunk, devices) -> Solution:
@@ -372,12 +291,12 @@ def _scored_jvp(primals, tangents):
 
 @eqx.filter_jit
 def _solve_batch_jit(solver, arms, goals, q0, tol, policy, chunk, devices) -> Solution:
-    _TRACES["solve_batch"] = _TRACES.get("solve_batch", 0) + 1
+    TRACES["solve_batch"] = TRACES.get("solve_batch", 0) + 1
     return _solutions(solver, arms, goals, q0, tol, policy, chunk, devices)
 
 
 def _solve_one(solver, arm, goal, q0, tol, policy, device, flat) -> Solution:
-    _TRACES["solve"] = _TRACES.get("solve", 0) + 1
+    TRACES["solve"] = TRACES.get("solve", 0) + 1
     q0 = arm.default_pose() if q0 is None else q0
     sol = _solutions(solver, arm, goal[None], q0[None], tol, policy, 1, (device,))
     sol = jax.tree_util.tree_map(lambda x: x[0], sol)
@@ -489,57 +408,8 @@ def solve_batch(
         return args[0]
     batch = args[2].shape[0]
     size = bucket(batch, args[6])
-    sol = _solve_batch_jit(*_padded(args, size))
-    return sol if size == batch else _first(sol, batch)
-
-
-@functools.partial(jax.jit, static_argnums=1)
-def _first(sol, batch: int):
-    """The first ``batch`` rows of a padded batch's result — a `Solution`, or any pytree
-    of batch-first arrays (compiled: eager slicing of its fields cost milliseconds)."""
-    return jax.tree_util.tree_map(lambda x: x[:batch], sol)
-
-
-def bucket(batch: int, chunk: int) -> int:
-    """The batch size `solve_batch` compiles for, so that nearby batch sizes share a
-    compilation: up to ``chunk``, the next multiple of an eighth of the enclosing power
-    of two (at most 12.5% padding: 99 and 100 goals run one program for 112, 10,000 one
-    for 10,240); beyond it the next multiple of ``chunk``, which the chunked batch pads
-    to anyway. (An eighth, not a power of two: a padding lane costs the driver more than
-    its steps; docs/performance.md.)"""
-    if batch > chunk:
-        return -(-batch // chunk) * chunk
-    step = 1 << max((batch - 1).bit_length() - 3, 0)
-    return min(-(-batch // step) * step, chunk)
-
-
-def _padded(args: tuple, size: int) -> tuple:
-    """`prepare_batch`'s arguments grown to ``size`` lanes (`_grow`)."""
-    solver, arms, goals, q0, *rest = args
-    if size == goals.shape[0]:
-        return args
-    return (solver, *_grow(arms, goals, q0, size), *rest)
-
-
-@functools.partial(jax.jit, static_argnums=3)
-def _grow(arms: Arm, goals, q0, size: int):
-    """Copies of the last arm, each at the last start pose with that pose's own end
-    effector (or tip pose) as its goal, so that a padding lane converges at its first
-    evaluation and costs no steps (one small compiled call, not dozens of eager ops)."""
-    extra = size - goals.shape[0]
-    batched = arms.joint_types.ndim == 2
-    last = jax.tree_util.tree_map(lambda x: x[-1], arms) if batched else arms
-    q_last = project(last, q0[-1])
-    ps, Rs = chain(last, q_last)
-    g_last = _goal.of_pose(last, ps, Rs, goals[-1])
-    if batched:
-        arms = jax.tree_util.tree_map(lambda x: append_copies(x, x[-1], extra), arms)
-    return arms, append_copies(goals, g_last, extra), append_copies(q0, q_last, extra)
-
-
-def append_copies(x, row, extra: int):
-    """``x`` (batch first) with ``extra`` copies of ``row`` after it: batch padding."""
-    return jnp.concatenate([x, jnp.broadcast_to(row, (extra,) + row.shape)])
+    sol = _solve_batch_jit(*padded(args, size))
+    return sol if size == batch else first_rows(sol, batch)
 
 
 def compile_batch(arms: Arm, goals: Float[Array, "batch 3"], q0=None, **kwargs):

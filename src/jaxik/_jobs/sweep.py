@@ -23,11 +23,12 @@ import numpy as np
 
 from .. import _checks as checks
 from .._arm import Arm, all_codes, repeat_arms, stack_arms
+from .._batching import compile_count
 from .._jacobian import ball_jacobian_map, jacobian
 from .._kinematics import end_effector, forward
 from .._registry import SOLVERS, get_solver
 from .._sample import random_pose
-from .._solve import compile_batch, compile_count, prepare_batch, solve_batch
+from .._solve import compile_batch, prepare_batch, solve_batch
 from .results import check_dtype, provenance, results_folder
 
 COLUMNS = [

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from .. import _checks as checks
+from .._joints import CODE
 from .gate import Gate, guarding, is_loopback
 from .session import BALL_KINDS, Session, live_solvers
 
@@ -392,7 +393,7 @@ class Viewer:
     def _build_gui(self) -> None:
         gui, s = self.server.gui, self.session
         legend = " · ".join(
-            f"<span style='color:rgb{COLORS[t]}'>●</span> {_NAMES[t]}" for t in "HPB"
+            f"<span style='color:rgb{COLORS[t]}'>●</span> {_NAMES[t]}" for t in CODE
         )
         drag = "drag the red target (its rings turn it)" if s.pose else "drag the red target"
         gui.add_markdown(f"**jaxik** — {drag}.  \n{legend}")

@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from .. import _checks as checks, _goal, _solve
+from .. import _batching, _checks as checks, _goal
 from .._arm import (
     DEFAULT_BALL_LIMIT,
     DEFAULT_HINGE_LIMITS,
@@ -38,6 +38,7 @@ from .._arm import (
     _check_code,
     default_float,
 )
+from .._joints import CODE
 from .._kinematics import frames
 from .._limits import project
 from .._motion import Motion, animate, frame
@@ -46,7 +47,7 @@ from .._solve import DEFAULT_TOL
 from .._solver import AbstractSolver, DampedLeastSquares, JacobianTranspose
 from .._vocabulary import DEFAULT_SOLVER
 
-JOINT_TYPES = ("H", "P", "B")
+JOINT_TYPES = tuple(CODE)
 MAX_STEPS_PER_FRAME = 10_000
 #: A ball joint's two kinds of limit: |ω| ≤ angle, or a swing cone and a twist range.
 BALL_KINDS = ("angle", "swing-twist")
@@ -152,7 +153,7 @@ def live_solvers(pose: bool) -> tuple[str, ...]:
 
 @eqx.filter_jit
 def _live_frame(solver, arm, goal, q, steps, tol):
-    _solve._TRACES["live_frame"] = _solve._TRACES.get("live_frame", 0) + 1
+    _batching.TRACES["live_frame"] = _batching.TRACES.get("live_frame", 0) + 1
     q1, _, taken = frame(solver, arm, goal, q, steps, tol)
     return q1, taken, jnp.max(jnp.abs(q1 - q)), frames(arm, q1)
 
@@ -199,7 +200,7 @@ class Session:
         if arm is None:
             self.dtype = jnp.dtype(default_float() if dtype is None else dtype)
             codes = _check_code("HHH" if code is None else code)
-            self.specs = tuple(JointSpec.default("HPB"[t]) for t in codes)
+            self.specs = tuple(JointSpec.default(CODE[t]) for t in codes)
             self.arm = arm_from_specs(self.specs, self.dtype)
         else:
             if code is not None:
@@ -231,7 +232,7 @@ class Session:
     # -- what the viewer draws -----------------------------------------------------
     @property
     def code(self) -> str:
-        return "".join("HPB"[int(t)] for t in np.asarray(self.arm.joint_types))
+        return "".join(CODE[int(t)] for t in np.asarray(self.arm.joint_types))
 
     @property
     def editable(self) -> bool:
