@@ -4,6 +4,10 @@ subprocess with x64 off (tests/test_dtypes.py)."""
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# The CLI jobs' persistent compilation cache stays off in the tests (they run `main` in
+# this process, and `jaxik` processes): tests/test_cli_jobs.py turns it on where it is the
+# thing tested, in a folder of its own.
+os.environ["JAXIK_NO_CACHE"] = "1"
 # The suite's time is XLA compilation, not execution: the tests compile with LLVM's
 # cheaper passes (fresh-clone CI here: 21.3 → 15.8 CPU-minutes) and XLA:CPU's older
 # loop emitters instead of its fusion emitters (compile of the test catalogue: lm

@@ -136,6 +136,28 @@ def test_animate_writes_gif_and_arrays(tmp_path):
     assert not [p for p in os.listdir(tmp_path) if p.startswith(".jaxik-tmp")]
 
 
+def test_the_jobs_keep_compiled_programs_in_the_users_cache_unless_told_not_to(tmp_path):
+    """`jaxik animate` in a fresh process writes JAX's compilation cache under
+    $XDG_CACHE_HOME/jaxik/xla and records it in its provenance; --no-cache (or
+    JAXIK_NO_CACHE) writes none and records None."""
+    env = {k: v for k, v in os.environ.items() if k != "JAXIK_NO_CACHE"}
+    env["XDG_CACHE_HOME"] = str(tmp_path / "cache")
+    folder = tmp_path / "cache" / "jaxik" / "xla"
+    argv = [sys.executable, "-m", "jaxik", "animate", "--frames", "3", "--mode", "joint"]
+    off = subprocess.run([*argv, "--no-cache", "--out", str(tmp_path / "a")], env=env)
+    assert off.returncode == 0 and not folder.exists()
+    assert (
+        json.loads((tmp_path / "a" / "animation.json").read_text())["provenance"][
+            "compilation_cache"
+        ]
+        is None
+    )
+    on = subprocess.run([*argv, "--out", str(tmp_path / "b")], env=env)
+    assert on.returncode == 0 and len(os.listdir(folder)) > 0
+    provenance = json.loads((tmp_path / "b" / "animation.json").read_text())["provenance"]
+    assert provenance["compilation_cache"] == str(folder)
+
+
 def test_track_writes_rows_figures_and_gif(tmp_path):
     out = tmp_path / "track"
     argv = ["track", "--codes", "HHH,BHH", "--paths", "eight,outside", "--solvers", "jt,dls"]

@@ -32,6 +32,7 @@ if TYPE_CHECKING:
         stack_arms as stack_arms,
         urdf_joints as urdf_joints,
     )
+    from ._cache import use_compilation_cache as use_compilation_cache
     from ._constraints import (
         from_unconstrained as from_unconstrained,
         project as project,
@@ -105,6 +106,7 @@ _MODULES = {  # where each public name lives
     ),
     "._jacobian": ("ball_jacobian_map", "heuristic_ball_axis", "jacobian"),
     "._kinematics": ("Frames", "end_effector", "end_pose", "forward", "frames"),
+    "._cache": ("use_compilation_cache",),
     "._constraints": ("from_unconstrained", "project", "to_unconstrained", "within_limits"),
     "._motion": ("Motion", "animate", "follow", "follow_batch", "interpolate"),
     "._sample": ("mixed_batch", "random_pose", "reachable_goals"),

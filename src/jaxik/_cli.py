@@ -10,6 +10,7 @@ import math
 import os
 import sys
 
+from ._cache import NO_CACHE_ENV, cli_cache, default_cache_dir
 from ._vocabulary import DEFAULT_SOLVER
 
 DEFAULT_OUT = os.path.join("results", "sweep")
@@ -55,6 +56,15 @@ def _overwrite(parser) -> None:
         "--overwrite",
         action="store_true",
         help="replace an earlier results folder of this job (only jaxik's own files)",
+    )
+
+
+def _cache_flag(parser) -> None:
+    parser.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="compile without JAX's persistent compilation cache (default: on, in "
+        f"{default_cache_dir()}; also off with {NO_CACHE_ENV}=1)",
     )
 
 
@@ -106,6 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sw.add_argument("--out", default=DEFAULT_OUT, help=f"results folder (default {DEFAULT_OUT})")
     _overwrite(sw)
+    _cache_flag(sw)
     sw.add_argument("--full", action="store_true", help="a large run: 10,000 goals per code")
     sw.add_argument("--no-progress", action="store_true")
     _processes(sw)
@@ -132,6 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--dtype", choices=["float32", "float64"], default="float64")
     an.add_argument("--out", default=os.path.join("results", "animate"))
     _overwrite(an)
+    _cache_flag(an)
 
     be = sub.add_parser("bench", help="throughput, compile time, success; vs optimistix and peers")
     be.add_argument("--quick", action="store_true", help="float32, lm, dls, optimistix (~2 min)")
@@ -164,6 +176,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--dtype", choices=["float32", "float64"], default="float64")
     tr.add_argument("--out", default=os.path.join("results", "track"))
     _overwrite(tr)
+    _cache_flag(tr)
     tr.add_argument("--no-progress", action="store_true")
 
     vi = sub.add_parser("view", help="the interactive viewer in a web browser (viewer extra)")
@@ -185,6 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
     vi.add_argument("--tol", type=float, default=1e-6, help="a frame stops at error ≤ tol")
     vi.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
     vi.add_argument("--port", type=int, default=8080, help="port (default 8080; 0: any free)")
+    _cache_flag(vi)
     vi.add_argument("--dtype", choices=["float32", "float64"], default="float64")
     return parser
 
@@ -193,6 +207,7 @@ def _view(args) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", args.dtype == "float64")
+    cli_cache(args.no_cache)
     from ._viewer.server import check_address, serve
     from ._viewer.session import Session
 
@@ -227,6 +242,7 @@ def _sweep(args) -> int:
 
     several = processes.check(args.coordinator, args.processes, args.process_id)
     jax.config.update("jax_enable_x64", args.dtype == "float64")
+    cli_cache(args.no_cache)
     if several:
         processes.start(args.coordinator, args.processes, args.process_id)
     from ._jobs.sweep import SweepConfig, run_sweep
@@ -301,6 +317,7 @@ def _animate(args) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", args.dtype == "float64")
+    cli_cache(args.no_cache)
     from ._jobs.animation import MODES, AnimateConfig, run_animation
 
     config = AnimateConfig(
@@ -402,6 +419,7 @@ def _track(args) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", args.dtype == "float64")
+    cli_cache(args.no_cache)
     from ._jobs.tracking import TrackConfig, run_tracking
 
     solvers = {} if args.solvers is None else {"solvers": args.solvers}

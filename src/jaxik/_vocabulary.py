@@ -132,5 +132,7 @@ WORDS: dict[str, str] = {
     "log": "a function that takes the viewer's log lines",
     "rate": "the viewer's frames a second",
     "timeout": "seconds to wait",
+    "path": "a folder (the compilation cache's)",
+    "no_cache": "compile without the persistent compilation cache",
     "name": "a solver's short name",
 }

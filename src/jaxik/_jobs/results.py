@@ -57,6 +57,8 @@ def provenance(config) -> dict:
         },
         "machine": {"cpu": _cpu_model(), "cores": os.cpu_count()},
         "x64": bool(jax.config.read("jax_enable_x64")),
+        # JAX's persistent compilation cache (None: off): compile times are loads if on
+        "compilation_cache": getattr(jax.config, "jax_compilation_cache_dir", None) or None,
         "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
     }
 
