@@ -48,31 +48,33 @@ class Entry:
     """One named solver: how to build it with jaxik's defaults, and how it looks.
 
     ``live``: it runs a frame at a time (the viewer, `follow`'s tracking job) — every
-    solver of jaxik's own; optimistix's keep their state inside optimistix. ``color``
-    and ``dashes`` (a matplotlib line style) are the same in every figure: jaxik's own
-    solid, optimistix's dashed, no two alike."""
+    solver of jaxik's own; optimistix's keep their state inside optimistix. ``color``,
+    ``dashes`` (a matplotlib line style) and ``marker`` are the same in every figure:
+    jaxik's own solid, optimistix's dashed, and a marker each, so that no two are alike
+    in colour or in greyscale."""
 
     make: Callable[[], "AbstractSolver"]
     color: str
+    marker: str
     dashes: str = "-"
     live: bool = True
 
 
 REGISTRY: dict[str, Entry] = {
-    "lm": Entry(_jaxik("LevenbergMarquardt"), "tab:blue"),
-    "jt": Entry(_jaxik("JacobianTranspose"), "tab:orange"),
-    "jt-buss": Entry(_jaxik("JacobianTranspose", alpha="buss"), "tab:green"),
-    "pinv": Entry(_jaxik("PseudoInverse"), "tab:red"),
-    "dls": Entry(_jaxik("DampedLeastSquares"), "tab:purple"),
-    "sdls": Entry(_jaxik("SelectivelyDampedLeastSquares"), "tab:brown"),
-    "ccd": Entry(_jaxik("CyclicCoordinateDescent"), "tab:pink"),
-    "fabrik": Entry(_jaxik("ForwardAndBackwardReaching"), "tab:olive"),
-    "optx-lm": Entry(_optx("LevenbergMarquardt"), "tab:cyan", "--", live=False),
+    "lm": Entry(_jaxik("LevenbergMarquardt"), "tab:blue", "o"),
+    "jt": Entry(_jaxik("JacobianTranspose"), "tab:orange", "v"),
+    "jt-buss": Entry(_jaxik("JacobianTranspose", alpha="buss"), "tab:green", "^"),
+    "pinv": Entry(_jaxik("PseudoInverse"), "tab:red", "s"),
+    "dls": Entry(_jaxik("DampedLeastSquares"), "tab:purple", "D"),
+    "sdls": Entry(_jaxik("SelectivelyDampedLeastSquares"), "tab:brown", "P"),
+    "ccd": Entry(_jaxik("CyclicCoordinateDescent"), "tab:pink", "X"),
+    "fabrik": Entry(_jaxik("ForwardAndBackwardReaching"), "tab:olive", "*"),
+    "optx-lm": Entry(_optx("LevenbergMarquardt"), "tab:cyan", "o", "--", live=False),
     # Gauss–Newton and Dogleg solve J δ = −r; planar or degenerate arms make J rank
     # deficient (and padded slots add zero columns), so a minimum-norm SVD solve.
-    "optx-gn": Entry(_optx("GaussNewton", svd=True), "tab:gray", "--", live=False),
-    "optx-dogleg": Entry(_optx("Dogleg", svd=True), "black", "--", live=False),
-    "optx-bfgs": Entry(_optx("BFGS"), "tab:blue", "-.", live=False),
+    "optx-gn": Entry(_optx("GaussNewton", svd=True), "tab:gray", "s", "--", live=False),
+    "optx-dogleg": Entry(_optx("Dogleg", svd=True), "black", "^", "--", live=False),
+    "optx-bfgs": Entry(_optx("BFGS"), "tab:blue", "D", "-.", live=False),
 }
 
 #: The solvers by their short names (the CLI's), each a factory of the solver object
@@ -108,9 +110,13 @@ def pose_solvers() -> tuple[str, ...]:
 
 
 def look(name: str) -> dict:
-    """A solver's line in a figure: matplotlib's ``color`` and ``linestyle``; an
-    unknown name (a user's solver, the optimistix baseline) gets black dotted."""
+    """A solver's line in a figure: matplotlib's ``color``, ``linestyle`` and ``marker``
+    (one every tenth of the line, ``markevery``); an unknown name (a user's solver, the
+    optimistix baseline) gets black dotted with a dot."""
     entry = REGISTRY.get(name)
     if entry is None:
-        return dict(color="black", linestyle=":")
-    return dict(color=entry.color, linestyle=entry.dashes)
+        return dict(color="black", linestyle=":", marker=".", markevery=0.1, markersize=5)
+    return dict(
+        color=entry.color, linestyle=entry.dashes, marker=entry.marker, markevery=0.1,
+        markersize=5,
+    )  # fmt: skip

@@ -261,7 +261,7 @@ def plot_bench(results: dict, folder: str) -> str:
             rs = sorted(mine, key=lambda r: r["batch"])
             if rs:
                 x, y = [r["batch"] for r in rs], [r["solves_per_s"] for r in rs]
-                ax.loglog(x, y, marker="o", label=s, **look(s))
+                ax.loglog(x, y, label=s, **{**look(s), "markevery": 1})
         for p in results["peers"]:
             if "solves_per_s" in p and problem == "HHH":
                 ax.axhline(p["solves_per_s"], ls=":", color="k", lw=1)

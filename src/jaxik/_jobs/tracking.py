@@ -268,7 +268,7 @@ def plot_tracking(folder: str) -> list[str]:
             )
             for k in steps
         ]
-        ax.loglog(steps, np.maximum(means, 1e-12), marker="o", label=name, **look(name))
+        ax.loglog(steps, np.maximum(means, 1e-12), label=name, **{**look(name), "markevery": 1})
     ax.set_xlabel("step budget a frame k")
     ax.set_ylabel("mean excess tracking error")
     ax.set_title(f"{len(codes)} codes × {len(paths)} paths, {cfg['frames']} frames", fontsize=9)
