@@ -72,7 +72,7 @@ def _catches_sigterm(pid: int) -> bool:
 
 def _interrupt(folder, signum, delay):
     """Start the quick sweep and, ``delay`` seconds after its first line has put the
-    command's handlers in place (`interrupts.hold_early`), send ``signum``; (rc, stderr).
+    command's handlers in place (`_early.hold`), send ``signum``; (rc, stderr).
     Before that line the interpreter itself is starting, and a signal there is Python's
     (a KeyboardInterrupt traceback from a frozen module), not the command's."""
     proc = subprocess.Popen(

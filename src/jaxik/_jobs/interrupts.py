@@ -15,7 +15,7 @@ import sys
 import threading
 from collections.abc import Iterator
 
-from .._early import EARLY as _EARLY, hold
+from .._early import EARLY as _EARLY
 
 AGAIN_S = 0.5
 
@@ -46,11 +46,8 @@ class Delivery:
             _thread.interrupt_main(signal.Signals(signum))  # `handler` again, main thread
 
 
-hold_early = hold  # (kept under the name the programs call)
-
-
 def deliver_early() -> None:
-    """The first signal `hold_early` kept, delivered now (to the handlers in place)."""
+    """The first signal `_early.hold` kept, delivered now (to the handlers in place)."""
     if _EARLY:
         signal.raise_signal(_EARLY.pop(0))
 
