@@ -105,3 +105,33 @@ def test_six_by_six_eigh_and_cholesky_match_lapack():
         np.testing.assert_allclose(G @ U[:, :, b], U[:, :, b] * w[:, b], atol=1e-11 * ref.max())
         ref_x = np.linalg.solve(G + lam2 * np.eye(6), e[:, b])
         np.testing.assert_allclose(x[:, b], ref_x, rtol=1e-10, atol=1e-12)
+
+
+def test_a_skeletons_large_systems_take_lapack_and_agree_with_numpy():
+    """A skeleton's 15 rows (5 position effectors): `gram`, `eigh` and `spd_solve` on
+    the LAPACK path, per lane, against NumPy; a singular lane gets x = 0."""
+    from jaxik._solver._gram import UNROLLED, spd_solve
+
+    rng = np.random.default_rng(15)
+    k, lanes = 15, 40
+    assert k > UNROLLED
+    C = rng.normal(size=(20, 3, k, lanes))
+    A = gram(jnp.asarray(C))
+    w, U = eigh(A)
+    damped = [[A[r][s] + 0.2 if r == s else A[r][s] for s in range(k)] for r in range(k)]
+    e = rng.normal(size=(k, lanes))
+    x = np.asarray(spd_solve(damped, jnp.asarray(e)))
+    for b in range(lanes):
+        J = C[..., b].reshape(60, k).T
+        G = J @ J.T
+        np.testing.assert_allclose(np.asarray(A[3][7])[b], G[3, 7], rtol=1e-12)
+        np.testing.assert_allclose(
+            np.sort([float(v[b]) for v in w]), np.linalg.eigvalsh(G), rtol=1e-10
+        )
+        Ub = np.array([[float(U[i][j][b]) for j in range(k)] for i in range(k)])
+        np.testing.assert_allclose(G @ Ub, Ub * np.array([float(v[b]) for v in w]), atol=1e-9)
+        np.testing.assert_allclose(
+            x[:, b], np.linalg.solve(G + 0.2 * np.eye(k), e[:, b]), rtol=1e-9
+        )
+    singular = [[jnp.zeros(()) for _ in range(k)] for _ in range(k)]
+    np.testing.assert_array_equal(spd_solve(singular, jnp.ones((k,))), np.zeros(k))

@@ -35,7 +35,9 @@ def _callables():
             yield name, obj
         elif inspect.isclass(obj):
             solver = issubclass(obj, AbstractSolver)
-            for attr, value in vars(obj).items():
+            own = [c for c in reversed(obj.__mro__) if c.__module__.startswith("jaxik")]
+            members = {a: v for c in own for a, v in vars(c).items()}  # inherited too
+            for attr, value in members.items():
                 public = attr == "__init__" or (not attr.startswith("_") and not solver)
                 if public and (inspect.isfunction(value) or isinstance(value, classmethod)):
                     label = name if attr == "__init__" else f"{name}.{attr}"

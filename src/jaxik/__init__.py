@@ -32,6 +32,7 @@ if TYPE_CHECKING:
         stack_arms as stack_arms,
         urdf_joints as urdf_joints,
     )
+    from ._bvh import Clip as Clip, write_bvh as write_bvh
     from ._cache import use_compilation_cache as use_compilation_cache
     from ._constraints import (
         from_unconstrained as from_unconstrained,
@@ -46,6 +47,8 @@ if TYPE_CHECKING:
     )
     from ._kinematics import (
         Frames as Frames,
+        effector_poses as effector_poses,
+        effector_positions as effector_positions,
         end_effector as end_effector,
         end_pose as end_pose,
         forward as forward,
@@ -64,6 +67,7 @@ if TYPE_CHECKING:
         random_pose as random_pose,
         reachable_goals as reachable_goals,
     )
+    from ._skeleton import Skeleton as Skeleton
     from ._solution import Result as Result, Solution as Solution
     from ._solve import (
         DEFAULT_TOL as DEFAULT_TOL,
@@ -87,7 +91,8 @@ if TYPE_CHECKING:
     from ._viewer.server import Viewer as Viewer
     from ._viewer.session import JointSpec as JointSpec, Session as Session
     from ._vocabulary import DEFAULT_SOLVER as DEFAULT_SOLVER
-    from .robots import PANDA_URDF as PANDA_URDF
+    from .robots import HUMANOID_BVH as HUMANOID_BVH, PANDA_URDF as PANDA_URDF
+    from .robots._humanoid import humanoid as humanoid
 
 _MODULES = {  # where each public name lives
     "._arm": (
@@ -105,7 +110,17 @@ _MODULES = {  # where each public name lives
         "urdf_joints",
     ),
     "._jacobian": ("ball_jacobian_map", "heuristic_ball_axis", "jacobian"),
-    "._kinematics": ("Frames", "end_effector", "end_pose", "forward", "frames"),
+    "._bvh": ("Clip", "write_bvh"),
+    "._kinematics": (
+        "Frames",
+        "effector_poses",
+        "effector_positions",
+        "end_effector",
+        "end_pose",
+        "forward",
+        "frames",
+    ),
+    "._skeleton": ("Skeleton",),
     "._cache": ("use_compilation_cache",),
     "._constraints": ("from_unconstrained", "project", "to_unconstrained", "within_limits"),
     "._motion": ("Motion", "animate", "follow", "follow_batch", "interpolate"),
@@ -128,7 +143,8 @@ _MODULES = {  # where each public name lives
     ),
     "._viewer.server": ("Viewer",),
     "._viewer.session": ("JointSpec", "Session"),
-    ".robots": ("PANDA_URDF",),
+    ".robots": ("HUMANOID_BVH", "PANDA_URDF"),
+    ".robots._humanoid": ("humanoid",),
 }
 _WHERE = {name: module for module, names in _MODULES.items() for name in names}
 

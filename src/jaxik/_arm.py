@@ -14,10 +14,12 @@ structure, so they stack and vmap; the type only selects between formulas with
 field. A stacked batch of arms (see `stack_arms`) has ``code=None`` and takes padded q.
 """
 
+import abc
 import dataclasses
 import math
 import weakref
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, ClassVar
 
 import equinox as eqx
 import jax
@@ -50,6 +52,10 @@ def default_float():
     return jnp.float64 if jax.config.read("jax_enable_x64") else jnp.float32
 
 
+#: A ball joint's limit fields (per joint).
+_BALL_FIELDS = ("ball_limit", "swing_limit", "twist_lower", "twist_upper")
+
+
 def _is_concrete(x) -> bool:
     return not isinstance(x, jax.core.Tracer)
 
@@ -76,7 +82,144 @@ def _per_joint(value, n: int, name: str, width: int | None = None) -> np.ndarray
     return arr
 
 
-class Arm(eqx.Module):
+class AbstractModel(eqx.Module):
+    """What an `Arm` and a `Skeleton` share: joints with types as data, limits in padded
+    form, a static ``code`` (the flat layout of q), and the layout and start pose made
+    from them."""
+
+    # What each model has (its fields, or for a skeleton's bones a property), declared
+    # for the type checker only: the fields' order is each model's own.
+    if TYPE_CHECKING:
+
+        @property
+        def joint_types(self) -> Int[Array, " n"]: ...
+        @property
+        def axes(self) -> Float[Array, "n 3"]: ...
+        @property
+        def links(self) -> Float[Array, "n 3"]: ...
+        @property
+        def lower(self) -> Float[Array, "n 3"]: ...
+        @property
+        def upper(self) -> Float[Array, "n 3"]: ...
+        @property
+        def ball_limit(self) -> Float[Array, " n"]: ...
+        @property
+        def swing_limit(self) -> Float[Array, " n"]: ...
+        @property
+        def twist_lower(self) -> Float[Array, " n"]: ...
+        @property
+        def twist_upper(self) -> Float[Array, " n"]: ...
+        @property
+        def code(self) -> str | None: ...
+        @property
+        def has_swing_twist(self) -> bool | None: ...
+
+    @abc.abstractmethod
+    def tree(self) -> dict:
+        """The fields of the kernel's tree view (`_kinematics.Lanes`), batch first."""
+
+    def joint_fields(self) -> dict:
+        """The part of `tree` every model has as it is: joint types, axes, limits and
+        the static facts."""
+        names = ("joint_types", "axes", "links", "lower", "upper") + _BALL_FIELDS
+        out = {name: getattr(self, name) for name in names}
+        return out | dict(has_swing_twist=bool(self.has_swing_twist), code=self.code)
+
+    def swing_twist_flag(self) -> bool:
+        """``has_swing_twist`` from the arrays: whether a ball joint has a swing or twist
+        limit (True for traced arrays, which cannot be read)."""
+        limits = (self.joint_types, self.swing_limit, self.twist_lower)
+        if not all(_is_concrete(x) for x in limits):
+            return True
+        ball = np.asarray(self.joint_types) == BALL
+        limited = np.isfinite(np.asarray(self.swing_limit)) | np.isfinite(
+            np.asarray(self.twist_lower)
+        )
+        return bool(np.any(ball & limited))
+
+    @abc.abstractmethod
+    def field_shapes(self) -> list[tuple[str, tuple[int, ...]]]:
+        """Each array field's shape for one model (`validate`)."""
+
+    @abc.abstractmethod
+    def check_geometry(self) -> None:
+        """`validate`'s check of the model's own geometry (offsets, frames, topology)."""
+
+    @property
+    def n_joints(self) -> int:
+        return self.joint_types.shape[-1]
+
+    @property
+    def has_balls(self) -> bool:
+        """Whether a joint may be a ball (static): False for an arm whose code has none
+        (a URDF chain's hinges and slides), so that a step traces no ball-only work
+        for it (`Lanes.has_balls`); True for a stacked batch (``code=None``)."""
+        return may_have_balls(self.code)
+
+    @property
+    def n_dof(self) -> int:
+        """Length of the flat joint vector (hinge 1, prismatic 1, ball 3)."""
+        if self.code is None:
+            raise ValueError("a stacked arm batch has no flat layout; use padded q (n, 3)")
+        return sum(_DOF[_LETTERS[c]] for c in self.code)
+
+    @property
+    def dtype(self):
+        return self.axes.dtype
+
+    def _flat_index(self) -> np.ndarray:
+        """Padded slot index (into q_padded.reshape(-1)) of each flat entry."""
+        assert self.code is not None
+        idx: list[int] = []
+        for i, c in enumerate(self.code):
+            idx.extend(3 * i + k for k in range(_DOF[_LETTERS[c]]))
+        return np.asarray(idx, dtype=np.int32)
+
+    def to_padded(self, q: Float[Array, "..."]) -> Float[Array, "n 3"]:
+        """A joint vector in padded (n, 3) form; flat (n_dof,) vectors are scattered."""
+        q = jnp.asarray(q)
+        n = self.n_joints
+        if q.shape == (n, 3):
+            return q
+        if self.code is None:
+            raise ValueError(
+                f"this stacked arm takes padded joint vectors of shape ({n}, 3), got {q.shape}"
+            )
+        if q.shape != (self.n_dof,):
+            raise ValueError(
+                f"{type(self).__name__.lower()} {self.code!r} takes q of shape ({self.n_dof},) "
+                f"(or padded ({n}, 3)), "
+                f"got {q.shape}"
+            )
+        if not jnp.issubdtype(q.dtype, jnp.floating):
+            q = q.astype(self.dtype)
+        return jnp.zeros((3 * n,), q.dtype).at[self._flat_index()].set(q).reshape(n, 3)
+
+    def to_flat(self, q_padded: Float[Array, "n 3"]) -> Float[Array, " n_dof"]:
+        return q_padded.reshape(-1)[self._flat_index()]
+
+    def default_pose(self) -> Float[Array, "n 3"]:
+        """The solvers' default start pose (padded): bent, within limits, non-singular.
+
+        Hinges at 0.4 rad, prismatic joints at +0.1, ball joints at ω = (0.3, 0.2, 0.3);
+        a hinge or slide whose range does not contain that value starts at its range's
+        middle (a Panda's elbow, in [−3.07, −0.07], would otherwise start straight at its
+        limit); then projected onto the limits.
+        """
+        t = self.joint_types[..., None]
+        slot0 = jnp.arange(3) == 0
+        ball = jnp.asarray(_START_BALL, self.dtype)
+        hinge = jnp.where(slot0, _START_HINGE, 0.0).astype(self.dtype)
+        pris = jnp.where(slot0, _START_PRISMATIC, 0.0).astype(self.dtype)
+        q = jnp.where(t == BALL, ball, jnp.where(t == HINGE, hinge, pris))
+        inside = (q >= self.lower) & (q <= self.upper)
+        finite = jnp.isfinite(self.lower) & jnp.isfinite(self.upper)
+        middle = 0.5 * (jnp.where(finite, self.lower, 0.0) + jnp.where(finite, self.upper, 0.0))
+        q = jnp.where((t != BALL) & ~inside & finite, middle, q)
+        return project(self, q)
+
+
+class Arm(AbstractModel):
     """A serial chain of n joints; joint i is followed by a link offset.
 
     Kinematics (R₀ = I, p₀ = ``base``): hinge Rᵢ = Rᵢ₋₁·exp(θ[aᵢ]×); prismatic Rᵢ = Rᵢ₋₁;
@@ -122,17 +265,7 @@ class Arm(eqx.Module):
         if self.tip is None:
             self.tip = jnp.broadcast_to(jnp.eye(3, dtype=self.links.dtype), batch + (3, 3))
         if self.has_swing_twist is None:
-            limits = (self.joint_types, self.swing_limit, self.twist_lower)
-            concrete = all(_is_concrete(x) for x in limits)
-            self.has_swing_twist = not concrete or bool(
-                np.any(
-                    (np.asarray(self.joint_types) == BALL)
-                    & (
-                        np.isfinite(np.asarray(self.swing_limit))
-                        | np.isfinite(np.asarray(self.twist_lower))
-                    )
-                )
-            )
+            self.has_swing_twist = self.swing_twist_flag()
 
     def __check_init__(self):
         if all(_is_concrete(x) for x in arm_fields(self)):
@@ -285,58 +418,42 @@ class Arm(eqx.Module):
             tip=f(chain.tip),
         )
 
-    # -- layout -----------------------------------------------------------------
-    @property
-    def n_joints(self) -> int:
-        return self.joint_types.shape[-1]
-
-    @property
-    def has_balls(self) -> bool:
-        """Whether a joint may be a ball (static): False for an arm whose code has none
-        (a URDF chain's hinges and slides), so that a step traces no ball-only work
-        for it (`Lanes.has_balls`); True for a stacked batch (``code=None``)."""
-        return may_have_balls(self.code)
-
-    @property
-    def n_dof(self) -> int:
-        """Length of the flat joint vector (hinge 1, prismatic 1, ball 3)."""
-        if self.code is None:
-            raise ValueError("a stacked arm batch has no flat layout; use padded q (n, 3)")
-        return sum(_DOF[_LETTERS[c]] for c in self.code)
-
-    @property
-    def dtype(self):
-        return self.links.dtype
-
-    def _flat_index(self) -> np.ndarray:
-        """Padded slot index (into q_padded.reshape(-1)) of each flat entry."""
-        assert self.code is not None
-        idx: list[int] = []
-        for i, c in enumerate(self.code):
-            idx.extend(3 * i + k for k in range(_DOF[_LETTERS[c]]))
-        return np.asarray(idx, dtype=np.int32)
-
-    def to_padded(self, q: Float[Array, "..."]) -> Float[Array, "n 3"]:
-        """A joint vector in padded (n, 3) form; flat (n_dof,) vectors are scattered."""
-        q = jnp.asarray(q)
+    # -- the kernel's view ----------------------------------------------------------
+    def tree(self) -> dict:
+        """The fields of the kernel's tree view (`_kinematics.Lanes`), batch first: the
+        chain as a tree of one branch — joint i's pivot at the base (i = 0) or at link
+        i − 1 of its parent, one effector at link n of the last joint, its frame
+        rotated by ``tip``."""
         n = self.n_joints
-        if q.shape == (n, 3):
-            return q
-        if self.code is None:
-            raise ValueError(
-                f"this stacked arm takes padded joint vectors of shape ({n}, 3), got {q.shape}"
-            )
-        if q.shape != (self.n_dof,):
-            raise ValueError(
-                f"arm {self.code!r} takes q of shape ({self.n_dof},) (or padded ({n}, 3)), "
-                f"got {q.shape}"
-            )
-        if not jnp.issubdtype(q.dtype, jnp.floating):
-            q = q.astype(self.dtype)
-        return jnp.zeros((3 * n,), q.dtype).at[self._flat_index()].set(q).reshape(n, 3)
+        return self.joint_fields() | dict(
+            offsets=jnp.concatenate([self.base[..., None, :], self.links[..., :-1, :]], axis=-2),
+            points=self.links[..., -1:, :],
+            tips=self.tip[..., None, :, :],
+            parents=tuple(range(-1, n - 1)),
+            effector_joints=(n - 1,),
+        )
 
-    def to_flat(self, q_padded: Float[Array, "n 3"]) -> Float[Array, " n_dof"]:
-        return q_padded.reshape(-1)[self._flat_index()]
+    #: An arm is one branch with one effector at its end (`Lanes.is_chain`).
+    is_chain: ClassVar[bool] = True
+
+    def field_shapes(self) -> list[tuple[str, tuple[int, ...]]]:
+        """Each array field's shape for one arm (`validate`)."""
+        n = self.joint_types.shape[-1]
+        per_joint: list[tuple[str, tuple[int, ...]]]
+        per_joint = [(f, (n, 3)) for f in ("axes", "links", "lower", "upper")]
+        per_joint += [
+            (f, (n,)) for f in ("ball_limit", "swing_limit", "twist_lower", "twist_upper")
+        ]
+        return per_joint + [("base", (3,)), ("tip", (3, 3))]
+
+    def check_geometry(self) -> None:
+        """`validate`'s check of the offsets and the tip frame."""
+        links = np.asarray(self.links, np.float64)
+        if not np.isfinite(links).all():
+            raise ValueError(f"link offsets must be finite, got {links.tolist()}")
+        if not np.isfinite(np.asarray(self.base)).all():
+            raise ValueError(f"the base position must be finite, got {np.asarray(self.base)}")
+        check_rotations("the tip rotation", np.asarray(self.tip, np.float64))
 
     def reach(self) -> float:
         """The largest distance from the base the end effector can have: the link
@@ -346,25 +463,14 @@ class Arm(eqx.Module):
         ext = np.where((types == PRISMATIC) & np.isfinite(upper), np.maximum(upper, 0.0), 0.0)
         return float(np.sum(np.linalg.norm(np.asarray(self.links), axis=1) + ext))
 
-    def default_pose(self) -> Float[Array, "n 3"]:
-        """The solvers' default start pose (padded): bent, within limits, non-singular.
 
-        Hinges at 0.4 rad, prismatic joints at +0.1, ball joints at ω = (0.3, 0.2, 0.3);
-        a hinge or slide whose range does not contain that value starts at its range's
-        middle (a Panda's elbow, in [−3.07, −0.07], would otherwise start straight at its
-        limit); then projected onto the limits.
-        """
-        t = self.joint_types[..., None]
-        slot0 = jnp.arange(3) == 0
-        ball = jnp.asarray(_START_BALL, self.dtype)
-        hinge = jnp.where(slot0, _START_HINGE, 0.0).astype(self.dtype)
-        pris = jnp.where(slot0, _START_PRISMATIC, 0.0).astype(self.dtype)
-        q = jnp.where(t == BALL, ball, jnp.where(t == HINGE, hinge, pris))
-        inside = (q >= self.lower) & (q <= self.upper)
-        finite = jnp.isfinite(self.lower) & jnp.isfinite(self.upper)
-        middle = 0.5 * (jnp.where(finite, self.lower, 0.0) + jnp.where(finite, self.upper, 0.0))
-        q = jnp.where((t != BALL) & ~inside & finite, middle, q)
-        return project(self, q)
+def check_rotations(what: str, R: np.ndarray) -> None:
+    """Rotation matrices (…, 3, 3), to 1e-5, or a ``ValueError`` naming ``what``."""
+    eye = np.broadcast_to(np.eye(3), R.shape)
+    if not np.isfinite(R).all() or not np.allclose(R @ np.swapaxes(R, -1, -2), eye, atol=1e-5):
+        raise ValueError(f"{what} must be a rotation matrix, got {R.tolist()}")
+    if (np.linalg.det(R) < 0).any():
+        raise ValueError(f"{what} must have determinant +1, got {R.tolist()}")
 
 
 def _joint_of(mask) -> str:
@@ -373,47 +479,27 @@ def _joint_of(mask) -> str:
     return f"joint {where[-1]}" if len(where) == 1 else f"arm {where[0]}, joint {where[-1]}"
 
 
-def validate(arm: "Arm") -> None:
-    """Every check of a concrete arm or stacked batch, in NumPy: shapes, joint types,
-    finite geometry, limits (boxes, |ω|, swing–twist), and that the static facts agree
-    with the arrays (``code`` with ``joint_types``; ``has_swing_twist`` where a joint
-    has swing–twist limits). A ``ValueError`` names the joint."""
+def validate(arm: "AbstractModel") -> None:
+    """Every check of a concrete model (an arm, a stacked batch, a skeleton), in NumPy:
+    shapes, joint types, finite geometry, limits (boxes, |ω|, swing–twist), and that the
+    static facts agree with the arrays (``code`` with ``joint_types``;
+    ``has_swing_twist`` where a joint has swing–twist limits). A ``ValueError`` names
+    the joint."""
+    kind = type(arm).__name__
     t = np.asarray(arm.joint_types)
     if t.ndim < 1:
-        raise ValueError(f"Arm.joint_types must have shape (n,), got {t.shape}")
+        raise ValueError(f"{kind}.joint_types must have shape (n,), got {t.shape}")
     lead, n = t.shape[:-1], t.shape[-1]
-    for name, shape in [
-        ("axes", (n, 3)),
-        ("links", (n, 3)),
-        ("lower", (n, 3)),
-        ("upper", (n, 3)),
-        ("ball_limit", (n,)),
-        ("swing_limit", (n,)),
-        ("twist_lower", (n,)),
-        ("twist_upper", (n,)),
-        ("base", (3,)),
-        ("tip", (3, 3)),
-    ]:
+    for name, shape in arm.field_shapes():
         got = tuple(np.shape(getattr(arm, name)))
         if got != lead + shape:
-            raise ValueError(f"Arm.{name} must have shape {lead + shape}, got {got}")
+            raise ValueError(f"{kind}.{name} must have shape {lead + shape}, got {got}")
     if not np.isin(t, [HINGE, PRISMATIC, BALL]).all():
         raise ValueError(f"joint_types must be 0 (H), 1 (P) or 2 (B), got {t.tolist()}")
+    arm.check_geometry()
     links, axes = np.asarray(arm.links, np.float64), np.asarray(arm.axes, np.float64)
-    if not np.isfinite(links).all():
-        raise ValueError(f"link offsets must be finite, got {links.tolist()}")
     if not np.isfinite(axes).all():
         raise ValueError(f"joint axes must be finite, got {axes.tolist()}")
-    if not np.isfinite(np.asarray(arm.base)).all():
-        raise ValueError(f"the base position must be finite, got {np.asarray(arm.base)}")
-    tip = np.asarray(arm.tip, np.float64)
-    eye = np.broadcast_to(np.eye(3), tip.shape)
-    if not np.isfinite(tip).all() or not np.allclose(
-        tip @ np.swapaxes(tip, -1, -2), eye, atol=1e-5
-    ):
-        raise ValueError(f"the tip rotation must be a rotation matrix, got {tip.tolist()}")
-    if (np.linalg.det(tip) < 0).any():
-        raise ValueError(f"the tip rotation must have determinant +1, got {tip.tolist()}")
     with np.errstate(over="ignore"):
         norms = np.linalg.norm(axes, axis=-1)
     if not np.allclose(norms[t != BALL], 1.0, atol=1e-5):
@@ -450,12 +536,14 @@ def validate(arm: "Arm") -> None:
             or [_LETTERS.get(c, -1) for c in arm.code] != t.tolist()
         ):
             raise ValueError(
-                f"Arm.code {arm.code!r} does not match joint_types {t.tolist()} (edit an "
-                "arm with Arm.replace, which derives the code again)"
+                f"{kind}.code {arm.code!r} does not match joint_types {t.tolist()} (edit "
+                f"it with {kind}.replace, which derives the code again)"
             )
 
 
-def _validate_swing_twist(arm: "Arm", t: np.ndarray, bl: np.ndarray, links: np.ndarray) -> None:
+def _validate_swing_twist(
+    arm: "AbstractModel", t: np.ndarray, bl: np.ndarray, links: np.ndarray
+) -> None:
     sw = np.asarray(arm.swing_limit)
     lo, hi = np.asarray(arm.twist_lower), np.asarray(arm.twist_upper)
     if np.isnan(sw).any() or np.isnan(lo).any() or np.isnan(hi).any():
@@ -493,20 +581,20 @@ def _validate_swing_twist(arm: "Arm", t: np.ndarray, bl: np.ndarray, links: np.n
         )
 
 
-_CHECKED: dict[int, "weakref.ref[Arm]"] = {}
+_CHECKED: dict[int, "weakref.ref[AbstractModel]"] = {}
 
 
-def checked(arm, name: str = "arm") -> "Arm":
+def checked(arm, name: str = "arm") -> "AbstractModel":
     """``arm`` after `validate` — an entry point's check of what it was given: a
     ``TypeError`` for a non-Arm, a ``ValueError`` where an edit left the arrays out of
     the arm's limits' rules or its static facts. Concrete arms only (a traced arm was
     checked where it was made); each arm object is checked once."""
-    if not isinstance(arm, Arm):
-        raise TypeError(f"{name} must be a jaxik.Arm, got {type(arm).__name__}")
+    if not isinstance(arm, AbstractModel):
+        raise TypeError(f"{name} must be a jaxik.Arm or jaxik.Skeleton, got {type(arm).__name__}")
     ref = _CHECKED.get(id(arm))
     if ref is not None and ref() is arm:
         return arm
-    if all(_is_concrete(x) for x in arm_fields(arm)):
+    if all(_is_concrete(x) for x in jax.tree_util.tree_leaves(arm)):
         validate(arm)
         if len(_CHECKED) > 4096:
             _CHECKED.clear()

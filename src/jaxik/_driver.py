@@ -42,8 +42,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 from jaxtyping import Array, Bool, Float, Int
 
-from ._arm import ARRAY_FIELDS, Arm, arm_fields
-from ._kinematics import Lanes, lanes
+from ._kinematics import Lanes, lanes, tree
 from ._limits import project
 from ._sample import draws, pose_from_draws
 from ._solution import Result
@@ -425,20 +424,17 @@ def solve_lanes(
     return out.q, out.err, out.steps, out.result, out.rounds, hist
 
 
-def map_arms(fn, arms: Arm, lane_args, shared, chunk: int, devices: tuple):
-    """`map_lanes` with an arm: ``fn(arm, lane_chunk, shared)`` gets the arm as `Lanes`
-    — a stacked batch (B, n, …) travels with its lanes, one arm is shared by all."""
+def map_arms(fn, arms, lane_args, shared, chunk: int, devices: tuple):
+    """`map_lanes` with a model: ``fn(arm, lane_chunk, shared)`` gets it as `Lanes` —
+    a stacked batch (B, n, …) travels with its lanes, one model is shared by all."""
     batched = arms.joint_types.ndim == 2
-    fields = arm_fields(arms)
-    flag = bool(arms.has_swing_twist)
-    args = (lane_args, fields if batched else None)
-    common = (shared, None if batched else lanes(arms))
+    view = tree(arms)
+    arrays, static = eqx.partition(view, eqx.is_array)
+    args = (lane_args, arrays if batched else None)
+    common = (shared, None if batched else lanes(view))
 
     def chunk_fn(args, common):
-        if batched:
-            arm = Lanes(**dict(zip(ARRAY_FIELDS, args[1], strict=True)), has_swing_twist=flag)
-        else:
-            arm = common[1]
+        arm = eqx.combine(args[1], static) if batched else common[1]
         return fn(arm, args[0], common[0])
 
     batch = jax.tree_util.tree_leaves(lane_args)[0].shape[0]

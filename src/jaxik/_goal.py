@@ -6,7 +6,9 @@ tip, [[R_G, G], [0, 1]] (4, 4). Inside the library a goal is one array per lane
 (lanes-last like the kernel): 3 rows for a position, `POSE_ROWS` = 13 for a pose — G,
 R_G's 9 entries row by row, and the orientation weight w — so that the driver moves,
 pads and selects goals of either kind as the same kind of array, and w is data (a new
-weight does not recompile).
+weight does not recompile). A model with k effectors (a `Skeleton`) takes one goal per
+effector, stacked, each with its weight c as one more row (3 + 1 or 13 + 1 rows an
+effector; c = 0: the effector is free), so the residual is Σ c‖r_k‖²'s.
 
 The residual r (what every solver drives to 0 and `Solution.error` is the norm of):
 
@@ -15,7 +17,8 @@ The residual r (what every solver drives to 0 and `Solution.error` is the norm o
   orientation error is the rotation vector of the rotation still to be applied to the
   tip **in the world frame**, so its Jacobian rows are the joints' world angular
   velocities (hinge: its axis R_{i-1}a_i; slide: 0; ball: the world axes), exact at
-  r = 0 — the rows `_jacobian.columns` adds for a pose goal.
+  r = 0 — the rows `_jacobian.columns` adds for a pose goal;
+- several effectors: r = [√c₁·r₁; …; √c_k·r_k], the effectors' residuals stacked.
 """
 
 import jax
@@ -24,30 +27,77 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from . import _so3
-from ._kinematics import tip_rotation
+from ._kinematics import effector_rotations, tree
 
 POSE_ROWS = 13
 
 
-def is_pose(goal: Float[Array, "k ..."]) -> bool:
-    """Whether a packed goal (rows first) is a pose goal."""
-    return goal.shape[0] == POSE_ROWS
+def layout(arm, goal: Float[Array, "rows ..."], rows: int | None = None) -> tuple[int, bool, bool]:
+    """A packed goal's rows per effector, whether it is a pose goal and whether each
+    effector carries a weight (a skeleton's goals: a last row w per effector); ``rows``
+    the goal's row count where its rows are not first."""
+    per = (goal.shape[0] if rows is None else rows) // len(tree(arm).effector_joints)
+    return per, per >= POSE_ROWS, per in (4, POSE_ROWS + 1)
+
+
+def shown(arm, goals: Float[Array, "... rows"]) -> Float[Array, "..."]:
+    """Packed goals (batch first, rows last) as a caller gave them: positions (…, 3) or
+    poses (…, 4, 4), a skeleton's with the effector axis (…, k, 3) or (…, k, 4, 4)."""
+    per, pose, weighted = layout(arm, goals, goals.shape[-1])
+    if not weighted:
+        return unpack(goals) if pose else goals
+    parts = goals.reshape(goals.shape[:-1] + (-1, per))
+    return unpack(parts[..., :POSE_ROWS]) if pose else parts[..., :3]
+
+
+def is_pose(goal: Float[Array, "k ..."], arm=None) -> bool:
+    """Whether a packed goal (rows first) is a pose goal (of ``arm``; an arm's without)."""
+    return goal.shape[0] == POSE_ROWS if arm is None else layout(arm, goal)[1]
 
 
 def weight(goal: Float[Array, "13 ..."]) -> Float[Array, "..."]:
+    """A one-effector pose goal's orientation weight."""
     return goal[12]
 
 
+def split(arm, goal: Float[Array, "rows ..."]) -> list:
+    """The packed goal per effector."""
+    per = layout(arm, goal)[0]
+    return [goal[per * k : per * (k + 1)] for k in range(goal.shape[0] // per)]
+
+
+def row_weights(arm, goal: Float[Array, "rows ..."]):
+    """Per effector, the weight of its orientation rows (None: a position goal) and the
+    factor √w of all its rows (None: unweighted): what `_jacobian.columns` scales by."""
+    _, pose, weighted = layout(arm, goal)
+    parts = split(arm, goal)
+    spins = [g[12] for g in parts] if pose else None
+    scales = [jnp.sqrt(g[-1]) for g in parts] if weighted else None
+    return spins, scales
+
+
+def positions(arm, goal: Float[Array, "rows ..."]) -> Float[Array, "3k ..."]:
+    """The goal positions of every effector, stacked."""
+    return jnp.concatenate([g[:3] for g in split(arm, goal)])
+
+
 def residual(arm, goal: Float[Array, "k ..."], ps: list, Rs: list) -> Float[Array, "k2 ..."]:
-    """r for the kernel's frames (``ps``, ``Rs`` from `_kinematics.chain`): 3 rows for a
-    position goal, 6 for a pose goal (module docstring)."""
-    e = goal[:3] - ps[-1]
-    if not is_pose(goal):
-        return e
-    R_G = goal[3:12].reshape((3, 3) + goal.shape[1:])
-    R_E = tip_rotation(arm, Rs)
-    rel = _so3.mm(R_G, jnp.swapaxes(R_E, 0, 1))  # R_G·R_Eᵀ
-    return jnp.concatenate([e, weight(goal) * _so3.log(rel)])
+    """r for the kernel's frames (``ps``, ``Rs`` from `_kinematics.chain`): per
+    effector 3 rows for a position goal, 6 for a pose goal (module docstring), times √w
+    for a weighted goal, stacked effector by effector."""
+    _, pose, weighted = layout(arm, goal)
+    n = len(ps) - len(tree(arm).effector_joints)
+    rots = effector_rotations(arm, Rs) if pose else None
+    out = []
+    for k, g in enumerate(split(arm, goal)):
+        e = g[:3] - ps[n + k]
+        if pose:
+            assert rots is not None
+            R_G = g[3:12].reshape((3, 3) + g.shape[1:])
+            rel = _so3.mm(R_G, jnp.swapaxes(rots[k], 0, 1))  # R_G·R_Eᵀ
+            e = jnp.concatenate([e, g[12] * _so3.log(rel)])
+        out.append(e * jnp.sqrt(g[-1]) if weighted else e)
+    return out[0] if len(out) == 1 else jnp.concatenate(out)
 
 
 def norm(e: Float[Array, "k ..."]) -> Float[Array, "..."]:
@@ -78,12 +128,21 @@ def unpack(goals: Float[Array, "... 13"]) -> Float[Array, "... 4 4"]:
 
 
 def of_pose(arm, ps: list, Rs: list, like: Float[Array, "k ..."]) -> Float[Array, "k ..."]:
-    """The goal of the kind of ``like`` (and its weight) that the frames reach exactly:
+    """The goal of the kind of ``like`` (and its weights) that the frames reach exactly:
     a padding lane's goal."""
-    if not is_pose(like):
-        return ps[-1]
-    R = tip_rotation(arm, Rs).reshape((9,) + ps[-1].shape[1:])
-    return jnp.concatenate([ps[-1], R, like[12:13]])
+    _, pose, weighted = layout(arm, like)
+    n = len(ps) - len(tree(arm).effector_joints)
+    rots = effector_rotations(arm, Rs) if pose else None
+    out = []
+    for k, g in enumerate(split(arm, like)):
+        part = [ps[n + k]]
+        if pose:
+            assert rots is not None
+            part += [rots[k].reshape((9,) + ps[n + k].shape[1:]), g[12:13]]
+        if weighted:
+            part.append(g[-1:])
+        out.extend(part)
+    return jnp.concatenate(out)
 
 
 def check_pose(name: str, goals, dtype) -> None:

@@ -28,7 +28,16 @@ from jaxtyping import Array, Float
 from . import _so3
 from ._arm import Arm
 from ._joints import BALL, HINGE, PRISMATIC, joint_type, pick
-from ._kinematics import Frames, Lanes, chain, pose_input, tip_rotation
+from ._kinematics import (
+    Frames,
+    Lanes,
+    ancestors,
+    chain,
+    effector_rotations,
+    parent_rotation,
+    pose_input,
+    tree,
+)
 
 JacobianMethod = Literal["autodiff", "analytic", "heuristic", "tangent"]
 _METHODS = ("autodiff", "analytic", "heuristic", "tangent")
@@ -56,41 +65,62 @@ def heuristic_ball_axis(fr: Frames, goal: Float[Array, "3"]) -> Float[Array, "n 
 
 
 def columns(
-    arm: "Arm | Lanes",
+    model,
     ps: list,
     Rs: list,
     ball_axis: Float[Array, "n 3 ..."] | None = None,
-    weight: Float[Array, "..."] | None = None,
+    weight=None,
+    scale: list | None = None,
 ) -> Float[Array, "n 3 k ..."]:
-    """Jacobian columns per joint and slot, (n, 3 slots, k, *lanes): k = 3 position
-    rows, or with ``weight`` (a pose goal's orientation weight w) k = 6, the world
-    angular velocity rows times w after them (hinge: its axis; slide: 0; ball: the
-    world axes, or about ``ball_axis``). A ball joint's slots rotate about the world
-    axes, or (``ball_axis``, the heuristic) slot 0 about that axis and the other two
-    not at all."""
-    E = ps[-1]
+    """Jacobian columns per joint and slot, (n, 3 slots, k, *lanes): per effector 3
+    position rows, or with ``weight`` (a pose goal's orientation weight w; one, or a
+    list with one per effector) 6, the world angular velocity rows times w after them
+    (hinge: its axis; slide: 0; ball: the world axes, or about ``ball_axis``), the
+    effectors' rows stacked, each times its ``scale`` (√c of a weighted goal). A ball
+    joint's slots rotate about the world axes, or (``ball_axis``, the heuristic) slot 0
+    about that axis and the other two not at all. A joint that is not above an
+    effector has zero columns for it, decided from the static topology."""
+    arm = tree(model)
+    n = len(Rs) - 1
+    K = len(arm.effector_joints)
+    weights = weight if isinstance(weight, list | tuple) else [weight] * K
+    above = [ancestors(arm.parents, j) for j in arm.effector_joints]
     cols = []
-    for i in range(len(Rs) - 1):
+    for i in range(n):
         t = joint_type(arm, i)  # static for a coded arm: only its type's columns traced
-        lever = E - ps[i]
-        w = _so3.mv(Rs[i], arm.axes[i])
-        zero = jnp.zeros_like(lever)
-        slot0 = pick(t == HINGE, _so3.cross(w, lever), pick(t == PRISMATIC, w, zero))
-        spin0 = pick(t == HINGE, w, zero)
-        slots, spins = [slot0, zero, zero], [spin0, zero, zero]
-        if arm.has_balls:  # static (`Arm.has_balls`): no ball-slot work for an arm without
-            if ball_axis is None:
-                ball = _so3.hat(lever)  # row k: e_k × lever
-                turn = _so3.eye(lever.dtype, lever.shape[1:])  # row k: e_k
-            else:
-                ball = jnp.stack([_so3.cross(ball_axis[i], lever), zero, zero])
-                turn = jnp.stack([ball_axis[i], zero, zero])
-            is_ball = t == BALL
-            slots = [pick(is_ball, ball[k], slots[k]) for k in range(3)]
-            spins = [pick(is_ball, turn[k], spins[k]) for k in range(3)]
-        if weight is not None:
-            slots = [jnp.concatenate([a, weight * b]) for a, b in zip(slots, spins, strict=True)]
-        cols.append(jnp.stack(slots))
+        w = _so3.mv(parent_rotation(arm, Rs, i), arm.axes[i])
+        rows: list[list] = [[], [], []]
+        for k in range(K):
+            lever = ps[n + k] - ps[i]
+            zero = jnp.zeros_like(lever)
+            pose = weights[k] is not None
+            if i not in above[k]:  # the effector does not move with this joint
+                block = jnp.concatenate([zero, zero]) if pose else zero
+                for slot in range(3):
+                    rows[slot].append(block)
+                continue
+            slot0 = pick(t == HINGE, _so3.cross(w, lever), pick(t == PRISMATIC, w, zero))
+            spin0 = pick(t == HINGE, w, zero)
+            slots, spins = [slot0, zero, zero], [spin0, zero, zero]
+            if arm.has_balls:  # static (`Lanes.has_balls`): no ball-slot work without
+                if ball_axis is None:
+                    ball = _so3.hat(lever)  # row k: e_k × lever
+                    turn = _so3.eye(lever.dtype, lever.shape[1:])  # row k: e_k
+                else:
+                    ball = jnp.stack([_so3.cross(ball_axis[i], lever), zero, zero])
+                    turn = jnp.stack([ball_axis[i], zero, zero])
+                is_ball = t == BALL
+                slots = [pick(is_ball, ball[r], slots[r]) for r in range(3)]
+                spins = [pick(is_ball, turn[r], spins[r]) for r in range(3)]
+            if pose:
+                slots = [
+                    jnp.concatenate([a, weights[k] * b]) for a, b in zip(slots, spins, strict=True)
+                ]
+            if scale is not None:
+                slots = [scale[k] * a for a in slots]
+            for slot in range(3):
+                rows[slot].append(slots[slot])
+        cols.append(jnp.stack([r[0] if K == 1 else jnp.concatenate(r) for r in rows]))
     return jnp.stack(cols)
 
 
@@ -127,10 +157,11 @@ def retract(
     q_add = q + step
     if not manifold or not arm.has_balls:  # no ball: no rotation-vector update to trace
         return q_add
+    arm = tree(arm)
     rows = []
     for i in range(q.shape[0]):
         delta = step[i] if ball_axis is None else ball_axis[i] * step[i, 0]
-        local = _so3.mtv(Rs[i], delta)
+        local = _so3.mtv(parent_rotation(arm, Rs, i), delta)
         omega = _so3.wrap_rotvec(q[i] + _so3.left_jacobian_inverse_times(q[i], local))
         rows.append(pick(joint_type(arm, i) == BALL, omega, q_add[i]))
     return jnp.stack(rows)
@@ -141,10 +172,11 @@ def ball_jacobian_map(arm: Arm, q) -> Float[Array, "m m"]:
     ball joint, identity otherwise); shape (n_dof, n_dof) for flat q, (3n, 3n) padded."""
     qp = pose_input(arm, q)
     _, Rs = chain(arm, qp)
+    view = tree(arm)
     n = arm.n_joints
     M = jnp.zeros((3 * n, 3 * n), qp.dtype)
     for i in range(n):
-        ball = _so3.mm(Rs[i], _so3.left_jacobian(qp[i]))
+        ball = _so3.mm(parent_rotation(view, Rs, i), _so3.left_jacobian(qp[i]))
         block = jnp.where(arm.joint_types[i] == BALL, ball, jnp.eye(3, dtype=qp.dtype))
         M = M.at[3 * i : 3 * i + 3, 3 * i : 3 * i + 3].set(block)
     if jnp.ndim(q) == 1:
@@ -169,7 +201,8 @@ def jacobian(
     """∂E/∂q, shape (3, n_dof) for flat q or (3, 3n) for padded q (a column per slot);
     with ``pose=True`` the tip's 6×m Jacobian: below the position rows, the tip's world
     angular velocity per unit of each coordinate (hinge: its axis; slide: 0; ball: the
-    world axes, for the analytic columns).
+    world axes, for the analytic columns). A model with k effectors (a `Skeleton`):
+    their rows stacked, effector by effector (3k, or 6k with ``pose``).
 
     ``"autodiff"``: `jax.jacfwd` of `end_effector` (and of the tip's rotation R, the
     angular rows from dR·Rᵀ), any joint mix. ``"analytic"``: the report's cross-product
@@ -189,10 +222,15 @@ def jacobian(
             raise ValueError(f"goal must have shape (3,) (the position), got {goal.shape}")
     if method == "heuristic" and goal is None:
         raise ValueError("method='heuristic' needs the goal (the report's ball axis uses it)")
+    view = tree(arm)
+    if method == "heuristic" and not view.is_chain:
+        raise ValueError("method='heuristic' is the report's ball axis of a chain")
+    n, K = qp.shape[0], len(view.effector_joints)
 
-    def tip(x):  # the position, and for a pose Jacobian the tip's rotation
-        ps, Rs = chain(arm, x)
-        return (ps[-1], tip_rotation(arm, Rs)) if pose else (ps[-1],)
+    def tip(x):  # the positions, and for a pose Jacobian the effectors' rotations
+        ps, Rs = chain(view, x)
+        E = jnp.concatenate(ps[n:])
+        return (E, jnp.stack(effector_rotations(view, Rs))) if pose else (E,)
 
     if method in ("autodiff", "tangent"):
         if method == "autodiff":
@@ -201,9 +239,11 @@ def jacobian(
             _, Rs = chain(arm, qp)
             f, at = (lambda s: tip(retract(arm, qp, s, Rs))), jnp.zeros_like(qp)
         d = jax.jacfwd(f)(at)
-        J = d[0].reshape(3, -1)
+        J = d[0].reshape(3 * K, -1)
         if pose:
-            J = jnp.concatenate([J, _world_spin(d[1].reshape(3, 3, -1), tip(qp)[1])])
+            R = tip(qp)[1]
+            spins = [_world_spin(d[1][k].reshape(3, 3, -1), R[k]) for k in range(K)]
+            J = jnp.concatenate([x for k in range(K) for x in (J[3 * k : 3 * k + 3], spins[k])])
     else:
         ps, Rs = chain(arm, qp)
         axis = None if goal is None or method != "heuristic" else heuristic_axes(ps, goal)

@@ -1,23 +1,33 @@
-"""Forward kinematics, written once for one arm, a vmapped batch and a lanes-last batch.
+"""Forward kinematics, written once for a chain and a tree, one model, a vmapped batch and
+a lanes-last batch.
 
-One formula covers all three joint types, selected by ``arm.joint_types`` (data), so a
-vmapped call can mix codes; where the arm's code fixes a joint's type, the selection is
-made in Python and only that type's terms are traced (`_joints.pick`). Per joint i,
-with slots s = q[i]:
+The kernel sees every model as a **tree** (`Lanes`): joint i has a parent
+``parents[i]`` < i (−1: the root, placed in the world), its pivot at ``offsets[i]`` in
+its parent's frame, and effector k hangs from joint ``effector_joints[k]`` at the point
+``points[k]`` of that joint's frame, with the frame rotation ``tips[k]``. An `Arm` is
+the tree with one branch and one effector (`Arm.tree`): offsets (base, link 1, …,
+link n−1), the point link n, so a chain runs exactly the operations it always ran.
+
+One formula covers all three joint types, selected by ``joint_types`` (data), so a
+vmapped call can mix codes; where the model's code fixes a joint's type, the selection
+is made in Python and only that type's terms are traced (`_joints.pick`). Per joint i,
+with slots s = q[i] and P the parent's frame (rotation R_P, origin o_P):
 
     rotation vector  ω_local = θ·a  (hinge),  s  (ball),  0  (prismatic)
     translation      t_local = d·a  (prismatic), 0 otherwise
-    R_i = R_{i-1} · exp([ω_local]×),   p_i = p_{i-1} + R_i · (link_i + t_local)
+    R_i = R_P · exp([ω_local]×),   pivot_i = o_P + R_P · offset_i,   o_i = pivot_i + R_i·t_local
 
-from R_0 = I and p_0 = ``arm.base``; the tip's orientation is R_n · ``arm.tip``.
+and effector k at o_j + R_j · point_k (j its joint), its frame rotation R_j · tip_k.
 
 The kernel (`chain`) is written components-first (see `_so3`): a pose is (n, 3, *lanes)
-and the arm's fields carry the same trailing lane axes (`Lanes`; a lane axis of size 1
-broadcasts one shared arm over every lane). With no lane axes it is the plain (n, 3)
-pose of one `Arm`, so `frames` and the solvers' batched steps run the same code. The
-loop over joints is a Python loop: n is a static shape and small, so unrolling lets XLA
-fuse the whole chain.
+and the model's fields carry the same trailing lane axes (a lane axis of size 1
+broadcasts one shared model over every lane). With no lane axes it is the plain pose of
+one model, so `frames` and the solvers' batched steps run the same code. The loop over
+joints is a Python loop: n is a static shape and small, so unrolling lets XLA fuse the
+whole tree.
 """
+
+from typing import TYPE_CHECKING
 
 import equinox as eqx
 import jax
@@ -25,17 +35,24 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
 from . import _so3
-from ._arm import ARRAY_FIELDS, Arm, arm_fields, checked
+from ._arm import checked
+
+if TYPE_CHECKING:
+    from ._arm import Arm
 from ._joints import BALL, HINGE, PRISMATIC, joint_type, may_have_balls, pick
 
 
 class Lanes(eqx.Module):
-    """An arm batch laid out lanes-last: the fields of `Arm` with the batch as their
-    trailing axis — ``joint_types`` (n, B), ``axes`` (n, 3, B), …; B = 1 for one arm
-    shared by every lane (it broadcasts)."""
+    """The kernel's view of a model (`tree`), optionally lanes-last: every field with
+    the batch as its trailing axis — ``joint_types`` (n, B), ``axes`` (n, 3, B), …;
+    B = 1 for one model shared by every lane (it broadcasts).
+
+    ``links[i]`` is joint i's bone, the direction its swing–twist limits are about (an
+    arm's following link; a skeleton's first child or effector)."""
 
     joint_types: Int[Array, "n ..."]
     axes: Float[Array, "n 3 ..."]
+    offsets: Float[Array, "n 3 ..."]
     links: Float[Array, "n 3 ..."]
     lower: Float[Array, "n 3 ..."]
     upper: Float[Array, "n 3 ..."]
@@ -43,43 +60,71 @@ class Lanes(eqx.Module):
     swing_limit: Float[Array, "n ..."]
     twist_lower: Float[Array, "n ..."]
     twist_upper: Float[Array, "n ..."]
-    base: Float[Array, "3 ..."]
-    tip: Float[Array, "3 3 ..."]
+    points: Float[Array, "k 3 ..."]
+    tips: Float[Array, "k 3 3 ..."]
     has_swing_twist: bool = eqx.field(static=True, default=True)  # see `Arm`
-    #: The arm's code (static; None for a stacked batch): the joint types it fixes are
-    #: read as Python ints (`_joints.joint_type`), so that a coded arm's step traces
-    #: only its own joints' formulas.
+    #: The model's code (static; None for a stacked batch): the joint types it fixes
+    #: are read as Python ints (`_joints.joint_type`), so that a coded model's step
+    #: traces only its own joints' formulas.
     code: str | None = eqx.field(static=True, default=None)
+    #: Each joint's parent (−1: the root); each effector's joint (static: the topology).
+    parents: tuple[int, ...] = eqx.field(static=True, default=())
+    effector_joints: tuple[int, ...] = eqx.field(static=True, default=())
 
     @property
     def has_balls(self) -> bool:
         """`Arm.has_balls`: whether a joint may be a ball (static, so that a step traces
-        no ball-only work for an arm without: `columns`, `retract`, `project`,
+        no ball-only work for a model without: `columns`, `retract`, `project`,
         `_solver._base.tangent_at_rim` and `move`)."""
         return may_have_balls(self.code)
 
+    @property
+    def is_chain(self) -> bool:
+        """One branch and one effector at its end: what the chain-only methods
+        (CCD, FABRIK, the heuristic ball axis) take."""
+        n = len(self.parents)
+        return self.parents == tuple(range(-1, n - 1)) and self.effector_joints == (n - 1,)
 
-def lanes(arm: Arm) -> Lanes:
-    """``arm`` lanes-last: a stacked batch (B, n, …) becomes (n, …, B); one arm gets a
-    lane axis of size 1."""
-    batched = arm.joint_types.ndim == 2
+
+def ancestors(parents: tuple[int, ...], j: int) -> frozenset[int]:
+    """Joint j and the joints above it: the joints that move a point of j's frame."""
+    out = set()
+    while j >= 0:
+        out.add(j)
+        j = parents[j]
+    return frozenset(out)
+
+
+def tree(model) -> Lanes:
+    """The kernel's view of a model (an `Arm`, a stacked arm batch, a `Skeleton`),
+    batch first where the model is stacked; a `Lanes` as it is."""
+    if isinstance(model, Lanes):
+        return model
+    return Lanes(**model.tree())
+
+
+def lanes(model) -> Lanes:
+    """``model``'s `tree` lanes-last: a stacked batch (B, n, …) becomes (n, …, B); one
+    model gets a lane axis of size 1."""
+    view = tree(model)
+    batched = view.joint_types.ndim == 2
 
     def move(x):
         return jnp.moveaxis(x, 0, -1) if batched else x[..., None]
 
-    moved = {name: move(x) for name, x in zip(ARRAY_FIELDS, arm_fields(arm), strict=True)}
-    return Lanes(**moved, has_swing_twist=bool(arm.has_swing_twist), code=arm.code)
+    return jax.tree_util.tree_map(move, view)
 
 
 class Frames(eqx.Module):
-    """Joint frames of one pose: ``positions[i]`` is p_i (p_0 = 0 is joint 1's centre,
-    p_n the end effector) and ``rotations[i]`` is R_i (R_0 = I, the base)."""
+    """Joint frames of one pose: ``positions[i]`` is p_i (a chain's p_0 is joint 1's
+    centre, p_n the end effector; a tree's n pivots, then its k effectors) and
+    ``rotations[i]`` is R_i (R_0 = I, the world; R_i after joint i)."""
 
-    positions: Float[Array, "n+1 3"]
+    positions: Float[Array, "n+k 3"]
     rotations: Float[Array, "n+1 3 3"]
 
 
-def pose_input(arm: Arm, q) -> Float[Array, "n 3"]:
+def pose_input(arm: "Arm", q) -> Float[Array, "n 3"]:
     """The public functions' check of (arm, q): one `checked` arm (a stacked batch is
     refused: vmap over it) and q flat (n_dof,) or padded (n, 3), finite, in its dtype."""
     checked(arm)
@@ -98,7 +143,7 @@ def pose_input(arm: Arm, q) -> Float[Array, "n 3"]:
     return qp.astype(arm.dtype) if qp.dtype != arm.dtype else qp
 
 
-def joint_motion(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."], i: int):
+def joint_motion(arm: "Lanes", q: Float[Array, "n 3 ..."], i: int):
     """Joint i's local rotation vector and translation along its axis, each (3, *lanes),
     or None where the joint's type is static and has none (a hinge no translation, a
     slide no rotation)."""
@@ -107,7 +152,7 @@ def joint_motion(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."], i: int):
     return pick(t == HINGE, along, pick(t == BALL, q[i], None)), pick(t == PRISMATIC, along, None)
 
 
-def local_motion(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]):
+def local_motion(arm: "Lanes", q: Float[Array, "n 3 ..."]):
     """`joint_motion` of every joint, stacked (n, 3, *lanes); absent terms are zero."""
     zero = jnp.zeros(jnp.broadcast_shapes(q.shape[1:], arm.axes.shape[1:]), q.dtype)
     motions = [joint_motion(arm, q, i) for i in range(q.shape[0])]
@@ -115,58 +160,122 @@ def local_motion(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]):
     return tuple(jnp.stack([zero if x is None else x for x in xs]) for xs in (rot, trans))
 
 
-def chain(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]):
-    """The kernel: positions p_0 … p_n (each (3, *lanes)) and rotations R_0 … R_n
-    (each (3, 3, *lanes)), as lists."""
+def chain(model, q: Float[Array, "n 3 ..."]):
+    """The kernel: positions ``ps`` — the n joints' pivots, then the k effectors —
+    and rotations ``Rs`` — R_0 = I (the world), then R_i after joint i at index i + 1
+    (each (3, *lanes) and (3, 3, *lanes)), as lists. For a chain these are p_0 … p_n
+    and R_0 … R_n: the pivots, the end effector last."""
+    arm = tree(model)
     lanes_shape = q.shape[2:]
-    R = _so3.eye(q.dtype, lanes_shape)
-    p = jnp.broadcast_to(arm.base, (3,) + lanes_shape).astype(q.dtype)
-    Rs, ps = [R], [p]
-    turned = False  # whether R is still I (no product for the joints before a turn)
-    for i in range(q.shape[0]):
+    n = q.shape[0]
+    Rs = [_so3.eye(q.dtype, lanes_shape)]
+    ps: list = []
+    slide: list = []  # each joint's local translation (None: none)
+    turned = [False]  # whether R_{i+1} is still I (no product for the joints before a turn)
+    for i in range(n):
+        par = arm.parents[i]
         rot, trans = joint_motion(arm, q, i)
+        if par < 0:
+            p = jnp.broadcast_to(arm.offsets[i], (3,) + lanes_shape).astype(q.dtype)
+        else:
+            offset = arm.offsets[i] if slide[par] is None else arm.offsets[i] + slide[par]
+            p = ps[par] + (_so3.mv(Rs[par + 1], offset) if turned[par + 1] else offset)
+        R, is_turned = Rs[par + 1], turned[par + 1]
         if rot is not None:
             local = _so3.exp(rot)
-            R = _so3.mm(R, local) if turned else local
-            turned = True
-        offset = arm.links[i] if trans is None else arm.links[i] + trans
-        p = p + (_so3.mv(R, offset) if turned else offset)
-        Rs.append(R)
+            R = _so3.mm(R, local) if is_turned else local
+            is_turned = True
         ps.append(p)
+        Rs.append(R)
+        slide.append(trans)
+        turned.append(is_turned)
+    for k, j in enumerate(arm.effector_joints):
+        point = arm.points[k] if slide[j] is None else arm.points[k] + slide[j]
+        ps.append(ps[j] + (_so3.mv(Rs[j + 1], point) if turned[j + 1] else point))
     return ps, Rs
 
 
-def effector(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]) -> Float[Array, "3 *lanes"]:
-    """E(q), lanes-last (the kernel's end effector)."""
+def parent_rotation(arm: Lanes, Rs: list, i: int):
+    """The rotation of joint i's parent frame, R_{i−1} of a chain (its axis's frame)."""
+    return Rs[arm.parents[i] + 1]
+
+
+def effector(arm, q: Float[Array, "n 3 ..."]) -> Float[Array, "3 *lanes"]:
+    """E(q) of a one-effector model, lanes-last (the kernel's end effector)."""
     return chain(arm, q)[0][-1]
 
 
-def tip_rotation(arm: "Arm | Lanes", Rs: list) -> Float[Array, "3 3 *lanes"]:
-    """The tip's orientation Rₙ·tip from the kernel's rotations."""
-    return _so3.mm(Rs[-1], jnp.broadcast_to(arm.tip, Rs[-1].shape))
+def effector_rotations(model, Rs: list) -> list:
+    """Each effector's frame rotation R_j·tip_k, from the kernel's rotations."""
+    arm = tree(model)
+    out = []
+    for k, j in enumerate(arm.effector_joints):
+        R = Rs[j + 1]
+        out.append(_so3.mm(R, jnp.broadcast_to(arm.tips[k], R.shape)))
+    return out
 
 
-def frames(arm: Arm, q) -> Frames:
+def tip_rotation(model, Rs: list) -> Float[Array, "3 3 *lanes"]:
+    """The last effector's orientation (a chain's tip Rₙ·tip)."""
+    return effector_rotations(model, Rs)[-1]
+
+
+def frames(arm: "Arm", q) -> Frames:
     """All joint frames for q (flat or padded)."""
     ps, Rs = chain(arm, pose_input(arm, q))
     return Frames(positions=jnp.stack(ps), rotations=jnp.stack(Rs))
 
 
-def forward(arm: Arm, q) -> Float[Array, "n+1 3"]:
-    """Joint positions, shape (n+1, 3): row 0 the base joint, the last row the end effector."""
+def forward(arm: "Arm", q) -> Float[Array, "n+k 3"]:
+    """Joint positions, shape (n+1, 3) for an arm: row 0 the base joint, the last row
+    the end effector (a skeleton: its n pivots, then its k effectors)."""
     return frames(arm, q).positions
 
 
-def end_effector(arm: Arm, q) -> Float[Array, "3"]:
+def _one_effector(model, name: str) -> None:
+    if len(tree(model).effector_joints) != 1:
+        raise ValueError(
+            f"{name} is for a model with one effector; this one has "
+            f"{len(tree(model).effector_joints)}: use effector_positions / effector_poses"
+        )
+
+
+def end_effector(arm: "Arm", q) -> Float[Array, "3"]:
     """The end-effector position E(q), shape (3,)."""
+    _one_effector(arm, "end_effector")
     return effector(arm, pose_input(arm, q))
 
 
-def end_pose(arm: Arm, q) -> Float[Array, "4 4"]:
+def _homogeneous(R: Float[Array, "3 3"], p: Float[Array, "3"]) -> Float[Array, "4 4"]:
+    top = jnp.concatenate([R, p[:, None]], axis=1)
+    return jnp.concatenate([top, jnp.asarray([[0, 0, 0, 1]], top.dtype)], axis=0)
+
+
+def end_pose(arm: "Arm", q) -> Float[Array, "4 4"]:
     """The tip's pose as a homogeneous transform [[R, E], [0, 1]], shape (4, 4): its
     orientation Rₙ·``arm.tip`` and its position E(q) (the target form of a pose goal)."""
-    ps, Rs = chain(arm, pose_input(arm, q))
-    R = tip_rotation(arm, Rs)
-    top = jnp.concatenate([R, ps[-1][:, None]], axis=1)
-    bottom = jnp.asarray([[0, 0, 0, 1]], top.dtype)
-    return jnp.concatenate([top, bottom], axis=0)
+    _one_effector(arm, "end_pose")
+    return effector_poses(arm, q)[0]
+
+
+def effector_frames(model, qp: Float[Array, "n 3"], pose: bool) -> Float[Array, "k ..."]:
+    """The kernel's effector positions (k, 3), or with ``pose`` frames (k, 4, 4), of one
+    padded pose (no input checks: the compiled callers' form)."""
+    ps, Rs = chain(model, qp)
+    ends = ps[qp.shape[0] :]
+    if not pose:
+        return jnp.stack(ends)
+    rots = effector_rotations(model, Rs)
+    return jnp.stack([_homogeneous(R, p) for R, p in zip(rots, ends, strict=True)])
+
+
+def effector_positions(model, q) -> Float[Array, "k 3"]:
+    """Every effector's position, shape (k, 3), in ``model.effector_names`` order (an
+    arm: its one end effector)."""
+    return effector_frames(model, pose_input(model, q), False)
+
+
+def effector_poses(model, q) -> Float[Array, "k 4 4"]:
+    """Every effector's frame as a homogeneous transform [[R, E], [0, 1]], shape
+    (k, 4, 4): the target form of its pose goal."""
+    return effector_frames(model, pose_input(model, q), True)

@@ -32,7 +32,7 @@ from . import _so3
 from ._joints import BALL
 
 if TYPE_CHECKING:  # annotations only: the arm module uses `project`
-    from ._arm import Arm
+    from ._arm import AbstractModel
     from ._kinematics import Lanes
 
 
@@ -57,14 +57,14 @@ def slot_norm(q: Float[Array, "n 3 ..."]) -> Float[Array, "n ..."]:
     return jnp.sqrt(q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1] + q[:, 2] * q[:, 2])
 
 
-def swing_twist_limited(arm: "Arm | Lanes") -> Bool[Array, "n ..."]:
+def swing_twist_limited(arm: "AbstractModel | Lanes") -> Bool[Array, "n ..."]:
     """Per joint: a ball joint with a swing or a twist limit."""
     return (arm.joint_types == BALL) & (
         jnp.isfinite(arm.swing_limit) | jnp.isfinite(arm.twist_lower)
     )
 
 
-def rest_axis(arm: "Arm | Lanes") -> Float[Array, "n 3 ..."]:
+def rest_axis(arm: "AbstractModel | Lanes") -> Float[Array, "n 3 ..."]:
     """Each joint's swing–twist axis a: its following link's direction (any unit vector
     where the link is zero; a limited ball joint must have a link, see `Arm`)."""
     length = slot_norm(arm.links)
@@ -72,14 +72,14 @@ def rest_axis(arm: "Arm | Lanes") -> Float[Array, "n 3 ..."]:
     return jnp.where((length > 0)[:, None], unit, jnp.zeros_like(unit).at[:, 1].set(1.0))
 
 
-def swing_twist(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]):
+def swing_twist(arm: "AbstractModel | Lanes", q: Float[Array, "n 3 ..."]):
     """Per joint, the swing vector s (n, 3, …) and twist τ (n, …) of q's rotation
     vectors about `rest_axis` (meaningful for ball joints)."""
     s, tau = _so3.swing_twist(jnp.moveaxis(q, 1, 0), jnp.moveaxis(rest_axis(arm), 1, 0))
     return jnp.moveaxis(s, 0, 1), tau
 
 
-def from_swing_twist(arm: "Arm | Lanes", s, tau):
+def from_swing_twist(arm: "AbstractModel | Lanes", s, tau):
     a = jnp.moveaxis(rest_axis(arm), 1, 0)
     return jnp.moveaxis(_so3.from_swing_twist(jnp.moveaxis(s, 1, 0), tau, a), 0, 1)
 
@@ -90,7 +90,7 @@ def _hair(dtype) -> float:
     return 8 * float(jnp.finfo(dtype).eps)
 
 
-def _swing_twist_bounds(arm: "Arm | Lanes", dtype):
+def _swing_twist_bounds(arm: "AbstractModel | Lanes", dtype):
     """σmax (π where off), whether the twist is limited, and the twist range's middle
     and half-width (0 and π where off)."""
     smax = jnp.where(jnp.isfinite(arm.swing_limit), arm.swing_limit, jnp.pi).astype(dtype)
@@ -102,7 +102,7 @@ def _swing_twist_bounds(arm: "Arm | Lanes", dtype):
     return smax, twisted, mid, half
 
 
-def ball_bounds(arm: "Arm", q: Float[Array, "n 3"]):
+def ball_bounds(arm: "AbstractModel", q: Float[Array, "n 3"]):
     """Per joint, the three ball bounds as g(q) ≤ 0 — |ω| − θmax, σ − σmax and
     |τ − τmid| − τhalf — and which of them hold with equality at q (to rounding and
     the projection's hair): the constraints the implicit derivative keeps active."""
@@ -140,20 +140,20 @@ def wrap_angle(x):
     return x - 2 * jnp.pi * jnp.floor((x + jnp.pi) / (2 * jnp.pi))
 
 
-def twist_from_middle(arm: "Arm | Lanes", tau):
+def twist_from_middle(arm: "AbstractModel | Lanes", tau):
     """The twist's offset from its range's middle, wrapped to [−π, π): a comparison
     round the circle, with no seam at ±π (where τ's sign is decided by rounding)."""
     _, _, mid, _ = _swing_twist_bounds(arm, tau.dtype)
     return wrap_angle(tau - mid)
 
 
-def twist_in_range(arm: "Arm | Lanes", tau):
+def twist_in_range(arm: "AbstractModel | Lanes", tau):
     """τ's representative nearest its range's middle (τ itself where the twist is free)."""
     _, _, mid, _ = _swing_twist_bounds(arm, tau.dtype)
     return mid + twist_from_middle(arm, tau)
 
 
-def _project_swing_twist(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]):
+def _project_swing_twist(arm: "AbstractModel | Lanes", q: Float[Array, "n 3 ..."]):
     s, tau = swing_twist(arm, q)
     smax, twisted, mid, half = _swing_twist_bounds(arm, q.dtype)
     hair = _hair(q.dtype)
@@ -172,7 +172,7 @@ def _project_swing_twist(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]):
     return jnp.where(moved[:, None], from_swing_twist(arm, s_new, tau_new), q)
 
 
-def project(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]) -> Float[Array, "n 3 ..."]:
+def project(arm: "AbstractModel | Lanes", q: Float[Array, "n 3 ..."]) -> Float[Array, "n 3 ..."]:
     """The nearest point of the limit set (per joint: box clip; ball: radial scale, or
     the nearest point in swing–twist coordinates; see the module docstring).
     A kernel function: one pose (n, 3) or lanes-last poses (n, 3, *lanes)."""
@@ -196,7 +196,9 @@ def project(arm: "Arm | Lanes", q: Float[Array, "n 3 ..."]) -> Float[Array, "n 3
     return _project_swing_twist(arm, q) if arm.has_swing_twist else q
 
 
-def within_limits(arm: "Arm", q: Float[Array, "n 3"], slack: float = 0.0) -> Bool[Array, ""]:
+def within_limits(
+    arm: "AbstractModel", q: Float[Array, "n 3"], slack: float = 0.0
+) -> Bool[Array, ""]:
     """True when q lies in the limit set (to ``slack``)."""
     box = jnp.all((q >= arm.lower - slack) & (q <= arm.upper + slack))
     ball = jnp.all(jnp.where(arm.joint_types == BALL, slot_norm(q) <= arm.ball_limit + slack, True))
@@ -210,11 +212,11 @@ def within_limits(arm: "Arm", q: Float[Array, "n 3"], slack: float = 0.0) -> Boo
     return box & ball & jnp.all(jnp.where(swing_twist_limited(arm), inside, True))
 
 
-def _finite_box(arm: "Arm"):
+def _finite_box(arm: "AbstractModel"):
     return jnp.isfinite(arm.lower) & jnp.isfinite(arm.upper) & (arm.upper > arm.lower)
 
 
-def from_unconstrained(arm: "Arm", u: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
+def from_unconstrained(arm: "AbstractModel", u: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
     """u ∈ ℝ^(n×3) ↦ q inside the limits (a smooth bijection onto the open set)."""
     box = _finite_box(arm)
     lo = jnp.where(box, arm.lower, 0.0)
@@ -237,7 +239,7 @@ def from_unconstrained(arm: "Arm", u: Float[Array, "n 3"]) -> Float[Array, "n 3"
     return jnp.where(swing_twist_limited(arm)[:, None], _swing_twist_from_u(arm, u), q)
 
 
-def _swing_twist_from_u(arm: "Arm", u: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
+def _swing_twist_from_u(arm: "AbstractModel", u: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
     a = rest_axis(arm)
     u_tau = slot_dot(u, a)
     u_s = u - u_tau[:, None] * a
@@ -250,7 +252,7 @@ def _swing_twist_from_u(arm: "Arm", u: Float[Array, "n 3"]) -> Float[Array, "n 3
     return from_swing_twist(arm, s, tau)
 
 
-def _swing_twist_to_u(arm: "Arm", q: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
+def _swing_twist_to_u(arm: "AbstractModel", q: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
     eps = jnp.sqrt(jnp.finfo(q.dtype).eps)
     s, tau = swing_twist(arm, q)
     smax, _, _, half = _swing_twist_bounds(arm, q.dtype)
@@ -263,7 +265,7 @@ def _swing_twist_to_u(arm: "Arm", q: Float[Array, "n 3"]) -> Float[Array, "n 3"]
     return u_s + u_tau[:, None] * rest_axis(arm)
 
 
-def to_unconstrained(arm: "Arm", q: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
+def to_unconstrained(arm: "AbstractModel", q: Float[Array, "n 3"]) -> Float[Array, "n 3"]:
     """The inverse of `from_unconstrained`, after pulling q strictly inside the limits."""
     eps = jnp.sqrt(jnp.finfo(q.dtype).eps)
     box = _finite_box(arm)

@@ -35,7 +35,7 @@ from ._arm import BALL, Arm, checked, default_poses
 from ._batching import TRACES, append_copies, bucket, first_rows
 from ._driver import attempt, map_arms
 from ._inputs import goal_input
-from ._kinematics import Lanes, effector, end_effector, end_pose, lanes, pose_input
+from ._kinematics import Lanes, effector_frames, end_effector, end_pose, lanes, pose_input
 from ._limits import (
     from_swing_twist,
     project,
@@ -205,11 +205,14 @@ def _follow_batch_jit(solver, arms, goals, q0, steps, tol, devices):
 
     q, e, k = map_arms(chunk_fn, arms, (goals, q0, steps), tol, _CHUNK, devices)
     arm_axis = 0 if arms.joint_types.ndim == 2 else None
-    pose = goals.shape[-1] == _goal.POSE_ROWS
-    tip = end_pose if pose else effector
+    _, pose, several = _goal.layout(arms, goals, goals.shape[-1])
+
+    def tip(arm, x):  # what the goals aim at: an arm's tip, a skeleton's effectors
+        ends = effector_frames(arm, x, pose)
+        return ends if several else ends[-1]
+
     eff = jax.vmap(jax.vmap(tip, in_axes=(None, 0)), in_axes=(arm_axis, 0))(arms, q)
-    shown = _goal.unpack(goals) if pose else goals
-    return Motion(q=q, goals=shown, effector=eff, error=e, steps=k)
+    return Motion(q=q, goals=_goal.shown(arms, goals), effector=eff, error=e, steps=k)
 
 
 _CHUNK = 4096  # tracking runs per chunk
@@ -228,9 +231,9 @@ def _check_tol(tol) -> None:
         checks.number("tol", tol, positive=True)
 
 
-def _path_input(goals, solver, weight, dtype, lead) -> Array:
+def _path_input(goals, solver, weight, model, lead) -> Array:
     """A path of goals in the driver's packed form (`_inputs.goal_input`), ≥ 1 frame."""
-    goals = goal_input("goals", goals, solver, weight, dtype, lead)
+    goals = goal_input("goals", goals, solver, weight, model, lead)
     if goals.shape[len(lead) - 1] < 1:
         raise ValueError("goals must have at least one frame")
     return jnp.asarray(goals)
@@ -255,7 +258,7 @@ def follow(
     solver = get_solver(solver)
     _check_max_steps(max_steps)
     _check_tol(tol)
-    goals = _path_input(goals, solver, orientation_weight, arm.dtype, ("T",))
+    goals = _path_input(goals, solver, orientation_weight, arm, ("T",))
     qp0 = arm.default_pose() if q0 is None else project(arm, pose_input(arm, q0))
     k = jnp.asarray(max_steps, jnp.int32)[None]
     tol_arr = jnp.asarray(tol, arm.dtype)
@@ -283,7 +286,7 @@ def follow_batch(
     solver = get_solver(solver)
     _check_max_steps(max_steps)
     _check_tol(tol)
-    goals = _path_input(goals, solver, orientation_weight, arms.dtype, ("batch", "T"))
+    goals = _path_input(goals, solver, orientation_weight, arms, ("batch", "T"))
     batch = goals.shape[0]
     arm_batched = arms.joint_types.ndim == 2
     if arm_batched and arms.joint_types.shape[0] != batch:

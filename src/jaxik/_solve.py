@@ -132,7 +132,7 @@ def _prepare(arm: Arm, goal, q0, solver: AbstractSolver, opts: Options):
     checked(arm)
     if arm.joint_types.ndim != 1:
         raise ValueError("solve takes one arm; use solve_batch for a stacked arm batch")
-    goal = goal_input("goal", goal, solver, opts.orientation_weight, arm.dtype)
+    goal = goal_input("goal", goal, solver, opts.orientation_weight, arm)
     flat = arm.code is not None  # q answers in the arm's layout, whatever q0's
     if q0 is None:  # the default pose is made inside the compiled call
         return goal, None, flat
@@ -163,7 +163,7 @@ def prepare_batch(
     solver = get_solver(solver)
     opts = make_options(options, **kwargs)
     checked(arms, "arms")
-    goals = goal_input("goals", goals, solver, opts.orientation_weight, arms.dtype, ("batch",))
+    goals = goal_input("goals", goals, solver, opts.orientation_weight, arms, ("batch",))
     batch = goals.shape[0]
     arm_batched = arms.joint_types.ndim == 2
     if arm_batched and arms.joint_types.shape[0] != batch:

@@ -26,7 +26,7 @@ from jaxtyping import Array, Bool, Float
 from .. import _checks as checks, _goal, _so3
 from .._jacobian import columns, heuristic_axes, retract
 from .._joints import BALL
-from .._kinematics import Lanes, chain
+from .._kinematics import Lanes, chain, parent_rotation
 from .._limits import project
 
 _JACOBIANS = ("analytic", "autodiff", "heuristic")
@@ -66,6 +66,11 @@ class AbstractSolver(eqx.Module):
     #: Whether the method takes pose goals (a packed (13, B) goal, `_goal`; its error
     #: then has 6 rows): off unless a solver says so.
     pose_goals: ClassVar[bool] = False
+
+    def check_model(self, arm: Lanes) -> None:
+        """A ``ValueError`` where this method cannot solve the model (an `Arm`, a
+        `Skeleton` or the kernel's view of either; its ``is_chain`` says whether it is
+        one branch with one effector): by default it solves every chain and tree."""
 
     def from_q(self, arm: Lanes, q: Float[Array, "n 3 B"]) -> Any:
         return q
@@ -152,7 +157,7 @@ def tangent_at_rim(
     rim = (arm.joint_types == BALL) & (lim < jnp.pi) & (sq >= (lim * (1 - 16 * eps)) ** 2)
     unit = y * jax.lax.rsqrt(jnp.where(sq > 0, sq, 1.0))[:, None]
     if Rs is not None:
-        unit = jnp.stack([_so3.mv(Rs[i], unit[i]) for i in range(y.shape[0])])
+        unit = jnp.stack([_so3.mv(parent_rotation(arm, Rs, i), unit[i]) for i in range(y.shape[0])])
     out = rim & (jnp.sum(unit * dq, axis=1) > 0)
     unit = _barrier(jnp.where(out[:, None], unit, 0.0))
     radial = jnp.sum(unit[:, :, None] * C, axis=1)
@@ -209,6 +214,15 @@ class AbstractDifferentialSolver(AbstractSolver):
         what LM's curvature term needs. Off by default."""
         return False
 
+    def check_model(self, arm):
+        if self.jacobian == "heuristic" and not arm.is_chain:
+            raise ValueError(
+                "jacobian='heuristic' is the report's ball axis of a chain, toward its one "
+                "goal; use 'analytic' or 'autodiff' for a skeleton"
+            )
+        if self.spin_rows() and not arm.is_chain:
+            raise ValueError(f"{type(self).__name__}(curvature=True) is for chains")
+
     def init(self, arm, goal, y):
         return jnp.full(goal.shape[1:], jnp.inf, y.dtype)
 
@@ -243,10 +257,10 @@ class AbstractDifferentialSolver(AbstractSolver):
             C = per_lane(one, goal, y, arm=arm)
         else:
             axis = heuristic_axes(ps, goal[:3]) if self.jacobian == "heuristic" else None
-            weight = _goal.weight(goal) if _goal.is_pose(goal) else None
+            weight, scale = _goal.row_weights(arm, goal)
             if weight is None and self.spin_rows():
                 weight = jnp.ones((), y.dtype)
-            C = _barrier(columns(arm, ps, Rs, axis, weight))
+            C = _barrier(columns(arm, ps, Rs, axis, weight, scale))
         # An arm without balls moves slot 0 of each joint alone (its other slots are
         # pinned at 0): the step's linear algebra runs on those n columns, not on 3n of
         # which 2n are zero (XLA does not fold a float times a zero).
@@ -326,7 +340,7 @@ class AbstractSettlingSolver(AbstractDifferentialSolver):
             cap = jnp.where(lowered, jnp.minimum(1.25 * cap, top), jnp.minimum(cap, err) / 4)
             # not below the FK's rounding: there ‖e‖ rises and falls by noise alone, and a
             # reachable goal's last steps (float32 near tol) would shrink for nothing
-            floor = 16 * jnp.finfo(y.dtype).eps * (1 + _goal.norm(goal[:3]))
+            floor = 16 * jnp.finfo(y.dtype).eps * (1 + _goal.norm(_goal.positions(arm, goal)))
             cap = jnp.maximum(cap, jnp.minimum(floor, top))
         new = _Settling(change=state.change, sq=sq, cap=cap)
         y_new, change = self.move(

@@ -18,6 +18,16 @@ from jaxtyping import Array, Float
 # cyclic Jacobi converges quadratically: at rounding in float64 after 4 sweeps on 3×3,
 # after 7 on 6×6 (tests/test_gram.py checks both against LAPACK)
 _SWEEPS = {3: 4, 6: 7}
+#: Above this size (a skeleton's several effectors: 3k or 6k rows) the systems are solved
+#: by LAPACK per lane (`jnp.linalg`): an unrolled 15×15 Cholesky or 30×30 Jacobi sweep
+#: is thousands of scalar ops that XLA compiles for minutes.
+UNROLLED = 6
+
+
+def _stacked(A: list[list]) -> Array:
+    """A nested k×k list of lane arrays as one (lanes…, k, k) array."""
+    M = jnp.stack([jnp.stack(row) for row in A])  # (k, k, …)
+    return jnp.moveaxis(jnp.moveaxis(M, 0, -1), 0, -1)
 
 
 def gram(C: Float[Array, "n 3 k ..."]) -> list[list[Float[Array, "..."]]]:
@@ -25,6 +35,9 @@ def gram(C: Float[Array, "n 3 k ..."]) -> list[list[Float[Array, "..."]]]:
     The entries are reductions, read by many ops (the rule: `_so3`'s docstring)."""
     cols = C.reshape((-1,) + C.shape[2:])  # (m, k, …)
     k = cols.shape[1]
+    if k > UNROLLED:  # one contraction
+        G = jnp.einsum("mr...,ms...->rs...", cols, cols)
+        return [[G[r, s] for s in range(k)] for r in range(k)]
     A: list[list] = [[None] * k for _ in range(k)]
     for r in range(k):
         for s in range(r, k):
@@ -66,6 +79,9 @@ def eigh(A: list[list[Float[Array, "..."]]]):
     loop of sweeps, whose body compiles once (unrolled, a 6×6 took minutes to
     compile)."""
     k = len(A)
+    if k > UNROLLED:
+        w, V = jnp.linalg.eigh(_stacked(A))  # (…, k), (…, k, k): V[..., i, j]
+        return [w[..., j] for j in range(k)], [[V[..., i, j] for j in range(k)] for i in range(k)]
     U = [[jnp.ones_like(A[0][0]) if i == j else jnp.zeros_like(A[0][0]) for j in range(k)]
          for i in range(k)]  # fmt: skip
     sweeps = _SWEEPS.get(k, 8)
@@ -79,8 +95,15 @@ def eigh(A: list[list[Float[Array, "..."]]]):
 
 def spd_solve(A: list[list[Float[Array, "..."]]], b: Float[Array, "k ..."]):
     """x = A⁻¹b for a symmetric positive-definite k×k A (Cholesky, unrolled,
-    elementwise over the trailing axes); x = 0 where a pivot is not positive."""
+    elementwise over the trailing axes; LAPACK's per lane above `UNROLLED`); x = 0 where
+    a pivot is not positive."""
     k = len(A)
+    if k > UNROLLED:
+        factor = jnp.linalg.cholesky(_stacked(A))
+        rhs = jnp.moveaxis(b, 0, -1)[..., None]
+        sol = jax.scipy.linalg.cho_solve((factor, True), rhs)[..., 0]
+        ok = jnp.all(jnp.isfinite(sol), axis=-1)
+        return jnp.moveaxis(jnp.where(ok[..., None], sol, 0.0), -1, 0)
     L: list[list] = [[None] * k for _ in range(k)]
     ok = jnp.ones(b.shape[1:], bool)
     for j in range(k):

@@ -27,6 +27,13 @@ class CyclicCoordinateDescent(AbstractSolver):
     default_max_steps: ClassVar[int] = 200
     default_patience: ClassVar[int] = 50  # linear convergence: slow is not stuck
 
+    def check_model(self, arm):
+        if not arm.is_chain:
+            raise ValueError(
+                "jaxik's CCD solves chains (one branch, one effector) so far; for a "
+                "skeleton use a Jacobian solver (lm, dls, pinv, sdls, jt, jt-buss)"
+            )
+
     def init(self, arm, goal, y):
         return jnp.full(goal.shape[1:], jnp.inf, y.dtype)
 

@@ -145,6 +145,13 @@ class ForwardAndBackwardReaching(AbstractSolver):
     default_max_steps: ClassVar[int] = 100
     default_patience: ClassVar[int] = 30
 
+    def check_model(self, arm):
+        if not arm.is_chain:
+            raise ValueError(
+                "jaxik's FABRIK solves chains (one branch, one effector) so far; for a "
+                "skeleton use a Jacobian solver (lm, dls, pinv, sdls, jt, jt-buss)"
+            )
+
     def init(self, arm, goal, y):
         return jnp.full(goal.shape[1:], jnp.inf, y.dtype)
 

@@ -5,3 +5,7 @@ from pathlib import Path
 #: The Franka Emika Panda's URDF (from pybullet_data, Apache-2.0: ``LICENSE.txt`` here);
 #: ``jaxik.Arm.from_urdf(jaxik.PANDA_URDF, tip="panda_hand")`` is its 7-joint arm.
 PANDA_URDF = str(Path(__file__).with_name("panda.urdf"))
+
+#: A humanoid clip (BVH, 40 frames, made by ``experiments/humanoid_clip.py`` from
+#: `humanoid`'s skeleton; jaxik's own): ``jaxik.Skeleton.from_bvh(jaxik.HUMANOID_BVH)``.
+HUMANOID_BVH = str(Path(__file__).with_name("humanoid.bvh"))

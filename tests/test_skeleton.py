@@ -1,0 +1,204 @@
+"""Skeletons: the tree kernel against a NumPy FK, its Jacobian against autodiff and
+finite differences, solves of several effectors (reachable, conflicting, free, pose),
+limits by an independent check, and a chain as a tree."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxik as jk
+from helpers import central_difference, humanoid, key, numpy_all_within, numpy_tree
+
+HUMANOID = humanoid()
+
+
+def _poses(skeleton, count, seed):
+    keys = jax.random.split(key(seed, 77), count)
+    return jax.vmap(jk.random_pose, in_axes=(0, None))(keys, skeleton)
+
+
+def test_humanoid_is_what_the_issue_asks_for():
+    sk = HUMANOID
+    assert sk.n_joints >= 20 and len(sk.effector_names) == 5
+    assert sk.code.count("H") == 4 and sk.code.count("B") == 16
+    assert sk.n_dof == 4 + 3 * 16 and sk.n_joints == 20
+
+
+def test_effectors_match_a_numpy_tree_fk():
+    for q in _poses(HUMANOID, 8, 0):
+        pos, rot = numpy_tree(HUMANOID, q)
+        np.testing.assert_allclose(jk.effector_positions(HUMANOID, q), pos, atol=1e-12)
+        poses = np.asarray(jk.effector_poses(HUMANOID, q))
+        np.testing.assert_allclose(poses[:, :3, :3], rot, atol=1e-12)
+        np.testing.assert_allclose(poses[:, :3, 3], pos, atol=1e-12)
+        np.testing.assert_array_equal(poses[:, 3], np.tile([0, 0, 0, 1.0], (5, 1)))
+
+
+def test_flat_and_padded_q_agree():
+    q = _poses(HUMANOID, 1, 1)[0]
+    flat = HUMANOID.to_flat(q)
+    assert flat.shape == (HUMANOID.n_dof,)
+    np.testing.assert_array_equal(
+        jk.effector_positions(HUMANOID, flat), jk.effector_positions(HUMANOID, q)
+    )
+
+
+def test_a_chain_built_as_a_skeleton_is_the_arm():
+    arm = jk.Arm.from_code("BHP", lengths=[0.5, 0.7, 0.9], limits=False)
+    joints = [
+        dict(name="j0", parent=None, type="B", offset=(0, 0, 0)),
+        dict(name="j1", parent="j0", type="H", offset=(0, 0.5, 0), axis=(0, 0, 1)),
+        dict(name="j2", parent="j1", type="P", offset=(0, 0.7, 0), axis=(0, 1, 0)),
+    ]
+    sk = jk.Skeleton.build(joints, {"tip": ("j2", (0, 0.9, 0))})
+    for q in jax.vmap(arm.to_flat)(_poses(arm, 6, 2)):
+        np.testing.assert_allclose(
+            jk.effector_positions(sk, q)[0], jk.end_effector(arm, q), atol=1e-13
+        )
+        np.testing.assert_allclose(
+            jk.jacobian(sk, q, "analytic"), jk.jacobian(arm, q, "analytic"), atol=1e-13
+        )
+
+
+@pytest.mark.parametrize("pose", [False, True])
+def test_tree_jacobian_matches_autodiff_and_finite_differences(pose):
+    q = HUMANOID.to_flat(_poses(HUMANOID, 1, 3)[0])
+    J = np.asarray(jk.jacobian(HUMANOID, q, "autodiff", pose=pose))
+    assert J.shape == ((30 if pose else 15), HUMANOID.n_dof)
+    tangent = jk.jacobian(HUMANOID, q, "tangent", pose=pose)
+    np.testing.assert_allclose(tangent, jk.jacobian(HUMANOID, q, "analytic", pose=pose), atol=1e-12)
+    if not pose:
+        fd = central_difference(lambda x: jk.effector_positions(HUMANOID, x).reshape(-1), q)
+        np.testing.assert_allclose(J, fd, atol=1e-7)
+
+
+def test_columns_of_joints_not_above_an_effector_are_exactly_zero():
+    q = _poses(HUMANOID, 1, 4)[0]
+    J = np.asarray(jk.jacobian(HUMANOID, q, "analytic")).reshape(5, 3, HUMANOID.n_joints, 3)
+    limb = {"hand": ("clavicle", "shoulder", "elbow", "wrist"), "foot": ("hip", "knee", "ankle")}
+    for k, eff in enumerate(HUMANOID.effector_names):
+        for i, joint in enumerate(HUMANOID.joint_names):
+            above = joint == "pelvis"  # written out from the body's plan, not its topology
+            if eff == "head":
+                above |= joint in ("spine", "abdomen", "chest", "neck", "head")
+            else:
+                side, part = eff.split("_")
+                above |= joint.startswith(side + "_") and joint[2:] in limb[part]
+                above |= part == "hand" and joint in ("spine", "abdomen", "chest")
+            if not above:
+                assert not J[k, :, i].any(), (eff, joint)
+            elif HUMANOID.code[i] == "B":  # a ball above an effector moves it
+                assert np.abs(J[k, :, i]).max() > 1e-3, (eff, joint)
+
+
+def test_solve_batch_reaches_fk_goals_of_every_effector_within_limits():
+    qs = _poses(HUMANOID, 64, 5)
+    goals = jax.vmap(lambda q: jk.effector_positions(HUMANOID, q))(qs)
+    sol = jk.solve_batch(HUMANOID, goals)
+    assert float(jnp.mean(sol.converged)) >= 0.98
+    assert numpy_all_within(HUMANOID, sol.q)
+    for q, g, ok in zip(sol.q, goals, sol.converged, strict=True):  # scored independently
+        if ok:
+            np.testing.assert_allclose(numpy_tree(HUMANOID, q)[0], g, atol=1.5e-6)
+
+
+def test_pose_goals_for_every_effector():
+    qs = _poses(HUMANOID, 16, 6)
+    goals = jax.vmap(lambda q: jk.effector_poses(HUMANOID, q))(qs)
+    sol = jk.solve_batch(HUMANOID, goals)
+    assert float(jnp.mean(sol.converged)) >= 0.9
+    for q, g, ok in zip(sol.q, np.asarray(goals), sol.converged, strict=True):
+        if ok:
+            pos, rot = numpy_tree(HUMANOID, q)
+            np.testing.assert_allclose(pos, g[:, :3, 3], atol=2e-6)
+            np.testing.assert_allclose(rot, g[:, :3, :3], atol=2e-6)
+
+
+def _rigid(weights):
+    """One free ball joint at the origin carrying three effectors: the pose of a rigid
+    body, whose weighted least-squares fit to any goals is Kabsch's (an SVD)."""
+    joints = [dict(name="body", parent=None, type="B", offset=(0, 0, 0))]
+    points = {"a": (1.0, 0, 0), "b": (0, 0.5, 0), "c": (0.2, 0.1, 0.8)}
+    sk = jk.Skeleton.build(joints, {k: ("body", p) for k, p in points.items()})
+    return sk.replace(weights=jnp.asarray(weights, sk.dtype)), np.array(list(points.values()))
+
+
+def _kabsch(P, G, w):
+    H = (P * w[:, None]).T @ G
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(Vt.T @ U.T))
+    return Vt.T @ np.diag([1, 1, d]) @ U.T
+
+
+@pytest.mark.parametrize("solver", ["lm", "dls", "sdls", "optx-lm"])
+def test_conflicting_effectors_end_at_the_weighted_least_squares_optimum(solver):
+    # the error never halves at a residual this big, so the attempts are given patience
+    # (and lm, whose damping ∝ ‖e‖² stays large there, steps to take it)
+    budget = dict(patience=100, max_steps=100 if solver == "lm" else None)
+    rng = np.random.default_rng(8)
+    for weights in [(1.0, 1.0, 1.0), (4.0, 0.5, 1.0), (0.2, 3.0, 1.0)]:
+        sk, P = _rigid(weights)
+        G = rng.normal(size=(3, 3))  # no rotation puts all three there
+        sol = jk.solve(sk, G, solver=solver, **budget)
+        R = _kabsch(P, G, np.asarray(weights))
+        np.testing.assert_allclose(jk.effector_positions(sk, sol.q), P @ R.T, atol=1e-6)
+        assert not bool(sol.converged)  # the optimum leaves a residual
+        best = np.sqrt(np.sum(np.asarray(weights) * np.sum((G - P @ R.T) ** 2, axis=1)))
+        np.testing.assert_allclose(float(sol.error), best, rtol=1e-6)
+
+
+def test_a_dict_goal_leaves_the_effectors_it_does_not_name_free():
+    q = _poses(HUMANOID, 1, 9)[0]
+    target = np.asarray(jk.effector_positions(HUMANOID, q))
+    sol = jk.solve(HUMANOID, {"l_hand": target[1], "head": target[0]})
+    assert bool(sol.converged)
+    got = numpy_tree(HUMANOID, HUMANOID.to_padded(sol.q))[0]
+    np.testing.assert_allclose(got[[0, 1]], target[[0, 1]], atol=1.5e-6)
+
+
+def test_a_dict_mixes_position_and_pose_goals():
+    q = _poses(HUMANOID, 1, 10)[0]
+    poses = np.asarray(jk.effector_poses(HUMANOID, q))
+    sol = jk.solve(HUMANOID, {"l_hand": poses[1], "r_foot": poses[4][:3, 3]})
+    assert bool(sol.converged)
+    pos, rot = numpy_tree(HUMANOID, HUMANOID.to_padded(sol.q))
+    np.testing.assert_allclose(rot[1], poses[1][:3, :3], atol=2e-6)
+    np.testing.assert_allclose(pos[[1, 4]], poses[[1, 4], :3, 3], atol=2e-6)
+
+
+def test_bad_skeleton_goals_are_clear_errors():
+    with pytest.raises(ValueError, match="5 effector"):
+        jk.solve(HUMANOID, np.zeros((4, 3)))
+    with pytest.raises(ValueError, match="unknown effector.*nose"):
+        jk.solve(HUMANOID, {"nose": [0, 1, 0]})
+    with pytest.raises(ValueError, match="finite"):
+        jk.solve(HUMANOID, np.full((5, 3), np.nan))
+    with pytest.raises(ValueError, match="end_effector is for a model with one effector"):
+        jk.end_effector(HUMANOID, HUMANOID.default_pose())
+
+
+@pytest.mark.parametrize("solver", ["ccd", "fabrik", jk.DampedLeastSquares(jacobian="heuristic")])
+def test_chain_only_methods_refuse_a_skeleton(solver):
+    with pytest.raises(ValueError, match="chain"):
+        jk.solve(HUMANOID, np.zeros((5, 3)), solver=solver)
+
+
+def test_skeleton_build_errors():
+    with pytest.raises(ValueError, match="listed before it"):
+        jk.Skeleton.build([dict(name="a", parent="b"), dict(name="b", parent=None)], {"e": "a"})
+    with pytest.raises(ValueError, match="no joint 'z'"):
+        jk.Skeleton.build([dict(name="a", parent=None)], {"e": "z"})
+    with pytest.raises(ValueError, match="weights"):
+        _rigid((0.0, 0.0, 0.0))
+
+
+def test_the_implicit_derivative_moves_every_effector_with_its_goal():
+    q = _poses(HUMANOID, 1, 12)[0]
+    G = jk.effector_positions(HUMANOID, q)
+    dG = jnp.asarray(np.random.default_rng(13).normal(size=G.shape))
+    # (a tight tol: the derivative's second-order term is the residual's size)
+    sol, d_sol = jax.jvp(lambda g: jk.solve(HUMANOID, g, tol=1e-11), (G,), (dG,))
+    assert bool(sol.converged)
+    dE = jax.jvp(lambda x: jk.effector_positions(HUMANOID, x), (sol.q,), (d_sol.q,))[1]
+    np.testing.assert_allclose(dE, dG, atol=1e-6)  # reachable, redundant: J·dq = dG
