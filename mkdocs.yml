@@ -31,6 +31,7 @@ nav:
   - Getting started: getting-started.md
   - The model: model.md
   - Your own robot: robots.md
+  - Skeletons: skeleton.md
   - Solvers: solvers.md
   - Vocabulary: vocabulary.md
   - Batching, devices and speed: performance.md
@@ -44,6 +45,7 @@ nav:
   - API reference:
       - api/index.md
       - The arm: api/arm.md
+      - The skeleton: api/skeleton.md
       - Forward kinematics: api/kinematics.md
       - Jacobians: api/jacobian.md
       - Joint limits: api/limits.md
