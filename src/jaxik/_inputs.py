@@ -138,7 +138,8 @@ def skeleton_goals(name: str, x, solver: AbstractSolver, weight, skeleton, lead=
         if len(shape) != 1:
             raise ValueError(f"{name}: the effectors' goals have different lengths {shape}")
         (lead_shape,) = shape
-        xp = np if all(isinstance(p, np.ndarray) for p in parts.values()) else jnp
+        numpy = all(isinstance(p, np.ndarray) for p in parts.values()) and _concrete(c)
+        xp = np if numpy else jnp
         blocks = []
         for k, key in enumerate(names):
             p = parts.get(key)
@@ -174,7 +175,7 @@ def skeleton_goals(name: str, x, solver: AbstractSolver, weight, skeleton, lead=
             f"{name} must have shape {shapes} for this skeleton's {K} effector(s), got "
             f"{tuple(arr.shape)}"
         )
-    xp = np if isinstance(arr, np.ndarray) else jnp
+    xp = np if isinstance(arr, np.ndarray) and _concrete(c) else jnp
     if pose:
         _pose_solver(solver, "(k, 3)")
         _goal.check_pose(name, arr, dtype)

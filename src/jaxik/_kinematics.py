@@ -233,10 +233,13 @@ def forward(arm: "Arm", q) -> Float[Array, "n+k 3"]:
 
 
 def _one_effector(model, name: str) -> None:
-    if len(tree(model).effector_joints) != 1:
+    """A ``ValueError`` for a model with several effectors (read from its static facts,
+    without building the kernel's view)."""
+    count = 1 if model.is_chain else len(model.effector_joints)
+    if count != 1:
         raise ValueError(
-            f"{name} is for a model with one effector; this one has "
-            f"{len(tree(model).effector_joints)}: use effector_positions / effector_poses"
+            f"{name} is for a model with one effector; this one has {count}: use "
+            "effector_positions / effector_poses"
         )
 
 
