@@ -152,7 +152,10 @@ def test_the_jobs_keep_compiled_programs_in_the_users_cache_unless_told_not_to(t
         ]
         is None
     )
-    on = subprocess.run([*argv, "--out", str(tmp_path / "b")], env=env)
+    # (the cache keeps programs that took ≥ 0.1 s to compile: joint mode's one takes
+    # 0.08–0.1 s here, so the run that must write one solves its keys too)
+    task = [*argv[:-1], "task"]
+    on = subprocess.run([*task, "--out", str(tmp_path / "b")], env=env)
     assert on.returncode == 0 and len(os.listdir(folder)) > 0
     provenance = json.loads((tmp_path / "b" / "animation.json").read_text())["provenance"]
     assert provenance["compilation_cache"] == str(folder)
