@@ -20,7 +20,7 @@ from jaxtyping import Array, Float
 _SWEEPS = {3: 4, 6: 7}
 #: Above this size (a skeleton's several effectors: 3k or 6k rows) the systems are solved
 #: by LAPACK per lane (`jnp.linalg`): an unrolled 15×15 Cholesky or 30×30 Jacobi sweep
-#: is thousands of scalar ops that XLA compiles for minutes.
+#: is thousands of scalar ops, slow to compile (docs/skeleton.md).
 UNROLLED = 6
 
 
