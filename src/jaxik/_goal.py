@@ -50,16 +50,6 @@ def shown(arm, goals: Float[Array, "... rows"]) -> Float[Array, "..."]:
     return unpack(parts[..., :POSE_ROWS]) if pose else parts[..., :3]
 
 
-def is_pose(goal: Float[Array, "k ..."], arm=None) -> bool:
-    """Whether a packed goal (rows first) is a pose goal (of ``arm``; an arm's without)."""
-    return goal.shape[0] == POSE_ROWS if arm is None else layout(arm, goal)[1]
-
-
-def weight(goal: Float[Array, "13 ..."]) -> Float[Array, "..."]:
-    """A one-effector pose goal's orientation weight."""
-    return goal[12]
-
-
 def split(arm, goal: Float[Array, "rows ..."]) -> list:
     """The packed goal per effector."""
     per = layout(arm, goal)[0]

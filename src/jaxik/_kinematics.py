@@ -215,11 +215,6 @@ def effector_rotations(model, Rs: list) -> list:
     return out
 
 
-def tip_rotation(model, Rs: list) -> Float[Array, "3 3 *lanes"]:
-    """The last effector's orientation (a chain's tip Rₙ·tip)."""
-    return effector_rotations(model, Rs)[-1]
-
-
 def frames(arm: "Arm", q) -> Frames:
     """All joint frames for q (flat or padded)."""
     ps, Rs = chain(arm, pose_input(arm, q))
