@@ -102,6 +102,17 @@ def test_skeleton_and_clip_match_a_numpy_bvh_fk():
         np.testing.assert_allclose(got, ends, atol=1e-9)
 
 
+def test_a_free_root_carries_the_clips_root_track_in_q():
+    rng = np.random.default_rng(13)
+    data = _frames(rng, 6)
+    sk, clip = jk.Skeleton.from_bvh(_text(data), root="free")
+    assert sk.joint_names[:4] == ("root_x", "root_y", "root_z", "Hips") and sk.code[:4] == "PPPB"
+    np.testing.assert_array_equal(clip.q[:, :3], clip.root)
+    for row, q in zip(data, clip.q, strict=True):
+        ends, _ = _numpy_bvh_fk(row)
+        np.testing.assert_allclose(np.asarray(jk.effector_positions(sk, q)), ends, atol=1e-9)
+
+
 def test_a_written_clip_reads_back_to_the_same_motion(tmp_path):
     rng = np.random.default_rng(12)
     sk, clip = jk.Skeleton.from_bvh(_text(_frames(rng, 5)))

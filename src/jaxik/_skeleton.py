@@ -81,6 +81,7 @@ class Skeleton(AbstractModel):
         joints: Sequence[Mapping],
         effectors: Mapping[str, tuple[str, Sequence[float]] | str],
         *,
+        root: str = "pinned",
         dtype=None,
     ) -> "Skeleton":
         """A skeleton from a list of joints, parents before children, each a mapping with
@@ -88,8 +89,13 @@ class Skeleton(AbstractModel):
         ``offset`` (its pivot in its parent's frame) and optionally ``axis`` (default
         +z), ``limits`` ((lo, hi) for a hinge or slide), ``ball_limit``, ``swing_limit``
         and ``twist_limits``; and ``effectors``: a name → a joint name (its pivot) or
-        (joint name, point in its frame)."""
+        (joint name, point in its frame). ``root="free"`` puts the root joints on a
+        floating base (`free_root`): q starts with its x, y, z and rotation vector."""
         dtype = default_float() if dtype is None else dtype
+        if root not in ("pinned", "free"):
+            raise ValueError(f"root must be 'pinned' or 'free', got {root!r}")
+        if root == "free":
+            joints = free_root(joints)
         names = [str(j["name"]) for j in joints]
         if len(set(names)) != len(names):
             raise ValueError(f"joint names must be unique, got {names}")
@@ -164,13 +170,53 @@ class Skeleton(AbstractModel):
         )
 
     @classmethod
-    def from_bvh(cls, source, *, effectors: Sequence[str] | None = None, dtype=None):
+    def from_urdf(
+        cls,
+        source,
+        *,
+        effectors: Mapping[str, tuple[str, Sequence[float]] | str],
+        base: str | None = None,
+        root: str = "pinned",
+        dtype=None,
+    ) -> "Skeleton":
+        """The tree of a URDF (a file path, XML text or bytes) below link ``base``
+        (default: the root link) that moves ``effectors``: a name → a link (its origin)
+        or (link, point in its frame). Revolute joints become hinges with their limits,
+        continuous joints unlimited hinges, prismatic joints slides, spherical joints
+        (pybullet's extension) unlimited balls; fixed joints and origins fold in as for
+        `Arm.from_urdf`, so each effector's pose is the URDF's. Joints that move no
+        effector are left out (``joint_names`` lists the rest, q in that order);
+        ``root="free"`` adds a floating base (`free_root`)."""
+        from ._urdf import parse_tree
+
+        tree = parse_tree(source, effectors=dict(effectors), base=base)
+        made = cls.build(tree.joints, tree.effectors, root=root, dtype=dtype)
+        return made.replace(tips=tree.tips)
+
+    @classmethod
+    def from_bvh(
+        cls,
+        source,
+        *,
+        effectors: Sequence[str] | None = None,
+        root: str = "pinned",
+        dtype=None,
+    ):
         """A BVH file (a path or its text) as ``(skeleton, clip)``: its hierarchy as a
         skeleton — three rotation channels a ball joint, one a hinge, none fixed (folded
         into its children), an ``End Site`` an effector ``<joint>_end`` and each joint
         named in ``effectors`` one at its pivot — and its motion as a `Clip` in this
-        skeleton's q layout (the rules: `_bvh`)."""
+        skeleton's q layout (the rules: `_bvh`). ``root="free"``: the ROOT's position
+        becomes three slides before it (`free_root`; its rotation channels are its own
+        joint's), its track q's first three entries."""
+        if root not in ("pinned", "free"):
+            raise ValueError(f"root must be 'pinned' or 'free', got {root!r}")
         joints, ends, clip = read_bvh(source, effectors=effectors)
+        if root == "free":
+            first = dict(joints[0], offset=np.zeros(3))
+            joints = free_root([first] + joints[1:], rotation=False)
+            q = np.concatenate([clip.root, clip.q], axis=1)
+            clip = dataclasses.replace(clip, q=q)
         return cls.build(joints, ends, dtype=dtype), clip
 
     def replace(self, **fields) -> "Skeleton":
@@ -247,3 +293,27 @@ class Skeleton(AbstractModel):
         w = np.asarray(self.weights)
         if not (np.isfinite(w).all() and (w >= 0).all() and (w > 0).any()):
             raise ValueError(f"effector weights must be finite, ≥ 0, not all 0, got {w.tolist()}")
+
+
+#: The joints `free_root` puts under a skeleton: three slides and a ball.
+FREE_ROOT = ("root_x", "root_y", "root_z", "root_rotation")
+
+
+def free_root(joints: Sequence[Mapping], *, rotation: bool = True) -> list[dict]:
+    """``joints`` (`Skeleton.build`'s) on a floating base: slides ``root_x``,
+    ``root_y``, ``root_z`` along the world axes then a ball ``root_rotation`` (unlimited)
+    at the world origin, the parent of every former root joint; q starts with the base's
+    position and rotation vector. ``rotation=False`` leaves the ball out (a root joint
+    that is a ball already, as a BVH ROOT's)."""
+    names = FREE_ROOT if rotation else FREE_ROOT[:3]
+    clash = sorted({str(j["name"]) for j in joints} & set(names))
+    if clash:
+        raise ValueError(f"joint name(s) {clash} are the free root's: rename them")
+    base: list[dict] = [
+        dict(name=names[i], parent=names[i - 1] if i else None, type="P", axis=np.eye(3)[i])
+        for i in range(3)
+    ]
+    if rotation:
+        base.append(dict(name=names[3], parent=names[2], type="B"))
+    top = names[-1]
+    return base + [dict(j, parent=top) if j.get("parent") is None else dict(j) for j in joints]

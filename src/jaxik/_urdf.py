@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-_MOVING = {"revolute": "H", "continuous": "H", "prismatic": "P"}
+_MOVING = {"revolute": "H", "continuous": "H", "prismatic": "P", "spherical": "B"}
 _REFUSED = {"floating", "planar"}
 
 
@@ -61,6 +61,8 @@ def _root(source) -> ET.Element:
     handed to the XML parser, which follows its declared encoding (UTF-16, ISO-8859-1,
     …) as pybullet's reader does; trailing NUL bytes of a UTF-8 file are dropped."""
     data: str | bytes
+    if isinstance(source, ET.Element):  # parsed already
+        return source
     if isinstance(source, bytes):
         data = source
     elif isinstance(source, str) and source.lstrip().startswith("<"):
@@ -112,9 +114,8 @@ def _limit(el: ET.Element | None, attr: str, where: str) -> float:
     return value
 
 
-def parse(source, *, tip: str, base: str | None = None) -> Chain:
-    """The serial chain from ``base`` (default: the root link) to ``tip`` of a URDF."""
-    root = _root(source)
+def _graph(root: ET.Element) -> tuple[set[str], dict[str, ET.Element]]:
+    """The URDF's links and, for each link that is one, the joint whose child it is."""
     links = [el.get("name", "") for el in root.findall("link")]
     if len(set(links)) != len(links):
         dup = sorted({n for n in links if links.count(n) > 1})
@@ -137,75 +138,157 @@ def parse(source, *, tip: str, base: str | None = None) -> Chain:
                 "not a tree (a closed or branching chain)"
             )
         by_child[c] = j
-    for role, wanted in (("tip", tip), ("base", base)):
-        if wanted is not None and wanted not in known:
-            raise ValueError(f"{role} link {wanted!r} is not in the URDF (links: {sorted(known)})")
+    return known, by_child
+
+
+def _parent_link(j: ET.Element) -> str:
+    return j.find("parent").get("link", "")  # type: ignore[union-attr]
+
+
+def _path(by_child: dict[str, ET.Element], link: str, base: str | None) -> list[ET.Element]:
+    """The joints from ``base`` (default: the root) down to ``link``, in that order."""
     path: list[ET.Element] = []
-    link: str = tip
+    target = link
     while link != base and link in by_child:
-        j = by_child[link]
-        path.append(j)
-        link = j.find("parent").get("link", "")  # type: ignore[union-attr]
+        path.append(by_child[link])
+        link = _parent_link(by_child[link])
         if len(path) > len(by_child):
             raise ValueError("the URDF's joints form a cycle")
     if base is not None and link != base:
-        raise ValueError(f"link {base!r} is not on the path from the root to {tip!r}")
-    path.reverse()
+        raise ValueError(f"link {base!r} is not on the path from the root to {target!r}")
+    return path[::-1]
 
-    C = np.eye(3)
-    pending = np.zeros(3)
-    base_pos: np.ndarray | None = None
-    code, names, axes, offsets, lower, upper = [], [], [], [], [], []
-    for j in path:
-        name, kind = j.get("name", "?"), j.get("type")
-        where = f"joint {name!r} ({kind})"
-        if kind in _REFUSED:
+
+def _motion(j: ET.Element):
+    """A joint's type letter (None: fixed), unit axis in its own frame and limits."""
+    name, kind = j.get("name", "?"), j.get("type")
+    where = f"joint {name!r} ({kind})"
+    if kind in _REFUSED:
+        raise ValueError(
+            f"{where}: {kind} joints are not supported (revolute, continuous, prismatic, "
+            "spherical and fixed joints; a skeleton's root='free' is a floating base)"
+        )
+    if kind not in _MOVING and kind != "fixed":
+        raise ValueError(f"{where}: unknown joint type {kind!r}")
+    if j.find("mimic") is not None:
+        raise ValueError(f"{where} mimics another joint: mimic joints are not supported")
+    if kind == "fixed":
+        return None, None, None, None
+    if kind == "spherical":  # pybullet's extension: no axis, no limit
+        return "B", np.array([0.0, 0.0, 1.0]), -np.inf, np.inf
+    axis = _numbers(j.find("axis"), "xyz", (1, 0, 0), where)
+    axis = axis / max(np.max(np.abs(axis)), 1e-300)  # no overflow in the norm
+    norm = np.linalg.norm(axis)
+    if not norm > 0:
+        raise ValueError(f"{where}: its axis must be non-zero")
+    if kind == "continuous":
+        return "H", axis / norm, -np.inf, np.inf
+    lim = j.find("limit")
+    lo, hi = _limit(lim, "lower", where), _limit(lim, "upper", where)
+    if lo > hi:
+        raise ValueError(f"{where}: lower limit {lo} > upper limit {hi}")
+    return _MOVING[kind], axis / norm, lo, hi
+
+
+@dataclass(frozen=True)
+class Tree:
+    """What `jaxik.Skeleton.from_urdf` builds a skeleton from: `Skeleton.build`'s
+    joints and effectors, and each effector's carried frame rotation (float64)."""
+
+    joints: list[dict]
+    effectors: dict[str, tuple[str, np.ndarray]]
+    tips: np.ndarray  # (k, 3, 3)
+
+
+def _joint(j: ET.Element, C, pending, above, joints: list[dict]):
+    """Carry the frame on through joint j, appending it to ``joints`` if it moves: its
+    child link's (link, C, offset since the last moving joint, that joint)."""
+    name = j.get("name", "?")
+    letter, axis, lo, hi = _motion(j)
+    origin = j.find("origin")
+    where = f"joint {name!r} ({j.get('type')})"
+    pending = pending + C @ _numbers(origin, "xyz", (0, 0, 0), where)
+    C = C @ rpy_matrix(_numbers(origin, "rpy", (0, 0, 0), where))
+    child = j.find("child").get("link", "")  # type: ignore[union-attr]
+    if letter is None:
+        return child, C, pending, above
+    joint = dict(name=name, parent=above, type=letter, offset=pending, axis=C @ axis)
+    if letter != "B":
+        joint["limits"] = (lo, hi)
+    joints.append(joint)
+    return child, C, np.zeros(3), name
+
+
+def parse_tree(source, *, effectors, base: str | None = None) -> Tree:
+    """The moving joints of a URDF that move at least one of ``effectors`` (a name → a
+    link, or (link, point in its frame)), parents before children, every origin
+    rotation and fixed joint carried on down each branch (the module's rule)."""
+    root = _root(source)
+    known, by_child = _graph(root)
+    if base is not None and base not in known:
+        raise ValueError(f"base link {base!r} is not in the URDF (links: {sorted(known)})")
+    if not isinstance(effectors, dict) or not effectors:
+        raise TypeError("effectors must be a non-empty dict: name → link or (link, (x, y, z))")
+    wanted: dict[str, tuple[str, np.ndarray]] = {}
+    for name, where in effectors.items():
+        link, point = (where, (0.0, 0.0, 0.0)) if isinstance(where, str) else where
+        if link not in known:
+            raise ValueError(f"effector {name!r}: link {link!r} is not in the URDF")
+        point = np.asarray(point, np.float64)
+        if point.shape != (3,) or not np.isfinite(point).all():
+            raise ValueError(f"effector {name!r}: its point must be 3 finite numbers")
+        wanted[str(name)] = (link, point)
+    paths = {name: _path(by_child, link, base) for name, (link, _) in wanted.items()}
+    used = {id(j) for path in paths.values() for j in path}
+    below: dict[str, list[ET.Element]] = {}
+    for j in root.findall("joint"):
+        if id(j) in used:
+            below.setdefault(_parent_link(j), []).append(j)
+    # per link reached: (carried rotation C, offset since the last moving joint, that joint)
+    state: dict[str, tuple[np.ndarray, np.ndarray, str | None]] = {}
+    joints: list[dict] = []
+    starts = [base] if base is not None else [_parent_link(p[0]) for p in paths.values() if p]
+    for link in dict.fromkeys(starts):
+        state[link] = (np.eye(3), np.zeros(3), None)
+    stack = [
+        (j, link) for link in reversed(dict.fromkeys(starts)) for j in below.get(link, [])[::-1]
+    ]
+    while stack:  # depth first, a limb's joints together, parents before children
+        j, parent = stack.pop()
+        child, *carried = _joint(j, *state[parent], joints)
+        state[child] = tuple(carried)  # type: ignore[assignment]
+        stack.extend((c, child) for c in below.get(child, [])[::-1])
+    ends, tips = {}, []
+    for name, (link, point) in wanted.items():
+        C, pending, above = state.get(link, (np.eye(3), np.zeros(3), None))
+        if above is None:
             raise ValueError(
-                f"{where}: {kind} joints are not supported (a serial chain of "
-                "revolute, continuous, prismatic and fixed joints)"
+                f"no revolute, continuous, prismatic or spherical joint between the base "
+                f"and {link!r} (effector {name!r})"
             )
-        if kind not in _MOVING and kind != "fixed":
-            raise ValueError(f"{where}: unknown joint type {kind!r}")
-        if j.find("mimic") is not None:
-            raise ValueError(f"{where} mimics another joint: mimic joints are not supported")
-        origin = j.find("origin")
-        pending = pending + C @ _numbers(origin, "xyz", (0, 0, 0), where)
-        C = C @ rpy_matrix(_numbers(origin, "rpy", (0, 0, 0), where))
-        if kind == "fixed":
-            continue
-        axis = _numbers(j.find("axis"), "xyz", (1, 0, 0), where)
-        axis = axis / max(np.max(np.abs(axis)), 1e-300)  # no overflow in the norm
-        norm = np.linalg.norm(axis)
-        if not norm > 0:
-            raise ValueError(f"{where}: its axis must be non-zero")
-        if base_pos is None:
-            base_pos = pending
-        else:
-            offsets.append(pending)
-        pending = np.zeros(3)
-        axes.append(C @ (axis / norm))
-        code.append(_MOVING[kind])
-        names.append(name)
-        if kind == "continuous":
-            lower.append(-np.inf)
-            upper.append(np.inf)
-        else:
-            lim = j.find("limit")
-            lo, hi = _limit(lim, "lower", where), _limit(lim, "upper", where)
-            if lo > hi:
-                raise ValueError(f"{where}: lower limit {lo} > upper limit {hi}")
-            lower.append(lo)
-            upper.append(hi)
-    if not code:
-        raise ValueError(f"no revolute, continuous or prismatic joint between the base and {tip!r}")
-    offsets.append(pending)
+        ends[name] = (above, pending + C @ point)
+        tips.append(C)
+    return Tree(joints=joints, effectors=ends, tips=np.stack(tips))
+
+
+def parse(source, *, tip: str, base: str | None = None) -> Chain:
+    """The serial chain from ``base`` (default: the root link) to ``tip`` of a URDF: the
+    tree of one effector at ``tip``'s origin."""
+    root = _root(source)
+    if tip not in _graph(root)[0]:
+        raise ValueError(f"tip link {tip!r} is not in the URDF (links: {sorted(_graph(root)[0])})")
+    tree = parse_tree(root, effectors={"tip": tip}, base=base)
+    joints = tree.joints
+    ((_, point),) = tree.effectors.values()
+    lower = np.array([j.get("limits", (-np.inf, np.inf))[0] for j in joints])
+    upper = np.array([j.get("limits", (-np.inf, np.inf))[1] for j in joints])
     return Chain(
-        code="".join(code),
-        names=tuple(names),
-        axes=np.asarray(axes),
-        links=np.asarray(offsets),
-        lower=np.asarray(lower),
-        upper=np.asarray(upper),
-        base=np.asarray(base_pos),
-        tip=C,
+        code="".join(j["type"] for j in joints),
+        names=tuple(j["name"] for j in joints),
+        axes=np.array([j["axis"] for j in joints]),
+        links=np.array([j["offset"] for j in joints[1:]] + [point]),
+        lower=lower,
+        upper=upper,
+        base=np.asarray(joints[0]["offset"]),
+        tip=tree.tips[0],
     )

@@ -79,12 +79,13 @@ WORDS: dict[str, str] = {
     "twist_lower": "a ball joint's twist lower bound",
     "twist_upper": "a ball joint's twist upper bound",
     "has_swing_twist": "(static) whether a joint has swing–twist limits; derived, not set",
-    "base": "where the chain starts: a URDF link, or the arm's base position",
+    "base": "where the chain or tree starts: a URDF link, or the arm's base position",
     "tip": "where the chain ends: a URDF link, or the tip's fixed rotation",
     "source": "a URDF or BVH file path, or its text",
     # a skeleton's parts (Skeleton's fields and build's, from_bvh's keywords)
     "joints": "a skeleton's joints, parents first (Skeleton.build)",
-    "effectors": "a skeleton's effectors: name → joint (its pivot) or (joint, point)",
+    "effectors": "a skeleton's effectors: name → joint or URDF link (its origin), or "
+    "(that, point in its frame)",
     "offsets": "each joint's pivot in its parent's frame",
     "points": "each effector's point in its joint's frame",
     "tips": "each effector's fixed frame rotation (what its pose goal orients)",
@@ -93,7 +94,8 @@ WORDS: dict[str, str] = {
     "effector_joints": "(static) the joint each effector moves with",
     "joint_names": "the moving joints' names, in q order",
     "effector_names": "the effectors' names, in goal order",
-    "root": "a clip's root pivot per frame (frames, 3)",
+    "root": "a skeleton's root: 'pinned' or 'free' (a floating base in q) when built; "
+    "its pivot per frame (frames, 3) in a clip and write_bvh",
     "frame_time": "seconds between a clip's frames",
     "urdf": "a URDF file (CLI)",
     "index": "a joint's (or a frame's) index",
