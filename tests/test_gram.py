@@ -107,10 +107,11 @@ def test_six_by_six_eigh_and_cholesky_match_lapack():
         np.testing.assert_allclose(x[:, b], ref_x, rtol=1e-10, atol=1e-12)
 
 
-def test_a_skeletons_large_systems_take_lapack_and_agree_with_numpy():
-    """A skeleton's 15 rows (5 position effectors): `gram`, `eigh` and `spd_solve` on
-    the LAPACK path, per lane, against NumPy; a singular lane gets x = 0."""
-    from jaxik._solver._gram import UNROLLED, spd_solve
+def test_a_skeletons_large_systems_are_arrays_and_agree_with_numpy():
+    """A skeleton's 15 rows (5 position effectors): `gram` as one array, `eigh` by
+    LAPACK and `spd_solve` column by column, per lane, against NumPy; a singular lane
+    gets x = 0."""
+    from jaxik._solver._gram import UNROLLED, add_diagonal, spd_solve
 
     rng = np.random.default_rng(15)
     k, lanes = 15, 40
@@ -118,7 +119,8 @@ def test_a_skeletons_large_systems_take_lapack_and_agree_with_numpy():
     C = rng.normal(size=(20, 3, k, lanes))
     A = gram(jnp.asarray(C))
     w, U = eigh(A)
-    damped = [[A[r][s] + 0.2 if r == s else A[r][s] for s in range(k)] for r in range(k)]
+    assert not isinstance(A, list) and A.shape == (k, k, lanes)
+    damped = add_diagonal(A, 0.2)
     e = rng.normal(size=(k, lanes))
     x = np.asarray(spd_solve(damped, jnp.asarray(e)))
     for b in range(lanes):
@@ -133,5 +135,7 @@ def test_a_skeletons_large_systems_take_lapack_and_agree_with_numpy():
         np.testing.assert_allclose(
             x[:, b], np.linalg.solve(G + 0.2 * np.eye(k), e[:, b]), rtol=1e-9
         )
-    singular = [[jnp.zeros(()) for _ in range(k)] for _ in range(k)]
-    np.testing.assert_array_equal(spd_solve(singular, jnp.ones((k,))), np.zeros(k))
+    singular = jnp.zeros((k, k, 2)).at[:, :, 1].set(jnp.eye(k))
+    x = np.asarray(spd_solve(singular, jnp.ones((k, 2))))
+    np.testing.assert_array_equal(x[:, 0], np.zeros(k))  # no pivot: no step
+    np.testing.assert_allclose(x[:, 1], np.ones(k))

@@ -18,26 +18,22 @@ from jaxtyping import Array, Float
 # cyclic Jacobi converges quadratically: at rounding in float64 after 4 sweeps on 3×3,
 # after 7 on 6×6 (tests/test_gram.py checks both against LAPACK)
 _SWEEPS = {3: 4, 6: 7}
-#: Above this size (a skeleton's several effectors: 3k or 6k rows) the systems are solved
-#: by LAPACK per lane (`jnp.linalg`): an unrolled 15×15 Cholesky or 30×30 Jacobi sweep
-#: is thousands of scalar ops, slow to compile (docs/skeleton.md).
+#: Above this size (a skeleton's several effectors: 3k or 6k rows) JJᵀ is one array
+#: (k, k, …), not a nested list of entries, factored column by column (`spd_solve`) or
+#: by LAPACK per lane (`eigh`): an unrolled 15×15 Cholesky or 30×30 Jacobi sweep is
+#: thousands of scalar ops, slow to compile, and a list of 225 entries as many slices
+#: (docs/skeleton.md).
 UNROLLED = 6
 
 
-def _stacked(A: list[list]) -> Array:
-    """A nested k×k list of lane arrays as one (lanes…, k, k) array."""
-    M = jnp.stack([jnp.stack(row) for row in A])  # (k, k, …)
-    return jnp.moveaxis(jnp.moveaxis(M, 0, -1), 0, -1)
-
-
-def gram(C: Float[Array, "n 3 k ..."]) -> list[list[Float[Array, "..."]]]:
-    """JJᵀ for J given by its columns C (n, 3 slots, k, …), as a nested k×k list.
-    The entries are reductions, read by many ops (the rule: `_so3`'s docstring)."""
+def gram(C: Float[Array, "n 3 k ..."]):
+    """JJᵀ for J given by its columns C (n, 3 slots, k, …), as a nested k×k list
+    (``A[r][s]`` a lane array), or above `UNROLLED` rows one (k, k, …) array (indexed
+    the same way). The entries are reductions, read by many ops (`_so3`'s rule)."""
     cols = C.reshape((-1,) + C.shape[2:])  # (m, k, …)
     k = cols.shape[1]
     if k > UNROLLED:  # one contraction
-        G = jnp.einsum("mr...,ms...->rs...", cols, cols)
-        return [[G[r, s] for s in range(k)] for r in range(k)]
+        return jnp.einsum("mr...,ms...->rs...", cols, cols)
     A: list[list] = [[None] * k for _ in range(k)]
     for r in range(k):
         for s in range(r, k):
@@ -80,7 +76,7 @@ def eigh(A: list[list[Float[Array, "..."]]]):
     compile)."""
     k = len(A)
     if k > UNROLLED:
-        w, V = jnp.linalg.eigh(_stacked(A))  # (…, k), (…, k, k): V[..., i, j]
+        w, V = jnp.linalg.eigh(jnp.moveaxis(jnp.moveaxis(A, 0, -1), 0, -1))  # V[..., i, j]
         return [w[..., j] for j in range(k)], [[V[..., i, j] for j in range(k)] for i in range(k)]
     U = [[jnp.ones_like(A[0][0]) if i == j else jnp.zeros_like(A[0][0]) for j in range(k)]
          for i in range(k)]  # fmt: skip
@@ -93,19 +89,27 @@ def eigh(A: list[list[Float[Array, "..."]]]):
     return [A[j][j] for j in range(k)], U
 
 
-def spd_solve(A: list[list[Float[Array, "..."]]], b: Float[Array, "k ..."]):
-    """x = A⁻¹b for a symmetric positive-definite k×k A (Cholesky, unrolled,
-    elementwise over the trailing axes; LAPACK's per lane above `UNROLLED`); x = 0 where
-    a pivot is not positive."""
+def add_diagonal(A, d: Float[Array, "..."]):
+    """A + d·I, in A's form (a nested list, or an array above `UNROLLED`)."""
     k = len(A)
-    if k > UNROLLED:
-        factor = jnp.linalg.cholesky(_stacked(A))
+    if not isinstance(A, list):
+        return A + jnp.eye(k, dtype=A.dtype).reshape((k, k) + (1,) * (A.ndim - 2)) * d
+    return [[A[r][s] + d if r == s else A[r][s] for s in range(k)] for r in range(k)]
+
+
+def spd_solve(A, b: Float[Array, "k ..."]):
+    """x = A⁻¹b for a symmetric positive-definite k×k A (Cholesky, elementwise over the
+    trailing axes, unrolled up to `UNROLLED`; LAPACK's per lane on the array above);
+    x = 0 where a pivot is not positive."""
+    k = len(A)
+    ok = jnp.ones(b.shape[1:], bool)
+    if not isinstance(A, list):  # one LAPACK factorisation per lane
+        factor = jnp.linalg.cholesky(jnp.moveaxis(jnp.moveaxis(A, 0, -1), 0, -1))
         rhs = jnp.moveaxis(b, 0, -1)[..., None]
         sol = jax.scipy.linalg.cho_solve((factor, True), rhs)[..., 0]
-        ok = jnp.all(jnp.isfinite(sol), axis=-1)
-        return jnp.moveaxis(jnp.where(ok[..., None], sol, 0.0), -1, 0)
+        good = jnp.all(jnp.isfinite(sol), axis=-1)
+        return jnp.moveaxis(jnp.where(good[..., None], sol, 0.0), -1, 0)
     L: list[list] = [[None] * k for _ in range(k)]
-    ok = jnp.ones(b.shape[1:], bool)
     for j in range(k):
         d = A[j][j] - sum((L[j][p] * L[j][p] for p in range(j)), jnp.zeros_like(A[j][j]))
         ok = ok & (d > 0)

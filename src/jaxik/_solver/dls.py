@@ -8,7 +8,7 @@ from jaxtyping import Array, Float
 
 from .. import _checks as checks
 from ._base import AbstractSettlingSolver, _check_jacobian, transpose_times
-from ._gram import gram, spd_solve
+from ._gram import add_diagonal, gram, spd_solve
 
 
 def damped_step(
@@ -26,8 +26,7 @@ def damped_solve(
     position goal's 3×3, by an unrolled Cholesky for a pose goal's 6×6; a lane whose
     determinant (or a pivot) underflows gets x = 0 (no step)."""
     if len(A) != 3:
-        A = [[A[r][s] + lam2 if r == s else A[r][s] for s in range(len(A))] for r in range(len(A))]
-        return spd_solve(A, e)
+        return spd_solve(add_diagonal(A, lam2), e)
     (a, b, c), (_, d, f), (_, _, g) = A
     a, d, g = a + lam2, d + lam2, g + lam2
     c00, c01, c02 = d * g - f * f, c * f - b * g, b * f - c * d

@@ -44,7 +44,10 @@ class JacobianTranspose(AbstractSettlingSolver):
         g = transpose_times(C, e)
         A = gram(C)  # JJᵀe from the Gram matrix's reductions (once, not per use of g)
         k = len(A)
-        Jg = [sum((A[i][j] * e[j] for j in range(1, k)), A[i][0] * e[0]) for i in range(k)]
+        if isinstance(A, list):
+            Jg = [sum((A[i][j] * e[j] for j in range(1, k)), A[i][0] * e[0]) for i in range(k)]
+        else:  # a skeleton's (k, k, …) array
+            Jg = list(jnp.einsum("ij...,j...->i...", A, e))
         denom = sum((Jg[i] * Jg[i] for i in range(1, k)), Jg[0] * Jg[0])
         num = sum((e[i] * Jg[i] for i in range(1, k)), e[0] * Jg[0])
         alpha = num / jnp.where(denom > 0, denom, 1.0)
