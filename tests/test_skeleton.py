@@ -146,6 +146,10 @@ def test_conflicting_effectors_end_at_the_weighted_least_squares_optimum(solver)
         assert not bool(sol.converged)  # the optimum leaves a residual
         best = np.sqrt(np.sum(np.asarray(weights) * np.sum((G - P @ R.T) ** 2, axis=1)))
         np.testing.assert_allclose(float(sol.error), best, rtol=1e-6)
+        # each effector's own, unweighted distance, by a NumPy FK of the returned pose
+        got = numpy_tree(sk, sk.to_padded(sol.q))[0]
+        own = np.linalg.norm(got - G, axis=1)
+        np.testing.assert_allclose(np.asarray(sol.effector_errors), own, rtol=1e-9)
 
 
 def test_a_dict_goal_leaves_the_effectors_it_does_not_name_free():
@@ -155,6 +159,9 @@ def test_a_dict_goal_leaves_the_effectors_it_does_not_name_free():
     assert bool(sol.converged)
     got = numpy_tree(HUMANOID, HUMANOID.to_padded(sol.q))[0]
     np.testing.assert_allclose(got[[0, 1]], target[[0, 1]], atol=1.5e-6)
+    own = np.linalg.norm(got[[0, 1]] - target[[0, 1]], axis=1)
+    np.testing.assert_allclose(np.asarray(sol.effector_errors)[:2], own, rtol=1e-3, atol=1e-12)
+    assert np.all(np.asarray(sol.effector_errors)[2:] == 0)  # free: no goal
 
 
 def test_a_dict_mixes_position_and_pose_goals():

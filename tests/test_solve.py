@@ -90,6 +90,8 @@ def test_solver_contract(solver):
     # the error is the distance an independent FK gives, and converged says error ≤ tol
     err = np.linalg.norm(numpy_effector(arms, q) - np.asarray(goals), axis=1)
     np.testing.assert_allclose(np.asarray(sol.error), err, rtol=0, atol=1e-12)
+    # an arm has one effector: its own error is the error
+    np.testing.assert_allclose(np.asarray(sol.effector_errors)[:, 0], err, rtol=0, atol=1e-12)
     conv = np.asarray(sol.converged)
     assert np.all(err[conv] <= TOL + 1e-12) and np.all(err[~conv] > TOL - 1e-12)
     # unreachable goals: never converged, never closer than the true distance
@@ -482,6 +484,7 @@ def test_bad_batch_input_names_the_problem():
 def test_an_empty_batch_gives_empty_results():
     sol = jk.solve_batch(jk.Arm.from_code("HHH"), np.zeros((0, 3)), history=True)
     assert sol.q.shape == (0, 3, 3) and sol.error.shape == (0,) and sol.history.shape[0] == 0
+    assert sol.effector_errors.shape == (0, 1)
 
 
 def test_a_far_goal_reports_its_true_distance():

@@ -24,6 +24,10 @@ class Solution(eqx.Module):
     - ``error``: ‖r(q)‖ at that q — ‖G − E(q)‖ for a position goal; for a pose goal
       √(‖G − E(q)‖² + w²·θ²), θ the angle between the goal's and the tip's orientation
       and w the ``orientation_weight`` (see `_goal`).
+    - ``effector_errors``: (k,) each effector's own error, unweighted — ‖r_k‖, the
+      error above for that effector alone (a skeleton's ``error`` is √(Σ c_k‖r_k‖²)
+      with its weights c_k); 0 for a free effector (no goal, or weight 0). An arm's is
+      ``[error]``.
     - ``converged``: ``error ≤ tol``; ``result``: a `Result` code saying why the last
       attempt stopped (``CONVERGED`` exactly when ``converged``).
     - ``steps``: the solver steps spent, summed over every attempt and copy.
@@ -36,6 +40,7 @@ class Solution(eqx.Module):
 
     q: Float[Array, "..."]
     error: Float[Array, ""]
+    effector_errors: Float[Array, " k"]
     steps: Int[Array, ""]
     result: Int[Array, ""]
     converged: Bool[Array, ""]

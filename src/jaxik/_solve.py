@@ -147,6 +147,7 @@ def _empty(arms: Arm, opts: Options, solver: AbstractSolver) -> Solution:
     return Solution(
         q=jnp.zeros((0, n, 3), dtype),
         error=jnp.zeros((0,), dtype),
+        effector_errors=jnp.zeros((0, len(arms.tree()["effector_joints"])), dtype),
         steps=ints,
         result=ints,
         converged=jnp.zeros((0,), bool),
@@ -240,6 +241,7 @@ def _solutions(solver, arms, goals, q0, tol, policy, chunk, devices) -> Solution
     return Solution(
         q=q,
         error=err,
+        effector_errors=_effector_errors(err, q, arms, goals),
         steps=steps,
         result=result,
         converged=result == Result.CONVERGED,
@@ -261,6 +263,22 @@ def _distance(q: Float[Array, "B n 3"], arms: Arm, goals: Float[Array, "B k"]):
     r_far = jnp.where(finite[:, None], 1.0 / s, r)
     far = jnp.sqrt(jnp.sum((r_far * s) ** 2, axis=-1)) / s
     return jnp.where(finite, e, far)
+
+
+def _effector_errors(err: Float[Array, " B"], q: Float[Array, "B n 3"], arms, goals):
+    """Each effector's unweighted error (B, k): the solution's error where the goal is
+    one effector's unweighted residual (an arm's), else from one more FK per lane."""
+    per, _, weighted = _goal.layout(arms, goals, goals.shape[-1])
+    if not weighted:
+        return err[:, None]
+    L = lanes(arms)
+    g = goals.T
+    r = _goal.residual(L, g, *chain(L, jnp.moveaxis(q, 0, -1)))  # (rows, B), √c_k r_k
+    c = jnp.stack([part[-1] for part in _goal.split(L, g)])  # (k, B)
+    blocks = r.reshape((c.shape[0], -1) + r.shape[1:])
+    sq = jnp.sum(blocks * blocks, axis=1) / jnp.where(c > 0, c, 1.0)
+    out = jnp.where((c > 0) & (sq > 0), jnp.sqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)
+    return out.T
 
 
 @eqx.filter_custom_jvp

@@ -120,6 +120,7 @@ WORDS: dict[str, str] = {
     "restarts": "restart rounds taken (Solution.restarts); never a budget",
     "error": "the distance still to the goal: ‖r‖, r the (weighted) residual",
     "converged": "error ≤ tol",
+    "effector_errors": "each effector's own error ‖r_k‖, unweighted (Solution; 0 where free)",
     "result": "why the last attempt stopped (Result)",
     "effector": "the tip's position (or pose) per frame",
     "key_error": "the IK error of a motion's keys",
