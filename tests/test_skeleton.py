@@ -92,6 +92,7 @@ def test_columns_of_joints_not_above_an_effector_are_exactly_zero():
                 assert np.abs(J[k, :, i]).max() > 1e-3, (eff, joint)
 
 
+@pytest.mark.xdist_group("humanoid-batch")  # one worker: the lock test reuses its program
 def test_solve_batch_reaches_fk_goals_of_every_effector_within_limits():
     qs = _poses(HUMANOID, 64, 5)
     goals = jax.vmap(lambda q: jk.effector_positions(HUMANOID, q))(qs)
@@ -101,6 +102,33 @@ def test_solve_batch_reaches_fk_goals_of_every_effector_within_limits():
     for q, g, ok in zip(sol.q, goals, sol.converged, strict=True):  # scored independently
         if ok:
             np.testing.assert_allclose(numpy_tree(HUMANOID, q)[0], g, atol=1.5e-6)
+
+
+@pytest.mark.xdist_group("humanoid-batch")
+def test_locked_joints_stay_where_they_were_locked():
+    # goals from poses that have the locked joints' values: reachable with them held
+    held = ["spine", "l_elbow", "r_shoulder"]
+    at = _poses(HUMANOID, 1, 30)[0]
+    locked = HUMANOID.lock(held, at)
+    qs = _poses(locked, 64, 31)
+    goals = jax.vmap(lambda q: jk.effector_positions(locked, q))(qs)
+    sol = jk.solve_batch(locked, goals)  # the limits are data: the same program
+    assert float(jnp.mean(sol.converged)) >= 0.95
+    idx = [HUMANOID.joint_names.index(j) for j in held]
+    want = np.asarray(HUMANOID.to_padded(at))[idx]
+    np.testing.assert_array_equal(np.asarray(sol.q)[:, idx], np.broadcast_to(want, (64, 3, 3)))
+    assert numpy_all_within(HUMANOID, sol.q)  # and the skeleton's own limits hold
+    for q, g, ok in zip(sol.q, goals, sol.converged, strict=True):
+        if ok:
+            np.testing.assert_allclose(numpy_tree(HUMANOID, q)[0], g, atol=1.5e-6)
+    mask = np.zeros(HUMANOID.n_joints, bool)
+    mask[idx] = True
+    same = HUMANOID.lock(mask, at)
+    np.testing.assert_array_equal(np.asarray(same.lower), np.asarray(locked.lower))
+    with pytest.raises(ValueError, match="no joint 'tail' to lock"):
+        HUMANOID.lock(["tail"])
+    with pytest.raises(ValueError, match="one entry per joint"):
+        HUMANOID.lock(np.ones(3, bool))
 
 
 def test_pose_goals_for_every_effector():

@@ -115,6 +115,10 @@ class AbstractModel(eqx.Module):
         def has_swing_twist(self) -> bool | None: ...
 
     @abc.abstractmethod
+    def replace(self, **fields) -> "AbstractModel":
+        """A copy with array ``fields`` replaced, checked like a new model."""
+
+    @abc.abstractmethod
     def tree(self) -> dict:
         """The fields of the kernel's tree view (`_kinematics.Lanes`), batch first."""
 
@@ -217,6 +221,38 @@ class AbstractModel(eqx.Module):
         middle = 0.5 * (jnp.where(finite, self.lower, 0.0) + jnp.where(finite, self.upper, 0.0))
         q = jnp.where((t != BALL) & ~inside & finite, middle, q)
         return project(self, q)
+
+    def lock(self, joints, q=None):
+        """A copy with ``joints`` held still at their values in q (default: the
+        default pose): their box limits pinned, lower = upper = q, so every solver,
+        the projection, the random restarts and the implicit derivative keep them
+        there — a ball all three entries. ``joints``: joint names (a skeleton's
+        ``joint_names``), indices, or a boolean mask (n,). q is projected onto the
+        limits first. Limits are data: locking recompiles nothing."""
+        n = self.n_joints
+        names = getattr(self, "joint_names", None)
+        mask = np.zeros(n, bool)
+        given = np.asarray(joints)
+        if given.dtype == bool:
+            if given.shape != (n,):
+                raise ValueError(f"a lock mask has one entry per joint ({n}), got {given.shape}")
+            mask = given
+        else:
+            for j in np.atleast_1d(given).tolist():
+                if isinstance(j, str):
+                    if names is None or j not in names:
+                        raise ValueError(f"no joint {j!r} to lock (joints: {names})")
+                    mask[names.index(j)] = True
+                elif isinstance(j, int) and -n <= j < n:
+                    mask[j] = True
+                else:
+                    raise ValueError(f"joints to lock are names or indices in [0, {n}), got {j!r}")
+        pose = self.default_pose() if q is None else self.to_padded(q)
+        pose = project(self, jnp.asarray(pose, self.dtype))
+        pin = jnp.asarray(mask)[:, None]
+        return self.replace(
+            lower=jnp.where(pin, pose, self.lower), upper=jnp.where(pin, pose, self.upper)
+        )
 
 
 class Arm(AbstractModel):

@@ -234,9 +234,9 @@ def from_unconstrained(arm: "AbstractModel", u: Float[Array, "n 3"]) -> Float[Ar
     q_ball = safe_lim * ratio * u
     q_ball = jnp.where(tiny, safe_lim * u, q_ball)
     q = jnp.where(limited, q_ball, q)
-    if not arm.has_swing_twist:
-        return q
-    return jnp.where(swing_twist_limited(arm)[:, None], _swing_twist_from_u(arm, u), q)
+    if arm.has_swing_twist:
+        q = jnp.where(swing_twist_limited(arm)[:, None], _swing_twist_from_u(arm, u), q)
+    return jnp.where(arm.lower == arm.upper, arm.lower, q)  # a locked slot, last
 
 
 def _swing_twist_from_u(arm: "AbstractModel", u: Float[Array, "n 3"]) -> Float[Array, "n 3"]:

@@ -79,7 +79,7 @@ class Skeleton(AbstractModel):
     def build(
         cls,
         joints: Sequence[Mapping],
-        effectors: Mapping[str, tuple[str, Sequence[float]] | str],
+        effectors: Mapping[str, tuple[str, Sequence[float] | np.ndarray] | str],
         *,
         root: str = "pinned",
         dtype=None,
@@ -305,7 +305,7 @@ def free_root(joints: Sequence[Mapping], *, rotation: bool = True) -> list[dict]
     at the world origin, the parent of every former root joint; q starts with the base's
     position and rotation vector. ``rotation=False`` leaves the ball out (a root joint
     that is a ball already, as a BVH ROOT's)."""
-    names = FREE_ROOT if rotation else FREE_ROOT[:3]
+    names: tuple[str, ...] = FREE_ROOT if rotation else FREE_ROOT[:3]
     clash = sorted({str(j["name"]) for j in joints} & set(names))
     if clash:
         raise ValueError(f"joint name(s) {clash} are the free root's: rename them")

@@ -83,7 +83,8 @@ WORDS: dict[str, str] = {
     "tip": "where the chain ends: a URDF link, or the tip's fixed rotation",
     "source": "a URDF or BVH file path, or its text",
     # a skeleton's parts (Skeleton's fields and build's, from_bvh's keywords)
-    "joints": "a skeleton's joints, parents first (Skeleton.build)",
+    "joints": "a model's joints: their specs, parents first (Skeleton.build); which of "
+    "them (names, indices or a mask: lock)",
     "effectors": "a skeleton's effectors: name → joint or URDF link (its origin), or "
     "(that, point in its frame)",
     "offsets": "each joint's pivot in its parent's frame",

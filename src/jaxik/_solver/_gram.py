@@ -68,14 +68,14 @@ def _sweep(k: int, A: list, U: list) -> tuple[list, list]:
     return A, U
 
 
-def eigh(A: list[list[Float[Array, "..."]]]):
+def eigh(A):
     """Eigenvalues w (k entries) and eigenvectors U (U[i][j]: component i of vector j)
     of a symmetric k×k A, by cyclic Jacobi rotations, elementwise over the trailing
     axes. The 3×3 sweeps are unrolled (fused into one kernel); larger ones run as a
     loop of sweeps, whose body compiles once (unrolled, a 6×6 took minutes to
     compile)."""
     k = len(A)
-    if k > UNROLLED:
+    if not isinstance(A, list):  # above `UNROLLED`: LAPACK's, per lane
         w, V = jnp.linalg.eigh(jnp.moveaxis(jnp.moveaxis(A, 0, -1), 0, -1))  # V[..., i, j]
         return [w[..., j] for j in range(k)], [[V[..., i, j] for j in range(k)] for i in range(k)]
     U = [[jnp.ones_like(A[0][0]) if i == j else jnp.zeros_like(A[0][0]) for j in range(k)]
