@@ -179,6 +179,28 @@ def build_parser() -> argparse.ArgumentParser:
     _cache_flag(tr)
     tr.add_argument("--no-progress", action="store_true")
 
+    rt = sub.add_parser(
+        "retarget", help="a BVH clip's effector motion solved on a skeleton: BVH, CSV, GIF"
+    )
+    rt.add_argument("clip", help="the BVH clip to retarget")
+    rt.add_argument(
+        "--onto", default=None, help="the target skeleton, .bvh or .urdf (default: the clip's)"
+    )
+    rt.add_argument(
+        "--effectors",
+        type=_csv,
+        default=(),
+        help="a URDF target's effectors as name=link pairs (names the clip's effectors)",
+    )
+    rt.add_argument("--solver", default=DEFAULT_SOLVER, help=f"solver (default {DEFAULT_SOLVER})")
+    rt.add_argument(
+        "--max-steps", type=_positive_int, default=50, help="step budget a frame (default 50)"
+    )
+    rt.add_argument("--dtype", choices=["float32", "float64"], default="float64")
+    rt.add_argument("--out", default=os.path.join("results", "retarget"))
+    _overwrite(rt)
+    _cache_flag(rt)
+
     vi = sub.add_parser("view", help="the interactive viewer in a web browser (viewer extra)")
     vi.add_argument("--code", default=None, help="arm code over H/P/B (default HHH)")
     vi.add_argument("--urdf", default=None, help="view a URDF's chain instead (with --tip)")
@@ -353,6 +375,32 @@ def _animate(args) -> int:
     return 0
 
 
+def _retarget(args) -> int:
+    import jax
+
+    jax.config.update("jax_enable_x64", args.dtype == "float64")
+    cli_cache(args.no_cache)
+    from ._jobs.retarget import RetargetConfig, run_retarget
+
+    config = RetargetConfig(
+        clip=args.clip,
+        onto=args.onto,
+        effectors=tuple(args.effectors),
+        solver=args.solver,
+        max_steps=args.max_steps,
+        dtype=args.dtype,
+    )
+    results = run_retarget(config, args.out, overwrite=args.overwrite)
+    s = results["summary"]
+    print(
+        f"{s['frames']} frames, effectors {', '.join(s['shared_effectors'])} (scale "
+        f"{s['scale']:.3g}): max error {s['max_effector_error']:.2e}, "
+        f"{100 * s['frames_within_tol']:.1f}% of frames within tol"
+    )
+    print("\n".join(results["files"]))
+    return 0
+
+
 def _bench(args) -> int:
     import dataclasses
 
@@ -498,6 +546,8 @@ def _run(args) -> int:
             return _track(args)
         if args.command == "bench":
             return _bench(args)
+        if args.command == "retarget":
+            return _retarget(args)
         if args.command == "view":
             return _view(args)
     except ValueError as exc:

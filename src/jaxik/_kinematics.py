@@ -38,7 +38,7 @@ from . import _so3
 from ._arm import checked
 
 if TYPE_CHECKING:
-    from ._arm import Arm
+    from ._arm import AbstractModel, Arm
 from ._joints import BALL, HINGE, PRISMATIC, joint_type, may_have_balls, pick
 
 
@@ -124,7 +124,7 @@ class Frames(eqx.Module):
     rotations: Float[Array, "n+1 3 3"]
 
 
-def pose_input(arm: "Arm", q) -> Float[Array, "n 3"]:
+def pose_input(arm: "AbstractModel", q) -> Float[Array, "n 3"]:
     """The public functions' check of (arm, q): one `checked` arm (a stacked batch is
     refused: vmap over it) and q flat (n_dof,) or padded (n, 3), finite, in its dtype."""
     checked(arm)

@@ -31,7 +31,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from . import _checks as checks, _goal, _so3
-from ._arm import BALL, Arm, checked, default_poses
+from ._arm import BALL, AbstractModel, Arm, checked, default_poses
 from ._batching import TRACES, append_copies, bucket, first_rows
 from ._driver import attempt, map_arms
 from ._inputs import goal_input
@@ -240,7 +240,7 @@ def _path_input(goals, solver, weight, model, lead) -> Array:
 
 
 def follow(
-    arm: Arm,
+    arm: AbstractModel,
     goals: Float[Array, "T 3"] | Float[Array, "T 4 4"],
     q0: Float[Array, "..."] | None = None,
     *,

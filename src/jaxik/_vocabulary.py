@@ -98,6 +98,8 @@ WORDS: dict[str, str] = {
     "root": "a skeleton's root: 'pinned' or 'free' (a floating base in q) when built; "
     "its pivot per frame (frames, 3) in a clip and write_bvh",
     "frame_time": "seconds between a clip's frames",
+    "clip": "a BVH motion: a file (jaxik retarget), or Skeleton.from_bvh's Clip",
+    "onto": "the skeleton a clip is retargeted onto: a .bvh or .urdf file (CLI)",
     "urdf": "a URDF file (CLI)",
     "index": "a joint's (or a frame's) index",
     "dtype": "float32 or float64",

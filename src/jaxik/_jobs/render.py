@@ -35,6 +35,24 @@ def draw_arm(ax, positions, code: str, goal=None, trail=None, title: str | None 
     ax.set_zlabel("z")
 
 
+def draw_skeleton(ax, points, parents, ends, goals=None, title: str | None = None):
+    """Draw a tree on a 3D axis: ``points`` (n + k, 3) its n pivots then its k
+    effectors, bones from each joint's parent and from each effector's joint."""
+    P = np.asarray(points)
+    n = len(parents)
+    for i, p in enumerate(parents):
+        if p >= 0:
+            ax.plot(*P[[p, i]].T, "-", color="0.25", lw=3, solid_capstyle="round")
+    for k, j in enumerate(ends):
+        ax.plot(*P[[j, n + k]].T, "-", color="0.45", lw=2)
+    ax.plot(*P[:n].T, "o", ls="", color="tab:green", markersize=4, label="joint")
+    ax.plot(*P[n:].T, "X", ls="", color="black", markersize=7, label="effector")
+    if goals is not None:
+        ax.plot(*np.asarray(goals).T, "*", ls="", color="red", markersize=10, label="goal")
+    if title:
+        ax.set_title(title, fontsize=10)
+
+
 def set_equal_box(ax, points: Sequence, pad: float = 0.3):
     pts = np.concatenate([np.atleast_2d(np.asarray(p)) for p in points])
     lo, hi = pts.min(0), pts.max(0)
@@ -48,30 +66,41 @@ def set_equal_box(ax, points: Sequence, pad: float = 0.3):
 def save_animation(stem: str, panels: Sequence[dict], *, fps: int = 20) -> list[str]:
     """Write ``stem``.gif (and ``stem``.mp4 where ffmpeg exists) with matplotlib's
     animation writers. Each panel is a dict with ``positions`` (T, n+1, 3), ``code``,
-    ``goals`` (T, 3) and ``title``; panels play side by side, frame by frame, with the
-    goal and the end-effector trail drawn."""
+    ``goals`` (T, 3) and ``title`` (a chain: the goal and the end-effector trail drawn),
+    or ``points`` (T, n + k, 3), ``parents``, ``ends`` (the effectors' joints), ``goals``
+    (T, k', 3) or None and ``title`` (a skeleton); ``elev``, ``azim`` and ``vertical``
+    (the up axis, default z) set a panel's view. Panels play side by side."""
     import matplotlib.pyplot as plt
     from matplotlib import animation
 
-    frames = {len(p["positions"]) for p in panels}
+    frames = {len(p["positions"] if "positions" in p else p["points"]) for p in panels}
     if len(frames) != 1:
         raise ValueError(f"panels must have the same number of frames, got {sorted(frames)}")
     (T,) = frames
     fig = plt.figure(figsize=(4.2 * len(panels), 4.2))
     axes = [fig.add_subplot(1, len(panels), i + 1, projection="3d") for i in range(len(panels))]
     boxes = [
-        [np.asarray(p["positions"]).reshape(-1, 3), np.asarray(p["goals"]).reshape(-1, 3)]
+        [
+            np.asarray(p["positions"] if "positions" in p else p["points"]).reshape(-1, 3),
+            np.asarray(p["goals"] if p["goals"] is not None else np.zeros((1, 3))).reshape(-1, 3),
+        ]
         for p in panels
     ]
 
     def draw(t):
         for ax, p, box in zip(axes, panels, boxes, strict=True):
             ax.cla()
-            P = np.asarray(p["positions"])
-            draw_arm(ax, P[t], p["code"], goal=np.asarray(p["goals"])[t], trail=P[: t + 1, -1])
+            if "points" in p:  # a skeleton
+                goals = None if p["goals"] is None else np.asarray(p["goals"])[t]
+                draw_skeleton(ax, np.asarray(p["points"])[t], p["parents"], p["ends"], goals)
+            else:
+                P = np.asarray(p["positions"])
+                goal = np.asarray(p["goals"])[t]
+                draw_arm(ax, P[t], p["code"], goal=goal, trail=P[: t + 1, -1])
             ax.set_title(f"{p['title']}  (frame {t + 1}/{T})", fontsize=9)
             set_equal_box(ax, box, pad=0.2)
-            ax.view_init(elev=p.get("elev", 35), azim=p.get("azim", -60))
+            up = p.get("vertical", "z")  # a BVH skeleton is y-up
+            ax.view_init(elev=p.get("elev", 35), azim=p.get("azim", -60), vertical_axis=up)
             if p.get("elev") == 90:  # a top view: z says nothing
                 ax.set_zticks([])
                 ax.set_zlabel("")

@@ -83,6 +83,7 @@ KINDS = {
     "track": (".json", ".npz", ".png", ".gif", ".mp4"),
     "animate": (".json", ".npz", ".gif", ".mp4"),
     "bench": (".json", ".png", ".urdf"),
+    "retarget": (".bvh", ".csv", ".json", ".npz", ".gif", ".mp4"),
 }
 
 
