@@ -219,6 +219,14 @@ class Skeleton(AbstractModel):
             clip = dataclasses.replace(clip, q=q)
         return cls.build(joints, ends, dtype=dtype), clip
 
+    def to_mjcf(self, name: str = "jaxik") -> str:
+        """This skeleton as MuJoCo MJCF text: a body per joint, nested by parent, its
+        joint (hinge, slide, ball; box and |ω| limits — a swing–twist limit has no MJCF
+        form and is left out), each effector a site (`_mjcf`)."""
+        from ._mjcf import to_mjcf
+
+        return to_mjcf(self, name)
+
     def replace(self, **fields) -> "Skeleton":
         """A copy with array ``fields`` replaced (``weights``, ``offsets``, limits, …),
         checked like a new skeleton, its static facts derived again."""
