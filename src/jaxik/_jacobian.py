@@ -23,6 +23,7 @@ from typing import Literal
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from . import _so3
@@ -158,8 +159,22 @@ def retract(
     if not manifold or not arm.has_balls:  # no ball: no rotation-vector update to trace
         return q_add
     arm = tree(arm)
+    n = q.shape[0]
+    types = [joint_type(arm, i) for i in range(n)]
+    if all(isinstance(t, int) for t in types):  # a coded model: its balls at once
+        balls = [i for i, t in enumerate(types) if t == BALL]
+        if not balls:
+            return q_add
+        # joints as a lane axis (3, balls, …): one fused update, not one per joint
+        R = jnp.stack([parent_rotation(arm, Rs, i) for i in balls], axis=2)
+        ax = None if ball_axis is None else jnp.moveaxis(ball_axis[np.asarray(balls)], 0, 1)
+        d = jnp.moveaxis(step[np.asarray(balls)], 0, 1)
+        w = jnp.moveaxis(q[np.asarray(balls)], 0, 1)
+        local = _so3.mtv(R, d if ax is None else ax * d[:1])
+        omega = _so3.wrap_rotvec(w + _so3.left_jacobian_inverse_times(w, local))
+        return q_add.at[np.asarray(balls)].set(jnp.moveaxis(omega, 1, 0))
     rows = []
-    for i in range(q.shape[0]):
+    for i in range(n):
         delta = step[i] if ball_axis is None else ball_axis[i] * step[i, 0]
         local = _so3.mtv(parent_rotation(arm, Rs, i), delta)
         omega = _so3.wrap_rotvec(q[i] + _so3.left_jacobian_inverse_times(q[i], local))
