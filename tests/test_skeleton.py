@@ -237,3 +237,50 @@ def test_the_implicit_derivative_moves_every_effector_with_its_goal():
     assert bool(sol.converged)
     dE = jax.jvp(lambda x: jk.effector_positions(HUMANOID, x), (sol.q,), (d_sol.q,))[1]
     np.testing.assert_allclose(dE, dG, atol=1e-6)  # reachable, redundant: J·dq = dG
+
+
+def _legs(scale: float, left: str = "l_foot"):
+    legs = [
+        dict(name="pelvis", parent=None, type="B", offset=(0, 1.0, 0), ball_limit=0.5),
+        dict(name="l_hip", parent="pelvis", type="B", offset=(0.1, 0, 0), swing_limit=1.4),
+        dict(name="l_knee", parent="l_hip", type="H", offset=(0, -0.45 * scale, 0),
+             axis=(1, 0, 0), limits=(0.0, 2.4)),
+        dict(name="r_hip", parent="pelvis", type="B", offset=(-0.1, 0, 0), swing_limit=1.4),
+        dict(name="r_knee", parent="r_hip", type="H", offset=(0, -0.45 * scale, 0),
+             axis=(1, 0, 0), limits=(0.0, 2.4)),
+    ]  # fmt: skip
+    feet = {left: ("l_knee", (0, -0.45 * scale, 0)), "r_foot": ("r_knee", (0, -0.4, 0))}
+    return jk.Skeleton.build(legs, feet)
+
+
+def test_skeletons_of_one_topology_and_many_proportions_solve_in_one_batch():
+    bodies = [_legs(s) for s in np.linspace(0.6, 1.5, 8)]
+    bodies = [
+        b.replace(weights=[1.0, w]) for b, w in zip(bodies, np.linspace(1, 3, 8), strict=True)
+    ]
+    stacked = jk.stack_arms(bodies)
+    assert stacked.code == "BBHBH" and stacked.offsets.shape == (8, 5, 3)
+    qs = [_poses(b, 1, 50 + i)[0] for i, b in enumerate(bodies)]
+    goals = np.stack([numpy_tree(b, b.to_padded(q))[0] for b, q in zip(bodies, qs, strict=True)])
+    sol = jk.solve_batch(stacked, goals)
+    assert bool(np.all(sol.converged))
+    for b, q, g in zip(bodies, sol.q, goals, strict=True):  # each by its own NumPy FK
+        np.testing.assert_allclose(numpy_tree(b, q)[0], g, atol=1.5e-6)
+        assert numpy_all_within(b, q[None])
+    with pytest.raises(ValueError, match="skeletons of one topology"):
+        jk.stack_arms([_legs(1.0), _legs(1.0, left="left_foot")])  # an effector renamed
+    with pytest.raises(ValueError, match="one joint count"):
+        jk.stack_arms([_legs(1.0), HUMANOID])
+
+
+def test_a_skeleton_solve_runs_under_jit_with_traced_goals_and_weights():
+    legs = _legs(1.0)
+    q = _poses(legs, 1, 60)[0]
+    goal = numpy_tree(legs, legs.to_padded(q))[0]
+
+    @jax.jit
+    def solved(g, w):
+        return jk.solve(legs.replace(weights=w), g).q
+
+    got = solved(jnp.asarray(goal), jnp.asarray([1.0, 2.0]))
+    np.testing.assert_allclose(numpy_tree(legs, legs.to_padded(got))[0], goal, atol=1.5e-6)

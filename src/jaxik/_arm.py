@@ -19,7 +19,7 @@ import dataclasses
 import math
 import weakref
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, ClassVar, TypeVar
 
 import equinox as eqx
 import jax
@@ -566,11 +566,9 @@ def validate(arm: "AbstractModel") -> None:
         raise ValueError(f"a ball limit |ω| ≤ θmax needs θmax ≤ π, got {bl[t == BALL].tolist()}")
     _validate_swing_twist(arm, t, bl, links)
     if arm.code is not None:
-        if (
-            t.ndim != 1
-            or len(arm.code) != n
-            or [_LETTERS.get(c, -1) for c in arm.code] != t.tolist()
-        ):
+        letters = [_LETTERS.get(c, -1) for c in arm.code]
+        # a coded batch (skeletons of one topology) has the code in every row
+        if len(arm.code) != n or not (t.reshape(-1, n) == np.asarray(letters)).all():
             raise ValueError(
                 f"{kind}.code {arm.code!r} does not match joint_types {t.tolist()} (edit "
                 f"it with {kind}.replace, which derives the code again)"
@@ -664,8 +662,12 @@ def arm_fields(arm) -> tuple:
 default_poses = jax.jit(jax.vmap(Arm.default_pose))
 
 
-def stack_arms(arms: Sequence[Arm]) -> Arm:
-    """Stack arms of the same joint count into one batched Arm (``code=None``).
+_Model = TypeVar("_Model", bound=AbstractModel)
+
+
+def stack_arms(arms: Sequence[_Model]) -> _Model:
+    """Stack arms of the same joint count into one batched Arm (``code=None``), or
+    skeletons of one topology into one batched Skeleton (its ``code`` kept).
 
     The result is vmappable: one compiled call covers any mix of codes, lengths and
     limits. Its joint vectors are padded, shape (batch, n, 3).
@@ -679,15 +681,22 @@ def stack_arms(arms: Sequence[Arm]) -> Arm:
     dtypes = {a.dtype for a in arms}
     if len(dtypes) != 1:
         raise ValueError(f"stack_arms needs arms of one dtype, got {dtypes}")
-    flag = any(a.has_swing_twist for a in arms)
-    arms = [dataclasses.replace(a, code=None, has_swing_twist=flag) for a in arms]
 
     def stack(*xs):
         if all(_is_concrete(x) for x in xs):  # one host copy: jnp.stack of 1000s is slow
             return jnp.asarray(np.stack([np.asarray(x) for x in xs]), dtype=xs[0].dtype)
         return jnp.stack(xs)
 
-    return jax.tree_util.tree_map(stack, *arms)
+    if not all(isinstance(a, Arm) for a in arms):  # skeletons: one topology, its code kept
+        if len({jax.tree_util.tree_structure(a) for a in arms}) != 1:
+            raise ValueError(
+                "stack_arms stacks skeletons of one topology: the same joints, effectors, "
+                "names and kinds of limit (their sizes, limits and weights may differ)"
+            )
+        return jax.tree_util.tree_map(stack, *arms)
+    flag = any(a.has_swing_twist for a in arms)
+    uncoded = [dataclasses.replace(a, code=None, has_swing_twist=flag) for a in arms]  # type: ignore[call-arg]
+    return jax.tree_util.tree_map(stack, *uncoded)
 
 
 def concat_arms(batches: Sequence[Arm]) -> Arm:

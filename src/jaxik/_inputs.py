@@ -158,7 +158,7 @@ def skeleton_goals(name: str, x, solver: AbstractSolver, weight, skeleton, lead=
             if pose:
                 _goal.check_pose(f"{name}[{key!r}]", p, dtype) if present else None
                 p = _goal.pack(p, w_o)
-            cw = c[k] if present else 0.0
+            cw = c[..., k, None] if present else 0.0  # a stacked batch's weights: (B, k)
             blocks.append(
                 xp.concatenate([p, xp.broadcast_to(xp.asarray(cw, dtype), lead_shape + (1,))], -1)
             )
@@ -182,7 +182,7 @@ def skeleton_goals(name: str, x, solver: AbstractSolver, weight, skeleton, lead=
         arr = _goal.pack(arr, weight)
     else:
         _position_weight(weight, arr.shape)
-    cw = xp.broadcast_to(xp.asarray(c, dtype)[:, None], arr.shape[:-1] + (1,))
+    cw = xp.broadcast_to(xp.asarray(c, dtype)[..., None], arr.shape[:-1] + (1,))
     packed = xp.concatenate([arr, cw], -1)
     return packed.reshape(packed.shape[:d] + (-1,)).astype(dtype)
 

@@ -39,8 +39,8 @@ def _quat(R: np.ndarray) -> np.ndarray:
         q[1 + i] = 0.25 * s
         q[1 + j] = (R[j, i] + R[i, j]) / s
         q[1 + k] = (R[k, i] + R[i, k]) / s
-    q = np.asarray(q)
-    return q if q[0] >= 0 else -q
+    out = np.asarray(q)
+    return out if out[0] >= 0 else -out
 
 
 def to_mjcf(skeleton, name: str = "jaxik") -> str:

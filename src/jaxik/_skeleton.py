@@ -253,12 +253,12 @@ class Skeleton(AbstractModel):
             children = [c for c, p in enumerate(self.parents) if p == i]
             ends = [k for k, j in enumerate(self.effector_joints) if j == i]
             if children:
-                rows.append(self.offsets[children[0]])
+                rows.append(self.offsets[..., children[0], :])
             elif ends:
-                rows.append(self.points[ends[0]])
+                rows.append(self.points[..., ends[0], :])
             else:
-                rows.append(jnp.zeros((3,), self.offsets.dtype))
-        return jnp.stack(rows)
+                rows.append(jnp.zeros_like(self.offsets[..., 0, :]))
+        return jnp.stack(rows, axis=-2)
 
     def tree(self) -> dict:
         """The fields of the kernel's view (`_kinematics.Lanes`)."""
@@ -282,7 +282,7 @@ class Skeleton(AbstractModel):
     def check_geometry(self) -> None:
         """`validate`'s check of the topology, the offsets and the effectors."""
         n = len(self.parents)
-        if np.shape(self.joint_types) != (n,):
+        if np.shape(self.joint_types)[-1:] != (n,):
             raise ValueError(f"Skeleton.joint_types must have shape ({n},) (one per parent)")
         for i, p in enumerate(self.parents):
             if not -1 <= p < i:
