@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 
+from ._so3 import wxyz_of_matrix
+
 _KIND = {0: "hinge", 1: "slide", 2: "ball"}
 
 
@@ -22,25 +24,6 @@ def _num(x) -> str:
     """The shortest text that reads back as the same float64."""
     text = repr(float(x))
     return text[:-2] if text.endswith(".0") else text
-
-
-def _quat(R: np.ndarray) -> np.ndarray:
-    """A rotation matrix's unit quaternion (w, x, y, z), w ≥ 0 (Shepperd's method)."""
-    t = np.trace(R)
-    if t > 0:
-        s = 2 * math.sqrt(t + 1)
-        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
-    else:
-        i = int(np.argmax(np.diag(R)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2 * math.sqrt(1 + R[i, i] - R[j, j] - R[k, k])
-        q = [0.0] * 4
-        q[0] = (R[k, j] - R[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (R[j, i] + R[i, j]) / s
-        q[1 + k] = (R[k, i] + R[i, k]) / s
-    out = np.asarray(q)
-    return out if out[0] >= 0 else -out
 
 
 def to_mjcf(skeleton, name: str = "jaxik") -> str:
@@ -75,7 +58,7 @@ def to_mjcf(skeleton, name: str = "jaxik") -> str:
         for k, j in enumerate(skeleton.effector_joints):
             if j == i:
                 site = f'name="{skeleton.effector_names[k]}" pos="{_vec(points[k])}"'
-                lines.append(f'{pad}  <site {site} quat="{_vec(_quat(tips[k]))}"/>')
+                lines.append(f'{pad}  <site {site} quat="{_vec(wxyz_of_matrix(tips[k]))}"/>')
         for c, p in enumerate(parents):
             if p == i:
                 body(c, depth + 1)

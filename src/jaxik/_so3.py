@@ -20,7 +20,10 @@ unused branch is evaluated at a safe input) so that values *and* gradients stay 
 at θ = 0 (after jaxlie's `_so3.py`). Quaternions are (w, x, y, z).
 """
 
+import math
+
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 
@@ -237,3 +240,23 @@ def from_swing_twist(
     half = 0.5 * tau
     twist = jnp.concatenate([jnp.cos(half)[None], jnp.sin(half) * axis])
     return rotvec_from_quat(quat_mul(quat_from_rotvec(swing), twist))
+
+
+def wxyz_of_matrix(R: np.ndarray) -> np.ndarray:
+    """The unit quaternion (w, x, y, z) of a rotation matrix, in NumPy on the host
+    (Shepperd's method): for the viewer and for MJCF."""
+    tr = np.trace(R)
+    if tr > 0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
+    else:
+        i = int(np.argmax(np.diag(R)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(max(1.0 + R[i, i] - R[j, j] - R[k, k], 1e-300))
+        q = [0.0] * 4
+        q[0] = (R[k, j] - R[j, k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (R[j, i] + R[i, j]) / s
+        q[1 + k] = (R[k, i] + R[i, k]) / s
+    out = np.asarray(q)
+    return out / np.linalg.norm(out)

@@ -25,6 +25,7 @@ import numpy as np
 
 from .. import _checks as checks
 from .._joints import CODE
+from .._so3 import wxyz_of_matrix as _wxyz
 from .gate import Gate, guarding, is_loopback
 from .session import BALL_KINDS, Session, live_solvers
 
@@ -42,25 +43,6 @@ def _import_viser():
             "jaxik view needs the viewer extra: pip install -e '.[viewer]' (or 'jaxik[viewer]')"
         ) from None
     return viser
-
-
-def _wxyz(R: np.ndarray) -> np.ndarray:
-    """The unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method)."""
-    tr = np.trace(R)
-    if tr > 0:
-        s = 2.0 * math.sqrt(1.0 + tr)
-        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
-    else:
-        i = int(np.argmax(np.diag(R)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * math.sqrt(max(1.0 + R[i, i] - R[j, j] - R[k, k], 1e-300))
-        q = [0.0] * 4
-        q[0] = (R[k, j] - R[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (R[j, i] + R[i, j]) / s
-        q[1 + k] = (R[k, i] + R[i, k]) / s
-    out = np.asarray(q)
-    return out / np.linalg.norm(out)
 
 
 def _matrix(wxyz) -> np.ndarray:
