@@ -229,13 +229,16 @@ def test_skeleton_build_errors():
 
 
 def test_the_implicit_derivative_moves_every_effector_with_its_goal():
-    q = _poses(HUMANOID, 1, 12)[0]
-    G = jk.effector_positions(HUMANOID, q)
+    # a small branching tree (balls with swing limits, hinges; 11 DoF for 6 rows): the
+    # humanoid's solve differentiated compiled for ~95 s, this one's in a few
+    legs = _legs(1.0)
+    q = _poses(legs, 1, 12)[0]
+    G = jk.effector_positions(legs, q)
     dG = jnp.asarray(np.random.default_rng(13).normal(size=G.shape))
     # (a tight tol: the derivative's second-order term is the residual's size)
-    sol, d_sol = jax.jvp(lambda g: jk.solve(HUMANOID, g, tol=1e-11), (G,), (dG,))
+    sol, d_sol = jax.jvp(lambda g: jk.solve(legs, g, tol=1e-11), (G,), (dG,))
     assert bool(sol.converged)
-    dE = jax.jvp(lambda x: jk.effector_positions(HUMANOID, x), (sol.q,), (d_sol.q,))[1]
+    dE = jax.jvp(lambda x: jk.effector_positions(legs, x), (sol.q,), (d_sol.q,))[1]
     np.testing.assert_allclose(dE, dG, atol=1e-6)  # reachable, redundant: J·dq = dG
 
 
