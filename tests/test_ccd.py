@@ -6,9 +6,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 import jaxik as jk
-from helpers import CODES, key, numpy_all_within, numpy_effector
+from helpers import CODES, key, numpy_all_within, numpy_effector, numpy_rotation, numpy_tree
 
 pytestmark = pytest.mark.xdist_group("ccd")
 
@@ -82,3 +83,62 @@ def test_the_hinge_move_is_the_best_angle_in_any_range():
         grid = np.linspace(max(a, t - 10), min(b, t + 10), 20001)
         best = 1 - np.cos(grid - (t + f))
         assert 1 - np.cos(x - (t + f)) <= best.min() + 1e-9, (t, f, a, b, x)
+
+
+def _fork(root_limit=None):
+    """A ball root with two branches (a hinge, then a ball with a swing limit), an
+    effector at each end: a tree whose root moves both."""
+    joints = [
+        dict(name="root", parent=None, type="B", offset=(0, 0, 0), ball_limit=root_limit),
+        dict(name="l", parent="root", type="H", offset=(0.4, 0.1, 0), axis=(0, 0, 1),
+             limits=(-2.0, 2.0)),
+        dict(name="l_ball", parent="l", type="B", offset=(0.3, 0, 0), swing_limit=1.2),
+        dict(name="r", parent="root", type="H", offset=(-0.4, 0.1, 0), axis=(0, 1, 0),
+             limits=(-2.0, 2.0)),
+        dict(name="r_ball", parent="r", type="B", offset=(-0.3, 0, 0), swing_limit=1.2),
+    ]  # fmt: skip
+    ends = {"left": ("l_ball", (0.25, 0, 0)), "right": ("r_ball", (-0.25, 0, 0.05))}
+    return jk.Skeleton.build(joints, ends)
+
+
+def _tree_poses(body, count, seed):
+    return jax.vmap(jk.random_pose, in_axes=(0, None))(jax.random.split(key(seed, 5), count), body)
+
+
+def test_on_a_tree_a_sweep_never_raises_the_weighted_error_and_the_root_ends_at_its_best():
+    body = _fork().replace(weights=[1.0, 2.5])
+    c = np.asarray(body.weights, np.float64)
+    goals = np.stack([numpy_tree(body, q)[0] for q in _tree_poses(body, 32, 1)])
+    q0 = np.asarray(_tree_poses(body, 32, 2))
+
+    def cost(q, g):  # Σ c‖G − E‖², by the NumPy FK
+        return np.sum(c * np.sum((numpy_tree(body, q)[0] - g) ** 2, 1))
+
+    before = [cost(q, g) for q, g in zip(q0, goals, strict=True)]
+    sol = jk.solve_batch(body, goals, q0, solver="ccd", max_steps=1, max_restarts=0)
+    rng = np.random.default_rng(3)
+    for q, g, b in zip(np.asarray(sol.q), goals, before, strict=True):
+        after = cost(q, g)
+        assert after <= b + 1e-12
+        # the root moved last: no small turn of it lowers the weighted error (its limit
+        # is off), by the NumPy FK and rotations composed here
+        for _ in range(8):
+            turn = rng.normal(size=3) * 1e-3
+            R = numpy_rotation(turn) @ numpy_rotation(q[0])
+            w = np.array(Rotation.from_matrix(R).as_rotvec())
+            moved = q.copy()
+            moved[0] = w
+            assert cost(moved, g) >= after - 1e-12
+
+
+def test_ccd_solves_a_tree_within_its_limits():
+    body = _fork(root_limit=1.5)
+    goals = np.stack([numpy_tree(body, q)[0] for q in _tree_poses(body, 48, 4)])
+    sol = jk.solve_batch(body, goals, solver="ccd")
+    assert float(np.mean(sol.converged)) >= 0.95
+    assert numpy_all_within(body, sol.q)
+    for q, g, ok in zip(np.asarray(sol.q), goals, np.asarray(sol.converged), strict=True):
+        if ok:
+            np.testing.assert_allclose(numpy_tree(body, q)[0], g, atol=1e-6)
+    free = jk.solve(body, {"left": goals[0, 0]}, solver="ccd")  # the right end free
+    assert bool(free.converged) and float(free.effector_errors[1]) == 0.0

@@ -61,38 +61,70 @@ def _arc(v, w):
     return jnp.where(ok, axis / jnp.where(ok, size, 1.0) * angle, 0.0)
 
 
-def aim(arm, j: int, rows: list, R, v, w):
-    """Joint j's best move bringing the point at v (relative to the joint's centre) to
-    the target at w, within its limits: its new values and the point's new position
-    (relative to the centre). ``rows`` is the pose as a list of (3, *lanes) rows, ``R``
-    the joint's parent rotation R_j.
+def _kabsch(vs: list, ws: list, cs: list):
+    """The rotation R (3, 3, …) that maximises Σ c·wᵀRv — the weighted best turn of the
+    points v onto the targets w about a common centre (Kabsch's, by an SVD per lane; a
+    reflection turned into a rotation). Where the points leave a turn undetermined
+    (all on one line through the centre), the SVD's choice."""
+    M = sum(c * v[:, None] * w[None, :] for v, w, c in zip(vs, ws, cs, strict=True))
+    lanes = M.shape[2:]
+    Ml = jnp.moveaxis(jnp.moveaxis(M, 0, -1), 0, -1)  # (…, 3, 3): M[..., i, j]
+    U, _, Vt = jnp.linalg.svd(Ml)
+    d = jnp.sign(jnp.linalg.det(jnp.swapaxes(Vt, -1, -2) @ jnp.swapaxes(U, -1, -2)))
+    D = jnp.ones(lanes + (3,), M.dtype).at[..., 2].set(jnp.where(d == 0, 1.0, d))
+    R = jnp.swapaxes(Vt, -1, -2) @ (D[..., None] * jnp.swapaxes(U, -1, -2))
+    return jnp.moveaxis(jnp.moveaxis(R, -1, 0), -1, 0)
 
-    - a hinge rotates about its world axis R_j a to align the projections of v and w on
-      its plane — the best angle within its limits (`_hinge_angle`);
-    - a prismatic joint slides by the component of w − v along R_j a, clipped;
-    - a ball joint takes the shortest arc from v to w, composed in the parent frame and
-      projected onto its limit; a move the projection makes worse than none is not
-      taken. Hinge and prismatic moves are never worse than none (the current value is
-      feasible), so a move never takes the point further from its target.
+
+def aim(arm, j: int, rows: list, R, vs: list, ws: list, cs: list | None = None):
+    """Joint j's best move bringing the points at ``vs`` (relative to the joint's
+    centre) to the targets at ``ws``, within its limits, minimising Σ c‖w − v‖² (``cs``
+    the points' weights, default 1): its new values and the points' new positions
+    (relative to the centre). ``rows`` is the pose as a list of (3, *lanes) rows, ``R``
+    the joint's parent rotation (its axis's frame).
+
+    - a hinge rotates about its world axis R·a by the angle that aligns the points'
+      projections on its plane best (the weighted sum of their cross and dot products:
+      one point's own angle), within its limits (`_hinge_angle`);
+    - a prismatic joint slides by the weighted mean of w − v along R·a, clipped;
+    - a ball joint takes the shortest arc from v to w for one point, the weighted best
+      rotation (`_kabsch`) for several, composed in the parent frame and projected onto
+      its limit; a move the projection makes worse than none is not taken. Hinge and
+      prismatic moves are never worse than none (the current value is feasible), so a
+      move never takes the points further from their targets.
     """
+    cs = [jnp.ones((), vs[0].dtype)] * len(vs) if cs is None else cs
     t, row = arm.joint_types[j], rows[j]
     k = _so3.mv(R, arm.axes[j])
     lo, hi = arm.lower[j, 0], arm.upper[j, 0]
-    vp, wp = v - k * _so3.dot(k, v), w - k * _so3.dot(k, w)
-    phi = jnp.arctan2(_so3.dot(k, _so3.cross(vp, wp)), _so3.dot(vp, wp))
+    across = along = total = 0.0
+    for v, w, c in zip(vs, ws, cs, strict=True):
+        vp, wp = v - k * _so3.dot(k, v), w - k * _so3.dot(k, w)
+        across = across + c * _so3.dot(k, _so3.cross(vp, wp))
+        along = along + c * _so3.dot(vp, wp)
+        total = total + c
+    phi = jnp.arctan2(across, along)
     theta = _hinge_angle(row[0], phi, lo, hi)
-    v_hinge = _rotate(k, theta - row[0], v)
-    d = jnp.clip(row[0] + _so3.dot(k, w - v), lo, hi)
-    v_slide = v + k * (d - row[0])
-    omega = _so3.compose_rotvec(_so3.mtv(R, _arc(v, w)), row)
+    shift = sum(c * _so3.dot(k, w - v) for v, w, c in zip(vs, ws, cs, strict=True))
+    d = jnp.clip(row[0] + shift / jnp.where(total > 0, total, 1.0), lo, hi)
+    turn_world = _arc(vs[0], ws[0]) if len(vs) == 1 else _so3.log(_kabsch(vs, ws, cs))
+    omega = _so3.compose_rotvec(_so3.mtv(R, turn_world), row)
     omega = project(arm, jnp.stack(rows[:j] + [omega] + rows[j + 1 :]))[j]
     turn = _so3.mm(_so3.exp(omega), _so3.exp(-row))  # local: new · old⁻¹
-    v_ball = _so3.mv(R, _so3.mv(turn, _so3.mtv(R, v)))
     new = jnp.where(
         t == HINGE,
         jnp.stack([theta, row[1], row[2]]),
         jnp.where(t == PRISMATIC, jnp.stack([d, row[1], row[2]]), omega),
     )
-    v_new = jnp.where(t == HINGE, v_hinge, jnp.where(t == PRISMATIC, v_slide, v_ball))
-    worse = (t == BALL) & (norm(w - v_new) > norm(w - v))
-    return jnp.where(worse, row, new), jnp.where(worse, v, v_new)
+    moved, before, after = [], 0.0, 0.0
+    for v, w, c in zip(vs, ws, cs, strict=True):
+        v_hinge = _rotate(k, theta - row[0], v)
+        v_slide = v + k * (d - row[0])
+        v_ball = _so3.mv(R, _so3.mv(turn, _so3.mtv(R, v)))
+        v_new = jnp.where(t == HINGE, v_hinge, jnp.where(t == PRISMATIC, v_slide, v_ball))
+        moved.append(v_new)
+        before = before + c * _so3.dot(w - v, w - v)
+        after = after + c * _so3.dot(w - v_new, w - v_new)
+    worse = (t == BALL) & (after > before)
+    kept = [jnp.where(worse, v, m) for v, m in zip(vs, moved, strict=True)]
+    return jnp.where(worse, row, new), kept

@@ -190,7 +190,7 @@ class ForwardAndBackwardReaching(AbstractSolver):
         for j in range(n):  # (segs[j:] still hold: joints j… have not moved yet)
             rot, _ = local_motion(arm, jnp.stack(rows))
             v = _so3.mv(_so3.mm(R, _so3.exp(rot[j])), segs[j])
-            rows[j], _ = aim(arm, j, rows, R, v, ahead[j] - p)
+            rows[j], _ = aim(arm, j, rows, R, [v], [ahead[j] - p])
             if j + 1 < n:
                 rows[j] = self._twist(arm, j, rows, R, p, segs, ahead)
             rot, trans = local_motion(arm, jnp.stack(rows))
