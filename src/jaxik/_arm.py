@@ -54,6 +54,8 @@ def default_float():
 
 #: A ball joint's limit fields (per joint).
 _BALL_FIELDS = ("ball_limit", "swing_limit", "twist_lower", "twist_upper")
+#: The optional posture term's fields (`AbstractModel.with_posture`; None: none).
+_POSTURE = ("posture", "posture_pull")
 
 
 def _is_concrete(x) -> bool:
@@ -113,6 +115,10 @@ class AbstractModel(eqx.Module):
         def code(self) -> str | None: ...
         @property
         def has_swing_twist(self) -> bool | None: ...
+        @property
+        def posture(self) -> Float[Array, "n 3"] | None: ...
+        @property
+        def posture_pull(self) -> Float[Array, " n"] | None: ...
 
     @abc.abstractmethod
     def replace(self, **fields) -> "AbstractModel":
@@ -125,7 +131,7 @@ class AbstractModel(eqx.Module):
     def joint_fields(self) -> dict:
         """The part of `tree` every model has as it is: joint types, axes, limits and
         the static facts."""
-        names = ("joint_types", "axes", "links", "lower", "upper") + _BALL_FIELDS
+        names = ("joint_types", "axes", "links", "lower", "upper") + _BALL_FIELDS + _POSTURE
         out = {name: getattr(self, name) for name in names}
         return out | dict(has_swing_twist=bool(self.has_swing_twist), code=self.code)
 
@@ -222,6 +228,58 @@ class AbstractModel(eqx.Module):
         q = jnp.where((t != BALL) & ~inside & finite, middle, q)
         return project(self, q)
 
+    def _joint_mask(self, joints, what: str) -> np.ndarray:
+        """A boolean mask (n,) of ``joints``: joint names (a skeleton's
+        ``joint_names``), indices, or a mask itself."""
+        n = self.n_joints
+        names = getattr(self, "joint_names", None)
+        mask = np.zeros(n, bool)
+        given = np.asarray(joints)
+        if given.dtype == bool:
+            if given.shape != (n,):
+                raise ValueError(f"a {what} mask has one entry per joint ({n}), got {given.shape}")
+            return given
+        for j in np.atleast_1d(given).tolist():
+            if isinstance(j, str):
+                if names is None or j not in names:
+                    raise ValueError(f"no joint {j!r} to {what} (joints: {names})")
+                mask[names.index(j)] = True
+            elif isinstance(j, int) and -n <= j < n:
+                mask[j] = True
+            else:
+                raise ValueError(f"joints to {what} are names or indices in [0, {n}), got {j!r}")
+        return mask
+
+    def with_posture(self, q=None, pull=0.5):
+        """A copy with a posture term: a reference pose q (default: the default pose;
+        projected onto the limits) that the Jacobian solvers pull the joints toward in
+        the null space of the goals, goals first, so ``tol`` and ``error`` mean what
+        they did (docs/skeleton.md). ``pull``: per joint in [0, 1], the share of its gap
+        closed per pull — a scalar for all, one per joint, or a mapping from joint names
+        or indices (the rest 0). A pose where the pull has settled meets the goals with
+        W(q − q_ref) normal to their null space (W the pulls): the reference's nearest
+        pose among those that meet them. The pulls are data: changing them recompiles
+        nothing; adding a posture does."""
+        n = self.n_joints
+        if self.joint_types.ndim != 1:
+            raise ValueError("with_posture takes one model: give each its posture, then stack them")
+        if isinstance(pull, dict):
+            w = np.zeros(n)
+            for j, value in pull.items():
+                w[self._joint_mask([j], "pull")] = value
+        elif np.shape(pull) in ((), (n,)):
+            w = np.broadcast_to(np.asarray(pull, float), (n,))
+        else:
+            raise ValueError(
+                f"a posture's pull is a scalar, one per joint ({n}) or a mapping, "
+                f"got shape {np.shape(pull)}"
+            )
+        if not (np.isfinite(w).all() and (w >= 0).all() and (w <= 1).all()):
+            raise ValueError(f"a posture's pull must be in [0, 1], got {w.tolist()}")
+        pose = self.default_pose() if q is None else self.to_padded(q)
+        pose = project(self, jnp.asarray(pose, self.dtype))
+        return self.replace(posture=pose, posture_pull=jnp.asarray(w, self.dtype))
+
     def lock(self, joints, q=None):
         """A copy with ``joints`` held still at their values in q (default: the
         default pose): their box limits pinned, lower = upper = q, so every solver,
@@ -229,24 +287,7 @@ class AbstractModel(eqx.Module):
         there — a ball all three entries. ``joints``: joint names (a skeleton's
         ``joint_names``), indices, or a boolean mask (n,). q is projected onto the
         limits first. Limits are data: locking recompiles nothing."""
-        n = self.n_joints
-        names = getattr(self, "joint_names", None)
-        mask = np.zeros(n, bool)
-        given = np.asarray(joints)
-        if given.dtype == bool:
-            if given.shape != (n,):
-                raise ValueError(f"a lock mask has one entry per joint ({n}), got {given.shape}")
-            mask = given
-        else:
-            for j in np.atleast_1d(given).tolist():
-                if isinstance(j, str):
-                    if names is None or j not in names:
-                        raise ValueError(f"no joint {j!r} to lock (joints: {names})")
-                    mask[names.index(j)] = True
-                elif isinstance(j, int) and -n <= j < n:
-                    mask[j] = True
-                else:
-                    raise ValueError(f"joints to lock are names or indices in [0, {n}), got {j!r}")
+        mask = self._joint_mask(joints, "lock")
         pose = self.default_pose() if q is None else self.to_padded(q)
         pose = project(self, jnp.asarray(pose, self.dtype))
         pin = jnp.asarray(mask)[:, None]
@@ -293,6 +334,9 @@ class Arm(AbstractModel):
     has_swing_twist: bool | None = eqx.field(static=True, default=None)
     base: Float[Array, "3"] = None  # type: ignore[assignment]  # (filled in: 0)
     tip: Float[Array, "3 3"] = None  # type: ignore[assignment]  # (filled in: I)
+    #: The posture term (`with_posture`): a reference pose and each joint's pull.
+    posture: Float[Array, "n 3"] | None = None
+    posture_pull: Float[Array, " n"] | None = None
 
     def __post_init__(self):
         batch = self.links.shape[:-2]
@@ -314,7 +358,7 @@ class Arm(AbstractModel):
         Use this, not ``eqx.tree_at``, to edit an arm: a ``tree_at`` edit changes an
         array but not the static fields derived from it, which every entry point then
         refuses (`checked`)."""
-        unknown = sorted(set(fields) - set(ARRAY_FIELDS) - {"code"})
+        unknown = sorted(set(fields) - set(ARRAY_FIELDS) - {"code"} - set(_POSTURE))
         if unknown:
             raise TypeError(f"Arm.replace() got unknown field(s) {unknown}")
         if "joint_types" in fields and "code" not in fields and self.code is not None:
@@ -565,6 +609,7 @@ def validate(arm: "AbstractModel") -> None:
     if (np.isfinite(bl) & (bl > math.pi + 1e-6) & (t == BALL)).any():
         raise ValueError(f"a ball limit |ω| ≤ θmax needs θmax ≤ π, got {bl[t == BALL].tolist()}")
     _validate_swing_twist(arm, t, bl, links)
+    _validate_posture(arm, lead, n)
     if arm.code is not None:
         letters = [_LETTERS.get(c, -1) for c in arm.code]
         # a coded batch (skeletons of one topology) has the code in every row
@@ -573,6 +618,24 @@ def validate(arm: "AbstractModel") -> None:
                 f"{kind}.code {arm.code!r} does not match joint_types {t.tolist()} (edit "
                 f"it with {kind}.replace, which derives the code again)"
             )
+
+
+def _validate_posture(arm: "AbstractModel", lead: tuple, n: int) -> None:
+    """The posture term's fields: both or neither, shaped per joint, finite, the
+    pulls in [0, 1]."""
+    pose, w = arm.posture, arm.posture_pull
+    if pose is None and w is None:
+        return
+    if pose is None or w is None:
+        raise ValueError("posture and posture_pull come together (use with_posture)")
+    for name, x, shape in (("posture", pose, (n, 3)), ("posture_pull", w, (n,))):
+        if tuple(np.shape(x)) != lead + shape:
+            raise ValueError(f"{name} must have shape {lead + shape}, got {np.shape(x)}")
+        if not np.isfinite(np.asarray(x)).all():
+            raise ValueError(f"{name} must be finite")
+    pulls = np.asarray(w)
+    if ((pulls < 0) | (pulls > 1)).any():
+        raise ValueError(f"a posture's pull must be in [0, 1], got {pulls.tolist()}")
 
 
 def _validate_swing_twist(
@@ -682,6 +745,9 @@ def stack_arms(arms: Sequence[_Model]) -> _Model:
     if len(dtypes) != 1:
         raise ValueError(f"stack_arms needs arms of one dtype, got {dtypes}")
 
+    if len({a.posture is None for a in arms}) != 1:
+        raise ValueError("stack_arms needs all models with a posture term or none")
+
     def stack(*xs):
         if all(_is_concrete(x) for x in xs):  # one host copy: jnp.stack of 1000s is slow
             return jnp.asarray(np.stack([np.asarray(x) for x in xs]), dtype=xs[0].dtype)
@@ -712,6 +778,8 @@ def concat_arms(batches: Sequence[Arm]) -> Arm:
             "concat_arms needs batches of one joint count and dtype, got "
             f"{sorted({(b.n_joints, str(b.dtype)) for b in batches})}"
         )
+    if len({b.posture is None for b in batches}) != 1:
+        raise ValueError("concat_arms needs all batches with a posture term or none")
     flag = any(b.has_swing_twist for b in batches)
     batches = [dataclasses.replace(b, has_swing_twist=flag) for b in batches]
     return jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *batches)

@@ -7,7 +7,9 @@ every step the driver computes the error ‖G − E(q)‖ itself, keeps each lan
 iterate and stops a lane on the one rule shared by all solvers:
 
 - ``CONVERGED``: error ≤ tol (an attempt goes on to tol less the FK's rounding,
-  `_target`, while its budget lasts, so that an independent FK agrees);
+  `_target`, while its budget lasts, so that an independent FK agrees) — and where the
+  model has a posture term, once the solver says its pose has settled (`settled`):
+  until then the lane steps on, each later iterate within the target kept;
 - ``NONFINITE``: the step produced NaN/Inf (the lane keeps its last finite iterate);
 - ``STALLED``: ``solver.terminate`` fired, or the error has not halved in ``patience``
   steps (a local minimum, often against a joint limit; an unreachable goal's plateau);
@@ -71,6 +73,7 @@ class _Loop(eqx.Module):
     steps: Int[Array, " B"]
     result: Int[Array, " B"]
     target: Float[Array, " B"]  # the error the attempt stops at (`_target`)
+    prev: Float[Array, " B"]  # the error at the last evaluation (inf: none yet)
     budget: Int[Array, " B"]
     #: With a history: the error recorded for the last evaluation (row k − 1), which a
     #: non-finite one repeats; the rows themselves are written per lane (`solve_lanes`).
@@ -108,6 +111,7 @@ def _start(solver, arm, goal, q, budget, tol, history: bool = False, carried=Non
         steps=zero,
         result=jnp.full(budget.shape, Result.MAX_STEPS, jnp.int32),
         target=_target(goal, tol),
+        prev=inf,
         budget=budget,
         last=jnp.zeros(budget.shape, q.dtype) if history else None,
     )
@@ -118,6 +122,8 @@ def _advance(solver, arm, goal, c: _Loop, static, tol, patience) -> _Loop:
     """One iteration of every live lane: evaluate the error at its iterate (from the
     solver's own FK), then stop the lane (the rule in the module docstring) or step."""
     full = eqx.combine(c.state, static)
+    if arm.posture is not None:  # goals first: a step pulls from a pose within the target
+        arm = eqx.tree_at(lambda a: a.pull_below, arm, c.target, is_leaf=lambda x: x is None)
     err, y1, full1 = solver.step(arm, goal, c.y, full)
     q = solver.to_q(arm, c.y)
     live = c.active
@@ -126,9 +132,22 @@ def _advance(solver, arm, goal, c: _Loop, static, tol, patience) -> _Loop:
     reached = finite & (err <= c.target)
     better = live & finite & (err < c.best_err)
     improved = finite & (err < c.ref * _PROGRESS)
+    unmoved = solver.terminate(arm, goal, c.y, full) & (c.k > 0)
+    done = reached
+    if arm.posture is not None:
+        # Within the target a later iterate is better (the posture settles after the
+        # goals). The last step was a pull when the pose before was within the target:
+        # the lane stops once a pull moved the joints no more than the solver allows
+        # (`AbstractSolver.settled`) — or, above the target, on the usual rules, the
+        # error's progress counted from the last pose within it.
+        pulled = c.prev <= c.target
+        better = better | (live & reached & (c.best_err <= c.target))
+        done = reached & pulled & solver.settled(arm, c.y, full, tol)
+        improved = improved | reached
+        unmoved = unmoved & (~reached | pulled)
     since = jnp.where(improved, 0, c.since + 1)
-    stalled = (solver.terminate(arm, goal, c.y, full) & (c.k > 0)) | (since > patience)
-    stop = live & (reached | ~finite | stalled | (c.steps >= c.budget))
+    stalled = unmoved | (since > patience)
+    stop = live & (done | ~finite | stalled | (c.steps >= c.budget))
     reason = jnp.where(
         converged,
         Result.CONVERGED,
@@ -150,6 +169,7 @@ def _advance(solver, arm, goal, c: _Loop, static, tol, patience) -> _Loop:
             c.since,
             c.steps,
             c.result,
+            c.prev,
             c.last,
         ),  # fmt: skip
         c,
@@ -164,6 +184,7 @@ def _advance(solver, arm, goal, c: _Loop, static, tol, patience) -> _Loop:
             jnp.where(live, since, c.since),
             c.steps + take.astype(c.steps.dtype),
             jnp.where(stop, reason, c.result).astype(jnp.int32),
+            jnp.where(live, err, c.prev),
             last,
         ),
         is_leaf=lambda x: x is None,

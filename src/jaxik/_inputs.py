@@ -64,6 +64,11 @@ def goal_input(name: str, x, solver: AbstractSolver, weight, model, lead=()) -> 
     A model with named effectors (a `Skeleton`) takes one goal per effector
     (`skeleton_goals`). Refuses a solver that cannot solve ``model`` (`check_model`)."""
     solver.check_model(model)
+    if model.posture is not None and not solver.posture_term:
+        raise ValueError(
+            f"{type(solver).__name__} does not apply a posture term; solve this model with "
+            "a Jacobian solver (lm, dls, pinv, sdls, jt, jt-buss) or without its posture"
+        )
     if getattr(model, "effector_names", None) is not None:
         return skeleton_goals(name, x, solver, weight, model, lead)
     dtype = model.dtype

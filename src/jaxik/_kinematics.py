@@ -62,6 +62,12 @@ class Lanes(eqx.Module):
     twist_upper: Float[Array, "n ..."]
     points: Float[Array, "k 3 ..."]
     tips: Float[Array, "k 3 3 ..."]
+    #: The posture term (`AbstractModel.with_posture`; None: none, a static fact).
+    posture: Float[Array, "n 3 ..."] | None = None
+    posture_pull: Float[Array, "n ..."] | None = None
+    #: The error at or below which a step pulls toward the posture (the driver's
+    #: per-lane target: goals first); None: every step pulls.
+    pull_below: Float[Array, "..."] | None = None
     has_swing_twist: bool = eqx.field(static=True, default=True)  # see `Arm`
     #: The model's code (static; None for a stacked batch): the joint types it fixes
     #: are read as Python ints (`_joints.joint_type`), so that a coded model's step

@@ -19,6 +19,7 @@ from jaxtyping import Array, Float, Int
 
 from ._arm import (
     _BALL_FIELDS,
+    _POSTURE,
     AbstractModel,
     _is_concrete,
     check_rotations,
@@ -65,6 +66,9 @@ class Skeleton(AbstractModel):
     effector_names: tuple[str, ...] = eqx.field(static=True)
     code: str = eqx.field(static=True)
     has_swing_twist: bool | None = eqx.field(static=True, default=None)
+    #: The posture term (`with_posture`): a reference pose and each joint's pull.
+    posture: Float[Array, "n 3"] | None = None
+    posture_pull: Float[Array, " n"] | None = None
 
     def __post_init__(self):
         if self.has_swing_twist is None:
@@ -230,12 +234,12 @@ class Skeleton(AbstractModel):
     def replace(self, **fields) -> "Skeleton":
         """A copy with array ``fields`` replaced (``weights``, ``offsets``, limits, …),
         checked like a new skeleton, its static facts derived again."""
-        allowed = set(_JOINT_FIELDS + _BALL_FIELDS) | {"points", "tips", "weights"}
+        allowed = set(_JOINT_FIELDS + _BALL_FIELDS + _POSTURE) | {"points", "tips", "weights"}
         unknown = sorted(set(fields) - allowed)
         if unknown:
             raise TypeError(f"Skeleton.replace() got unknown field(s) {unknown}")
         fields = {
-            key: jnp.asarray(v, self.dtype) if not isinstance(v, jax.core.Tracer) else v
+            key: v if v is None or isinstance(v, jax.core.Tracer) else jnp.asarray(v, self.dtype)
             for key, v in fields.items()
         }
         return dataclasses.replace(self, has_swing_twist=None, **fields)

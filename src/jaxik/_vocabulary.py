@@ -92,6 +92,10 @@ WORDS: dict[str, str] = {
     "tips": "each effector's fixed frame rotation (what its pose goal orients)",
     "weights": "each effector's weight c in the objective Σ c‖r‖² (0: free)",
     "parents": "(static) each joint's parent, −1 for a root",
+    # the posture term (with_posture)
+    "posture": "a model's reference pose (padded), pulled toward in the goals' null space",
+    "posture_pull": "each joint's pull toward the posture, in [0, 1]",
+    "pull": "the share of a joint's gap to the posture closed per pull, in [0, 1]",
     "effector_joints": "(static) the joint each effector moves with",
     "joint_names": "the moving joints' names, in q order",
     "effector_names": "the effectors' names, in goal order",

@@ -28,10 +28,14 @@ from .._jacobian import columns, heuristic_axes, retract
 from .._joints import BALL
 from .._kinematics import Lanes, chain, parent_rotation
 from .._limits import project
+from ._gram import damped_solve, gram
 
 _JACOBIANS = ("analytic", "autodiff", "heuristic")
 _barrier = jax.lax.optimization_barrier
 _LAST = eqx.if_array(-1)  # arrays along their last axis; other leaves (jaxprs) as they are
+#: A joint the projection moves by more than this counts as clipped (`posture_pull`'s
+#: active set): above the swing–twist projection's rounding of an interior pose.
+_CLIPPED = 1e-3
 
 
 def per_lane(fn, *args, arm: Lanes | None = None):
@@ -66,6 +70,9 @@ class AbstractSolver(eqx.Module):
     #: Whether the method takes pose goals (a packed (13, B) goal, `_goal`; its error
     #: then has 6 rows): off unless a solver says so.
     pose_goals: ClassVar[bool] = False
+    #: Whether the method applies a model's posture term (`AbstractModel.with_posture`):
+    #: one that does not refuses such a model, rather than ignore its posture.
+    posture_term: ClassVar[bool] = False
 
     def check_model(self, arm: Lanes) -> None:
         """A ``ValueError`` where this method cannot solve the model (an `Arm`, a
@@ -96,6 +103,11 @@ class AbstractSolver(eqx.Module):
         self, arm: Lanes, goal: Float[Array, "3 B"], y: Any, state: Any
     ) -> Bool[Array, " B"]:
         """True per lane when the method has stalled (no further progress possible)."""
+
+    def settled(self, arm: Lanes, y: Any, state: Any, tol) -> Bool[Array, " B"] | bool:
+        """Whether a lane at the goals' target may stop: True unless the method also
+        pulls toward a posture (`AbstractDifferentialSolver`)."""
+        return True
 
     def carry(self, state: Any) -> Any:
         """What of its state a tracking frame hands to the next (arrays, lanes-last):
@@ -164,6 +176,42 @@ def tangent_at_rim(
     return C - unit[:, :, None] * radial[:, None]
 
 
+def posture_pull(
+    arm: Lanes, y: Float[Array, "n 3 B"], Rs, C: Float[Array, "n s k B"], held: Bool[Array, "n s B"]
+) -> Float[Array, "n s B"]:
+    """The posture term's step (`AbstractModel.with_posture`): N·z with z = W(q_ref ⊖ y)
+    per joint — a ball's the world rotation δ that takes ω to ω_ref in `retract`'s
+    convention (``Rs``; additive in ω where None) — and N = I − Jᵀ(JJᵀ + εI)⁻¹J the
+    projector onto the motions that move no goal row to first order, J the goals'
+    columns C without the ``held`` slots (z is zero there too).
+
+    N is applied twice (N·N = N): what the first pass leaves in the goals' rows is its
+    rounding, ~eps·cond(JJᵀ)·‖z‖ — in float32 above ``tol`` when z is large — and the
+    second pass's is that times ‖Nz‖/‖z‖, which vanishes as the posture settles; so the
+    pull does not hold the goals' error up. ε = 16·eps·tr(JJᵀ)/k keeps JJᵀ + εI
+    definite where J is singular and leaves ε/σ² of each goal direction σ."""
+    used = C.shape[1]
+    ref, pull = arm.posture, arm.posture_pull
+    assert ref is not None and pull is not None
+    gap = ref - y
+    if Rs is not None and arm.has_balls:
+        rows = []
+        for i in range(y.shape[0]):
+            turn = _so3.compose_rotvec(ref[i], -y[i])  # exp(ω_ref)·exp(ω)ᵀ
+            ball = _so3.mv(parent_rotation(arm, Rs, i), turn)
+            rows.append(jnp.where(arm.joint_types[i] == BALL, ball, gap[i]))
+        gap = jnp.stack(rows)
+    z = jnp.where(held, 0.0, pull[:, None] * gap[:, :used])
+    C = jnp.where(held[:, :, None], 0.0, C)
+    k = C.shape[2]
+    A = gram(C)
+    trace = jnp.sum(C * C, axis=(0, 1, 2))
+    eps = 16 * jnp.finfo(y.dtype).eps * trace / k + jnp.finfo(y.dtype).tiny ** 0.5
+    for _ in range(2):
+        z = z - transpose_times(C, damped_solve(A, jnp.sum(C * z[:, :, None], axis=(0, 1)), eps))
+    return z
+
+
 class AbstractDifferentialSolver(AbstractSolver):
     """Solvers of the form Δq = D(J, e) with e the goal's residual (G − E(q) for a
     position goal, 6 rows for a pose goal: `_goal`), then q ← project(q ⊕ Δq).
@@ -184,6 +232,7 @@ class AbstractDifferentialSolver(AbstractSolver):
     clamp: eqx.AbstractVar[float | None]
 
     pose_goals: ClassVar[bool] = True
+    posture_term: ClassVar[bool] = True
 
     def __check_init__(self):
         for name, what in (("max_step", "the largest joint change"), ("clamp", "the bound on ‖e‖")):
@@ -225,6 +274,14 @@ class AbstractDifferentialSolver(AbstractSolver):
 
     def init(self, arm, goal, y):
         return jnp.full(goal.shape[1:], jnp.inf, y.dtype)
+
+    def settled(self, arm, y, state, tol):
+        """With a posture term, whether the last step moved no joint more than tol (in
+        radians or the model's length unit): the pull has come to rest."""
+        if arm.posture is None:
+            return True
+        change = state if isinstance(state, jax.Array) else state.change
+        return change <= tol
 
     def step(self, arm, goal, y, state):
         frame, e, err = self.evaluate(arm, goal, y)
@@ -279,6 +336,23 @@ class AbstractDifferentialSolver(AbstractSolver):
         if axis is None and arm.has_balls:
             C = tangent_at_rim(arm, y, Rs if manifold else None, dq, C)
         dq = jnp.where(blocked, 0.0, self.direction(C, e, state))
+        if arm.posture is not None:
+            # held: pushed against a box by the goals, or locked; then (one active-set
+            # pass) the joints the projection would clip: what it cuts from the pull
+            # would move the goals
+            held = blocked | (lower >= upper)
+            cols, frames = C[:, :, : e.shape[0]], Rs if manifold else None
+            pull = posture_pull(arm, y, frames, cols, held)
+            pulled = dq + pull
+            if used < 3:
+                pulled = jnp.concatenate([pulled, jnp.zeros_like(y[:, used:])], axis=1)
+            free = retract(arm, y, pulled, Rs, axis, manifold)
+            cut = jnp.abs(project(arm, free) - free) > _CLIPPED
+            clipped = jnp.any(cut, axis=1, keepdims=True)
+            pull = posture_pull(arm, y, frames, cols, held | clipped)
+            if arm.pull_below is not None:  # the driver's rule: goals first
+                pull = jnp.where(err <= arm.pull_below, pull, 0.0)
+            dq = dq + pull
         if self.max_step is not None:
             biggest = max_leading(jnp.abs(dq))
             dq = dq * jnp.minimum(1.0, self.max_step / jnp.where(biggest > 0, biggest, 1.0))

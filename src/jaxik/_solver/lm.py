@@ -10,8 +10,8 @@ from jaxtyping import Array, Float
 from .. import _checks as checks
 from .._jacobian import tip_curvature
 from ._base import AbstractDifferentialSolver, _check_jacobian, transpose_times, unmoved
-from ._gram import gram
-from .dls import damped_solve, damped_step
+from ._gram import damped_solve, gram
+from .dls import damped_step
 
 
 class _State(eqx.Module):
