@@ -53,7 +53,7 @@ def main() -> None:
         ("lm + posture 0.5, 40 steps", sk.with_posture(pull=0.5), 40),
         ("lm + posture 0.5, 200 steps", sk.with_posture(pull=0.5), 200),
     ):
-        jk.solve_batch(model, goals[:8], max_steps=steps).q.block_until_ready()  # compile
+        jk.solve_batch(model, goals, max_steps=steps).q.block_until_ready()  # compile
         t = time.perf_counter()
         sol = jk.solve_batch(model, goals, max_steps=steps)
         sol.q.block_until_ready()
