@@ -5,9 +5,11 @@ all three joint types evaluated and selected by type.
 """
 
 import jax.numpy as jnp
+from jaxtyping import Array, Float
 
 from .. import _so3
 from .._joints import BALL, HINGE, PRISMATIC
+from .._lapack import blocked
 from .._limits import project
 
 
@@ -66,14 +68,21 @@ def _kabsch(vs: list, ws: list, cs: list):
     points v onto the targets w about a common centre (Kabsch's, by an SVD per lane; a
     reflection turned into a rotation). Where the points leave a turn undetermined
     (all on one line through the centre), the SVD's choice."""
-    M = sum(c * v[:, None] * w[None, :] for v, w, c in zip(vs, ws, cs, strict=True))
+    terms = [c * v[:, None] * w[None, :] for v, w, c in zip(vs, ws, cs, strict=True)]
+    M = jnp.sum(jnp.stack(terms), axis=0)
     lanes = M.shape[2:]
-    Ml = jnp.moveaxis(jnp.moveaxis(M, 0, -1), 0, -1)  # (…, 3, 3): M[..., i, j]
-    U, _, Vt = jnp.linalg.svd(Ml)
-    d = jnp.sign(jnp.linalg.det(jnp.swapaxes(Vt, -1, -2) @ jnp.swapaxes(U, -1, -2)))
+    Ml = jnp.moveaxis(jnp.moveaxis(M, 0, -1), 0, -1).reshape(-1, 3, 3)  # M[b, i, j]
+    U, _, Vt = blocked(jnp.linalg.svd, 10 * 27, Ml)  # jaxlib's cost estimate, 3×3
+    U, Vt = U.reshape(lanes + (3, 3)), Vt.reshape(lanes + (3, 3))
+    d = jnp.sign(_det(jnp.swapaxes(Vt, -1, -2) @ jnp.swapaxes(U, -1, -2)))
     D = jnp.ones(lanes + (3,), M.dtype).at[..., 2].set(jnp.where(d == 0, 1.0, d))
     R = jnp.swapaxes(Vt, -1, -2) @ (D[..., None] * jnp.swapaxes(U, -1, -2))
     return jnp.moveaxis(jnp.moveaxis(R, -1, 0), -1, 0)
+
+
+def _det(R: Float[Array, "... 3 3"]) -> Float[Array, "..."]:
+    """The determinant of each 3×3, by the triple product (no LAPACK call)."""
+    return jnp.sum(R[..., 0, :] * jnp.cross(R[..., 1, :], R[..., 2, :]), axis=-1)
 
 
 def aim(arm, j: int, rows: list, R, vs: list, ws: list, cs: list | None = None):

@@ -15,6 +15,8 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from .._lapack import blocked
+
 # cyclic Jacobi converges quadratically: at rounding in float64 after 4 sweeps on 3×3,
 # after 7 on 6×6 (tests/test_gram.py checks both against LAPACK)
 _SWEEPS = {3: 4, 6: 7}
@@ -76,7 +78,7 @@ def eigh(A):
     compile)."""
     k = len(A)
     if not isinstance(A, list):  # above `UNROLLED`: LAPACK's, per lane
-        w, V = jnp.linalg.eigh(jnp.moveaxis(jnp.moveaxis(A, 0, -1), 0, -1))  # V[..., i, j]
+        w, V = _lanes_first(lambda a: jnp.linalg.eigh(a), 5 * k**3, A)  # V[..., i, j]
         return [w[..., j] for j in range(k)], [[V[..., i, j] for j in range(k)] for i in range(k)]
     U = [[jnp.ones_like(A[0][0]) if i == j else jnp.zeros_like(A[0][0]) for j in range(k)]
          for i in range(k)]  # fmt: skip
@@ -104,9 +106,7 @@ def spd_solve(A, b: Float[Array, "k ..."]):
     k = len(A)
     ok = jnp.ones(b.shape[1:], bool)
     if not isinstance(A, list):  # one LAPACK factorisation per lane
-        factor = jnp.linalg.cholesky(jnp.moveaxis(jnp.moveaxis(A, 0, -1), 0, -1))
-        rhs = jnp.moveaxis(b, 0, -1)[..., None]
-        sol = jax.scipy.linalg.cho_solve((factor, True), rhs)[..., 0]
+        sol = _lanes_first(_cholesky_solve, max(k**3 // 3, k * k), A, b)
         good = jnp.all(jnp.isfinite(sol), axis=-1)
         return jnp.moveaxis(jnp.where(good[..., None], sol, 0.0), -1, 0)
     L: list[list] = [[None] * k for _ in range(k)]
@@ -125,6 +125,23 @@ def spd_solve(A, b: Float[Array, "k ..."]):
         rest = sum((L[p][i] * x[p] for p in range(i + 1, k)), jnp.zeros_like(b[i]))
         x[i] = (y[i] - rest) / L[i][i]
     return jnp.where(ok, jnp.stack(x), 0.0)
+
+
+def _cholesky_solve(a: Float[Array, "b k k"], r: Float[Array, "b k"]) -> Float[Array, "b k"]:
+    """A⁻¹r per matrix, by LAPACK's Cholesky factorisation and triangular solves."""
+    factor = jnp.linalg.cholesky(a)
+    return jax.scipy.linalg.cho_solve((factor, True), r[..., None])[..., 0]
+
+
+def _lanes_first(fn, cost: int, A, *rest):
+    """``fn`` on the lanes-last (k, k, …) ``A`` (and (k, …) ``rest``) as a batch of
+    matrices, lanes first and flat, in `blocked` calls; the results keep lanes first
+    ((…, k) and (…, k, k))."""
+    k, lanes = A.shape[0], A.shape[2:]
+    flat = jnp.moveaxis(A.reshape(k, k, -1), -1, 0)
+    others = [jnp.moveaxis(x.reshape(k, -1), -1, 0) for x in rest]
+    out = blocked(fn, cost, flat, *others)
+    return jax.tree_util.tree_map(lambda x: x.reshape(lanes + x.shape[1:]), out)
 
 
 def damped_solve(
