@@ -85,9 +85,9 @@ def test_the_hinge_move_is_the_best_angle_in_any_range():
         assert 1 - np.cos(x - (t + f)) <= best.min() + 1e-9, (t, f, a, b, x)
 
 
-def _fork(root_limit=None):
+def _fork(root_limit=None, root="pinned"):
     """A ball root with two branches (a hinge, then a ball with a swing limit), an
-    effector at each end: a tree whose root moves both."""
+    effector at each end: a tree whose root moves both (pinned, or on a free base)."""
     joints = [
         dict(name="root", parent=None, type="B", offset=(0, 0, 0), ball_limit=root_limit),
         dict(name="l", parent="root", type="H", offset=(0.4, 0.1, 0), axis=(0, 0, 1),
@@ -98,7 +98,7 @@ def _fork(root_limit=None):
         dict(name="r_ball", parent="r", type="B", offset=(-0.3, 0, 0), swing_limit=1.2),
     ]  # fmt: skip
     ends = {"left": ("l_ball", (0.25, 0, 0)), "right": ("r_ball", (-0.25, 0, 0.05))}
-    return jk.Skeleton.build(joints, ends)
+    return jk.Skeleton.build(joints, ends, root=root)
 
 
 def _tree_poses(body, count, seed):

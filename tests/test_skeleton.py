@@ -213,7 +213,7 @@ def test_bad_skeleton_goals_are_clear_errors():
         jk.end_effector(HUMANOID, HUMANOID.default_pose())
 
 
-@pytest.mark.parametrize("solver", ["fabrik", jk.DampedLeastSquares(jacobian="heuristic")])
+@pytest.mark.parametrize("solver", [jk.DampedLeastSquares(jacobian="heuristic")])
 def test_chain_only_methods_refuse_a_skeleton(solver):
     with pytest.raises(ValueError, match="chain"):
         jk.solve(HUMANOID, np.zeros((5, 3)), solver=solver)

@@ -12,12 +12,14 @@ their ranges (`_segments`). With joint types as data, each lane has its own pivo
 from typing import ClassVar
 
 import jax.numpy as jnp
+import numpy as np
 
-from .. import _so3
+from .. import _goal, _so3
+from .._goal import layout, split
 from .._joints import BALL, HINGE, PRISMATIC
-from .._kinematics import chain, local_motion
+from .._kinematics import chain, joint_motion, local_motion
 from .._limits import project
-from ._aim import _hinge_angle, aim, norm
+from ._aim import _hinge_angle, _rotate, aim, norm
 from ._base import AbstractSolver, max_leading, unmoved
 
 # Unit axes count as parallel when their cosine is within this of 1 (and a link lies on
@@ -96,11 +98,10 @@ def _on_base_line(arm, rows, j, pivot, target, shortest, longest):
     return pivot + a * best, ok
 
 
-def _twist_onto_plane(u, n, w, c):
-    """The turn ψ about the unit axis u that brings the unit normal n to n(ψ)·w = c
-    (a hinge with axis n then reaches a point w from its centre when its segment's
-    component along its axis is c): the root nearer zero of A cos ψ + B sin ψ = D, or
-    where none exists the ψ that comes closest. Zero when n is (nearly) along u."""
+def _twist_roots(u, n, w, c):
+    """The two turns ψ about the unit axis u that bring the unit normal n to
+    n(ψ)·w = c (each wrapped to [−π, π); the same one twice, the closest, where no exact
+    one exists), and whether any turn matters (False when n is (nearly) along u)."""
     along = _so3.dot(u, n)
     n_perp = n - u * along
     A, B = _so3.dot(n_perp, w), _so3.dot(_so3.cross(u, n_perp), w)
@@ -113,7 +114,15 @@ def _twist_onto_plane(u, n, w, c):
     def wrap(x):
         return jnp.mod(x + jnp.pi, 2 * jnp.pi) - jnp.pi
 
-    one, two = wrap(phase + delta), wrap(phase - delta)
+    return wrap(phase + delta), wrap(phase - delta), ok
+
+
+def _twist_onto_plane(u, n, w, c):
+    """The turn ψ about the unit axis u that brings the unit normal n to n(ψ)·w = c
+    (a hinge with axis n then reaches a point w from its centre when its segment's
+    component along its axis is c): the root nearer zero of A cos ψ + B sin ψ = D, or
+    where none exists the ψ that comes closest. Zero when n is (nearly) along u."""
+    one, two, ok = _twist_roots(u, n, w, c)
     return jnp.where(ok, jnp.where(jnp.abs(one) <= jnp.abs(two), one, two), 0.0)
 
 
@@ -136,6 +145,9 @@ class ForwardAndBackwardReaching(AbstractSolver):
       segment lies on its axis (it cannot move its pivot, only turn the next plane).
       Without this a chain of balls and hinges would never set its twist.
 
+    On a tree (a skeleton, pinned, of hinges and balls) the passes run over its
+    branches with sub-bases (`_tree_step`).
+
     On a chain of free ball joints a step is Aristidou & Lasenby's iteration exactly;
     with hinges and limits the constraints enter the forward pass, so a step can be
     worse than the last (the driver keeps the best iterate). Defined for every code.
@@ -146,16 +158,24 @@ class ForwardAndBackwardReaching(AbstractSolver):
     default_patience: ClassVar[int] = 30
 
     def check_model(self, arm):
-        if not arm.is_chain:
+        if arm.is_chain:
+            return
+        if (np.asarray(arm.joint_types) == PRISMATIC).any():
+            # a free root is three slides: the centroid rule moves it only part of the
+            # way each step (none of 16 bodies posed right but misplaced reached its
+            # goals in 100 steps), so it is refused rather than left to stall
             raise ValueError(
-                "jaxik's FABRIK solves chains (one branch, one effector) so far; for a "
-                "skeleton use a Jacobian solver (lm, dls, pinv, sdls, jt, jt-buss)"
+                "jaxik's FABRIK solves chains and pinned trees of hinges and balls; for a "
+                "skeleton with slides or a free root use a Jacobian solver (lm, dls, "
+                "pinv, sdls, jt, jt-buss) or ccd"
             )
 
     def init(self, arm, goal, y):
         return jnp.full(goal.shape[1:], jnp.inf, y.dtype)
 
     def step(self, arm, goal, y, state):
+        if not arm.is_chain:
+            return _tree_step(arm, goal, y)
         n, t = y.shape[0], arm.joint_types
         rows = [y[j] for j in range(n)]
         ps, _ = chain(arm, y)
@@ -247,3 +267,117 @@ class ForwardAndBackwardReaching(AbstractSolver):
 
     def terminate(self, arm, goal, y, state):
         return unmoved(state, y)
+
+
+def _tree_step(arm, goal, y):
+    """FABRIK on a tree (Aristidou & Lasenby 2011, several end effectors): the chain's
+    step with sub-bases. Backward, from the tips to the root: each joint's target is the
+    weighted centroid of where each of its branches puts it — its child pivot's (or
+    effector's) target, moved towards the joint's centre to their current distance —
+    weighted by the effector weights below the branch. Forward, from the root: each joint
+    takes its closed-form best move (`_aim.aim`, several points at once) bringing its
+    branches' pivots to their targets; a ball whose one branch is a hinge then turns
+    about that segment until the hinge's plane holds the hinge's own next target
+    (`_twist_onto_plane`), as in the chain. The root stays where it is pinned; joints
+    with no effector below are left."""
+    n, k = y.shape[0], len(arm.effector_joints)
+    parts = split(arm, goal)
+    weighted = layout(arm, goal)[2]
+    one = jnp.ones(y.shape[2:], y.dtype)
+    cs = [g[-1] * one for g in parts] if weighted else [one] * k
+    ps, Rs = chain(arm, y)
+    err = _goal.norm(_goal.residual(arm, goal, ps, Rs))
+    # the static topology: each joint's branches (child joints with an effector below,
+    # then its own effectors, as node indices: joints j, effectors n + i) and weights
+    kids: list[list[int]] = [[] for _ in range(n)]
+    for c in range(n):
+        if arm.parents[c] >= 0:
+            kids[arm.parents[c]].append(c)
+    for i, j in enumerate(arm.effector_joints):
+        kids[j].append(n + i)
+    weight: list = [None] * n + cs
+    for j in reversed(range(n)):
+        live = [c for c in kids[j] if weight[c] is not None]
+        kids[j] = live
+        weight[j] = sum(weight[c] for c in live) if live else None
+    # backward
+    target: list = [None] * n + [g[:3] for g in parts]
+    for j in reversed(range(n)):
+        if not kids[j]:
+            continue
+        total, acc = weight[j], jnp.zeros_like(ps[j])
+        for c in kids[j]:
+            size = norm(ps[c] - ps[j])
+            u = ps[j] - target[c]
+            dist = norm(u)
+            acc = acc + weight[c] * (target[c] + u * (size / jnp.where(dist > 0, dist, 1.0)))
+        target[j] = jnp.where(total > 0, acc / jnp.where(total > 0, total, 1.0), ps[j])
+    # forward: every joint's pivot and frames from its (already moved) parent
+    rows = [y[j] for j in range(n)]
+    q = jnp.stack(rows)
+    p_new: list = [None] * n
+    R_new: list = [None] * (n + 1)
+    R_new[0] = _so3.eye(y.dtype, y.shape[2:])
+    for j in range(n):
+        par = arm.parents[j]
+        R_par = R_new[par + 1]
+        p_new[j] = (
+            jnp.broadcast_to(arm.offsets[j], ps[j].shape).astype(y.dtype)
+            if par < 0
+            else p_new[par] + _so3.mv(R_par, arm.offsets[j])
+        )
+        if kids[j]:
+            R_now = _so3.mm(R_par, _so3.exp(joint_motion(arm, q, j)[0]))
+            vs = [_so3.mv(R_now, _node_offset(arm, c, n)) for c in kids[j]]
+            ws = [target[c] - p_new[j] for c in kids[j]]
+            rows[j], moved = aim(arm, j, rows, R_par, vs, ws, [weight[c] for c in kids[j]])
+            if len(kids[j]) == 1 and kids[j][0] < n:
+                h = kids[j][0]
+                rows[j] = _tree_twist(arm, j, h, kids, rows, R_par, moved[0], p_new[j], target)
+            q = jnp.stack(rows)
+        R_new[j + 1] = _so3.mm(R_par, _so3.exp(joint_motion(arm, q, j)[0]))
+    y_new = project(arm, q)
+    return err, y_new, max_leading(jnp.abs(y_new - y))
+
+
+def _node_offset(arm, c: int, n: int):
+    """Tree node c's offset in its joint's frame: joint c's from its parent (c < n), or
+    effector c − n's point."""
+    return arm.offsets[c] if c < n else arm.points[c - n]
+
+
+def _tree_twist(arm, j, h, kids, rows, R_par, seg, pivot, target):
+    """Ball j's value after turning about its one branch's segment ``seg`` (world, from
+    its centre ``pivot``) so that the plane of that branch's hinge h holds the target of
+    h's first branch: of the two such turns, the one nearer zero unless only the other
+    lets the hinge swing onto its target within its limits (a knee bends one way); other
+    joint types, or an h that is not a hinge, keep their value."""
+    t, row = arm.joint_types, rows[j]
+    n = len(rows)
+    if not kids[h]:
+        return row
+    c = kids[h][0]
+    point = _node_offset(arm, c, n)
+    child = _so3.mm(R_par, _so3.exp(row))
+    size = norm(seg)
+    u = seg / jnp.where(size > 0, size, 1.0)
+    k0 = _so3.mv(child, arm.axes[h])
+    w = target[c] - (pivot + seg)
+    one, two, ok = _twist_roots(u, k0, w, _so3.dot(arm.axes[h], point))
+    theta, lo, hi = rows[h][0], arm.lower[h, 0], arm.upper[h, 0]
+    v0 = _so3.mv(_so3.mm(child, _so3.exp(theta * arm.axes[h])), point)
+
+    def reachable(psi):  # whether hinge h's swing onto w after the turn is in its range
+        k, v = _rotate(u, psi, k0), _rotate(u, psi, v0)
+        vp, wp = v - k * _so3.dot(k, v), w - k * _so3.dot(k, w)
+        phi = jnp.arctan2(_so3.dot(k, _so3.cross(vp, wp)), _so3.dot(vp, wp))
+        gap = _hinge_angle(theta, phi, lo, hi) - (theta + phi)
+        return jnp.abs(jnp.mod(gap + jnp.pi, 2 * jnp.pi) - jnp.pi) <= 1e-6
+
+    nearer = jnp.where(jnp.abs(one) <= jnp.abs(two), one, two)
+    other = jnp.where(jnp.abs(one) <= jnp.abs(two), two, one)
+    psi = jnp.where(reachable(nearer) | ~reachable(other), nearer, other)
+    psi = jnp.where(ok, psi, 0.0)
+    turned = _so3.compose_rotvec(_so3.mtv(R_par, u * psi), row)
+    omega = project(arm, jnp.stack(rows[:j] + [turned] + rows[j + 1 :]))[j]
+    return jnp.where((t[j] == BALL) & (t[h] == HINGE) & (size > 0), omega, row)
