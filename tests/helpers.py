@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxik as jk
+from jaxik._jobs.peers import numpy_tree  # noqa: F401  (the bench scores skeletons by it too)
 
 CODES = jk.all_codes(3)
 SEED = 20261213
@@ -279,32 +280,3 @@ def humanoid(dtype=None) -> "jk.Skeleton":
     """The shipped humanoid (`jaxik.humanoid`): 20 joints, 52 DoF, 5 effectors, every kind
     of limit."""
     return jk.humanoid(dtype)
-
-
-def numpy_tree(skeleton, q) -> tuple[np.ndarray, np.ndarray]:
-    """A skeleton's effector positions (k, 3) and frames (k, 3, 3) by an FK written here
-    in NumPy float64 from its arrays (4×4 transforms down the parent links: the pivot
-    offset, then the joint's motion), independent of jaxik's kernel. ``q`` padded."""
-    q = np.asarray(q, np.float64)
-    types = np.asarray(skeleton.joint_types)
-    axes = np.asarray(skeleton.axes, np.float64)
-    offsets = np.asarray(skeleton.offsets, np.float64)
-    world = []
-    for i, parent in enumerate(skeleton.parents):
-        T = np.eye(4) if parent < 0 else world[parent].copy()
-        pivot = np.eye(4)
-        pivot[:3, 3] = offsets[i]
-        J = np.eye(4)
-        if types[i] == jk.HINGE:
-            J[:3, :3] = numpy_rotation(q[i, 0] * axes[i])
-        elif types[i] == jk.PRISMATIC:
-            J[:3, 3] = q[i, 0] * axes[i]
-        else:
-            J[:3, :3] = numpy_rotation(q[i])
-        world.append(T @ pivot @ J)
-    points = np.asarray(skeleton.points, np.float64)
-    tips = np.asarray(skeleton.tips, np.float64)
-    pos = np.stack([world[j][:3, :3] @ points[k] + world[j][:3, 3]
-                    for k, j in enumerate(skeleton.effector_joints)])  # fmt: skip
-    rot = np.stack([world[j][:3, :3] @ tips[k] for k, j in enumerate(skeleton.effector_joints)])
-    return pos, rot

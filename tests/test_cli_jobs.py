@@ -221,3 +221,28 @@ def test_bench_smoke_writes_json_with_ratios_and_provenance(tmp_path):
     assert machine["flops_per_step"] > 100 and 0 < machine["fraction_of_matmul"] < 1
     assert (out / "throughput.png").stat().st_size > 1000
     assert (out / "hhh.urdf").read_text().count('type="revolute"') == 3
+
+
+def test_bench_runs_the_humanoid_with_mink_beside_it(tmp_path):
+    # the limited humanoid's 5 effectors, positions and full poses, scored by the NumPy
+    # tree FK; the arm-only baseline says why it has no row; mink (the bench extra) runs
+    # the position goals, or says it is not installed
+    out = tmp_path / "bench"
+    argv = ["bench", "--solvers", "lm,optimistix", "--sizes", "4", "--dtypes", "float32"]
+    argv += ["--problems", "humanoid-position,humanoid-pose", "--peers", "mink"]
+    assert main(argv + ["--out", str(out)]) == 0
+    results = json.loads((out / "bench.json").read_text())
+    rows = {(r["problem"], r["solver"]): r for r in results["rows"]}
+    for problem in ("humanoid-position", "humanoid-pose"):
+        lm = rows[problem, "lm"]
+        assert lm["batch"] == 4 and lm["success_1e4"] == 1.0 and lm["mean_steps"] > 1
+        assert "arms only" in rows[problem, "optimistix"]["skipped"]
+        assert results["against_machine"][f"{problem}/float32"]["flops_per_step"] > 1e4
+    (mink,) = results["peers"]
+    assert mink["peer"] == "mink"
+    if "skipped" in mink:
+        assert "not installed" in mink["skipped"]
+    else:
+        assert mink["problem"] == "humanoid-position"
+        assert mink["success_1e6"] >= 0.9 and mink["goals"] == 1000
+        assert results["speedup_vs_mink_humanoid-position"]["ratio"] > 0

@@ -151,9 +151,12 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--solvers", type=_csv, default=None, help="lm,dls,optimistix,…")
     be.add_argument("--sizes", type=_ints, default=None, help="batch sizes, e.g. 1,100,10000")
     be.add_argument(
-        "--problems", type=_csv, default=None, help="HHH,mixed,panda-position,panda-pose"
+        "--problems",
+        type=_csv,
+        default=None,
+        help="HHH,mixed,panda-position,panda-pose (default); also humanoid-position,humanoid-pose",
     )
-    be.add_argument("--peers", type=_csv, default=None, help="ikpy,rtb or none")
+    be.add_argument("--peers", type=_csv, default=None, help="ikpy,rtb,mink or none")
     be.add_argument("--urdf", default=None, help="a URDF file: problems urdf-position,urdf-pose")
     be.add_argument("--tip", default=None, help="the --urdf chain's tip link")
     be.add_argument(

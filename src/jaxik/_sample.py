@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, PRNGKeyArray
 
-from ._arm import BALL, HINGE, Arm, concat_arms, stack_arms
+from ._arm import BALL, HINGE, AbstractModel, Arm, concat_arms, stack_arms
 from ._kinematics import Lanes, end_effector
 from ._limits import (
     from_swing_twist,
@@ -26,7 +26,7 @@ from ._limits import (
 
 
 def pose_from_draws(
-    arm: "Arm | Lanes",
+    arm: "AbstractModel | Lanes",
     u: Float[Array, "n 3 ..."],
     d: Float[Array, "n 3 ..."],
     r: Float[Array, "n ..."],
@@ -49,7 +49,7 @@ def pose_from_draws(
     return jnp.where((arm.joint_types == BALL)[:, None], ball, box)
 
 
-def _swing_twist_pose(arm: "Arm | Lanes", u, d):
+def _swing_twist_pose(arm: "AbstractModel | Lanes", u, d):
     """A rotation with swing–twist limits, from the draws: the link's direction uniform
     on the cone's cap (cos σ uniform on [cos σmax, 1], the swing axis the normal draw's
     part ⟂ a, which is uniform round a) and the twist uniform on its range."""
@@ -75,8 +75,9 @@ def draws(key: PRNGKeyArray, n: int, dtype, lanes: tuple[int, ...] = ()):
     )
 
 
-def random_pose(key: PRNGKeyArray, arm: Arm) -> Float[Array, "n 3"]:
-    """A padded pose drawn uniformly from the limit box (ball: uniform in |ω| ≤ θmax)."""
+def random_pose(key: PRNGKeyArray, arm: AbstractModel) -> Float[Array, "n 3"]:
+    """A padded pose drawn uniformly from the limit box (ball: uniform in |ω| ≤ θmax) of
+    an arm or a skeleton."""
     return pose_from_draws(arm, *draws(key, arm.n_joints, arm.dtype))
 
 

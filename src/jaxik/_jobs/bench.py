@@ -6,12 +6,15 @@ many CPU devices as the machine has cores, so the driver shards every batch over
 measures every solver on the same goals: FK of random in-limit poses with a fixed seed, for the
 standard "HHH" arm alone, for a batch mixing all 27 codes, and for the Franka Panda
 (its URDF, tip ``panda_hand``) with position goals ("panda-position") and full tip poses
-("panda-pose"). Success is scored by an independent float64 NumPy FK (`numpy_fk`; for
-URDF problems `peers.UrdfChain`, which composes the file's transforms joint by joint),
-not by the solver's own error; a pose counts when both its position (m) and angle (rad)
-errors are within the tolerance. The parent runs the peers (ikpy, roboticstoolbox-python,
-optional ``bench`` extra) one target at a time on the same goals, reading the same URDF,
-and merges everything into ``bench.json`` and ``throughput.png``.
+("panda-pose"), and on request the limited humanoid (`jaxik.humanoid`, 5 effectors) with
+position goals ("humanoid-position") and full effector poses ("humanoid-pose"). Success
+is scored by an independent float64 NumPy FK (`numpy_fk`; for URDF problems
+`peers.UrdfChain`, which composes the file's transforms joint by joint; for the humanoid
+`peers.numpy_tree`), not by the solver's own error; a pose counts when both its position
+(m) and angle (rad) errors are within the tolerance (every effector's, on the humanoid).
+The parent runs the peers (ikpy, roboticstoolbox-python, mink; optional ``bench`` extra)
+one target at a time on the same goals, reading the same URDF (mink: the humanoid's
+MJCF), and merges everything into ``bench.json`` and ``throughput.png``.
 
 Timing: ``first`` is the first call (compilation + run), ``steady`` the best of the
 repeated calls after it (at least two, then until 2 s in all or 20 calls); compile_s =
@@ -42,7 +45,10 @@ URDF_PROBLEMS = {
 }
 #: With ``--urdf FILE --tip LINK``: the user's chain, positions and tip poses.
 USER_PROBLEMS = ("urdf-position", "urdf-pose")
+#: The limited humanoid, asked for by name (not in the default run: its compiles are long).
+HUMANOID_PROBLEMS = ("humanoid-position", "humanoid-pose")
 PROBLEMS = ("HHH", "mixed", *URDF_PROBLEMS)
+PEERS = ("ikpy", "rtb", "mink")
 
 
 @dataclass(frozen=True)
@@ -52,7 +58,7 @@ class BenchConfig:
     problems: tuple[str, ...] = PROBLEMS
     solvers: tuple[str, ...] = GENERAL + (BASELINE,)
     sizes: tuple[int, ...] = SIZES
-    peers: tuple[str, ...] = ("ikpy", "rtb")
+    peers: tuple[str, ...] = PEERS  # mink runs on humanoid-position only
     peer_goals: int = 1000
     seed: int = 0
     time_cap: float = 30.0  # skip a solver's larger batches once a call takes longer
@@ -91,10 +97,10 @@ class BenchConfig:
             raise ValueError(f"unknown solver(s) {unknown}; choose from {list(known)}")
         if not self.sizes or min(self.sizes) < 1:
             raise ValueError(f"--sizes must be positive integers, got {list(self.sizes)}")
-        bad = [p for p in self.peers if p not in ("ikpy", "rtb")]
+        bad = [p for p in self.peers if p not in PEERS]
         if bad:
-            raise ValueError(f"unknown peer(s) {bad}; choose from ikpy, rtb")
-        known = PROBLEMS + (USER_PROBLEMS if self.urdf else ())
+            raise ValueError(f"unknown peer(s) {bad}; choose from {', '.join(PEERS)}")
+        known = PROBLEMS + HUMANOID_PROBLEMS + (USER_PROBLEMS if self.urdf else ())
         bad = [p for p in self.problems if p not in known]
         if bad or not self.problems:
             more = "" if self.urdf else " (urdf-position, urdf-pose need --urdf FILE --tip LINK)"
@@ -178,7 +184,7 @@ def run_bench(config: BenchConfig, out: str, *, overwrite: bool = False) -> dict
     """Run the children and the peers; write ``out``/bench.json and throughput.png."""
     import numpy as np
 
-    from .peers import UrdfChain, hhh_goals, urdf_peer, write_urdf
+    from .peers import UrdfChain, hhh_goals, humanoid_goals, mink_peer, urdf_peer, write_urdf
     from .plots import plot_bench
     from .results import provenance, results_folder
 
@@ -219,6 +225,11 @@ def run_bench(config: BenchConfig, out: str, *, overwrite: bool = False) -> dict
                 urdf_runs.append((problem, chain, pruned, goals_p, _start_pose(path, tip)))
         for name in config.peers:
             try:
+                if name == "mink":  # the humanoid's peer; arms have ikpy's and rtb's
+                    if "humanoid-position" in config.problems:
+                        g = humanoid_goals(config.seed, config.peer_goals, pose=False)
+                        peers.append(dict(problem="humanoid-position") | mink_peer(g))
+                    continue
                 if "HHH" in config.problems:  # from 0.4 rad per hinge, jaxik's start
                     hhh = UrdfChain(urdf, "tip")
                     row = urdf_peer(name, hhh, urdf, goals, np.full(3, 0.4))

@@ -1,8 +1,9 @@
 """What ``jaxik bench`` scores and compares against, written without jaxik's kinematics:
-an independent float64 NumPy FK (jaxik's arms, and a URDF's chain composed joint by joint
-as the file gives it), the standard HHH arm's goals and URDF, the Panda's goals, and the
-peer libraries (ikpy, roboticstoolbox-python; the optional ``bench`` extra) solving one
-target at a time."""
+an independent float64 NumPy FK (jaxik's arms, a skeleton's tree, and a URDF's chain
+composed joint by joint as the file gives it), the standard HHH arm's goals and URDF,
+the Panda's and the humanoid's goals, and the peer libraries (ikpy,
+roboticstoolbox-python, mink; the optional ``bench`` extra) solving one target at a
+time."""
 
 import math
 import resource
@@ -57,6 +58,132 @@ def numpy_fk(types, axes, links, q) -> np.ndarray:
         R = R @ _rodrigues(rot)
         p = p + np.einsum("bij,bj->bi", R, links[:, i] + trans)
     return p
+
+
+def rotation_angle(rel: np.ndarray) -> np.ndarray:
+    """The angle of each (…, 3, 3) relative rotation, from its skew part and trace by
+    atan2: accurate near zero, where arccos of the trace alone turns a goal's float32
+    rounding (~1e-8 in the cosine) into ~1e-4 rad."""
+    skew = rel - np.swapaxes(rel, -1, -2)
+    sin = np.linalg.norm(np.stack([skew[..., 2, 1], skew[..., 0, 2], skew[..., 1, 0]], -1), axis=-1)
+    cos = (np.trace(rel, axis1=-2, axis2=-1) - 1) / 2
+    return np.arctan2(sin / 2, cos)
+
+
+def numpy_tree(skeleton, q) -> tuple[np.ndarray, np.ndarray]:
+    """A skeleton's effector positions (k, 3) and frames (k, 3, 3) by an FK written here
+    in NumPy float64 from its arrays (4×4 transforms down the parent links: the pivot
+    offset, then the joint's motion), independent of jaxik's kernel. ``q`` padded."""
+    q = np.asarray(q, np.float64)
+    types = np.asarray(skeleton.joint_types)
+    axes = np.asarray(skeleton.axes, np.float64)
+    offsets = np.asarray(skeleton.offsets, np.float64)
+    world: list[np.ndarray] = []
+    for i, parent in enumerate(skeleton.parents):
+        T = np.eye(4) if parent < 0 else world[parent].copy()
+        pivot = np.eye(4)
+        pivot[:3, 3] = offsets[i]
+        J = np.eye(4)
+        if types[i] == 0:  # hinge
+            J[:3, :3] = _rodrigues((q[i, 0] * axes[i])[None])[0]
+        elif types[i] == 1:  # slide
+            J[:3, 3] = q[i, 0] * axes[i]
+        else:  # ball
+            J[:3, :3] = _rodrigues(q[i][None])[0]
+        world.append(T @ pivot @ J)
+    points = np.asarray(skeleton.points, np.float64)
+    tips = np.asarray(skeleton.tips, np.float64)
+    pos = np.stack([world[j][:3, :3] @ points[k] + world[j][:3, 3]
+                    for k, j in enumerate(skeleton.effector_joints)])  # fmt: skip
+    rot = np.stack([world[j][:3, :3] @ tips[k] for k, j in enumerate(skeleton.effector_joints)])
+    return pos, rot
+
+
+def humanoid_goals(seed: int, count: int, pose: bool) -> np.ndarray:
+    """Goals of the limited humanoid (`jaxik.humanoid`): its 5 effectors' positions
+    (count, 5, 3) or poses (count, 5, 4, 4) by `numpy_tree` at random in-limit poses
+    (`jaxik.random_pose`, keys from ``seed``)."""
+    import jax
+
+    import jaxik as jk
+
+    sk = jk.humanoid()
+    keys = jax.random.split(jax.random.key(seed), count)
+    qs = np.asarray(jax.vmap(jk.random_pose, in_axes=(0, None))(keys, sk), np.float64)
+    frames = [numpy_tree(sk, q) for q in qs]  # random_pose: padded
+    if not pose:
+        return np.stack([f[0] for f in frames])
+    out = np.zeros((count, len(sk.effector_names), 4, 4))
+    out[..., :3, :3] = np.stack([f[1] for f in frames])
+    out[..., :3, 3] = np.stack([f[0] for f in frames])
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def tree_errors(skeleton, q: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """Each solved pose's largest effector error by `numpy_tree`: position (m) for goals
+    (B, k, 3), the larger of position and angle (rad) for poses (B, k, 4, 4)."""
+    out = []
+    for x, g in zip(np.asarray(q, np.float64), np.asarray(goals, np.float64), strict=True):
+        pos, rot = numpy_tree(skeleton, x)
+        if g.ndim == 2:
+            out.append(np.abs(pos - g).max())
+            continue
+        rel = np.swapaxes(rot, -1, -2) @ g[:, :3, :3]
+        out.append(max(np.abs(pos - g[:, :3, 3]).max(), rotation_angle(rel).max()))
+    return np.asarray(out)
+
+
+def mink_peer(goals: np.ndarray) -> dict:
+    """mink (MuJoCo's differential IK, a QP a step) on the humanoid's position goals, one
+    target at a time as it is used: the humanoid written as MJCF (`Skeleton.to_mjcf`,
+    without the limits MJCF cannot say), one position `FrameTask` per effector site,
+    `ConfigurationLimit`, daqp, dt 1, iterated from the rest pose until every effector is
+    within 1e-6 m by MuJoCo's FK or 200 iterations."""
+    import mink
+    import mujoco
+
+    import jaxik as jk
+
+    sk = jk.humanoid(limits=False)
+    model = mujoco.MjModel.from_xml_string(sk.to_mjcf())
+    config = mink.Configuration(model)
+    tasks = [
+        mink.FrameTask(name, "site", position_cost=1.0, orientation_cost=0.0)
+        for name in sk.effector_names
+    ]
+    limits = [mink.ConfigurationLimit(model)]
+    sites = [model.site(name).id for name in sk.effector_names]
+
+    def solve(target) -> tuple[float, int]:
+        config.update(model.qpos0)
+        for task, p in zip(tasks, target, strict=True):
+            task.set_target(mink.SE3.from_translation(p))
+        taken = 0
+        while np.abs(config.data.site_xpos[sites] - target).max() > 1e-6 and taken < 200:
+            vel = mink.solve_ik(config, tasks, 1.0, "daqp", limits=limits)
+            config.integrate_inplace(vel, 1.0)
+            taken += 1
+        return float(np.abs(config.data.site_xpos[sites] - target).max()), taken
+
+    solve(goals[0])
+    c0, t0 = cpu_seconds(), time.perf_counter()
+    errs, iters = zip(*(solve(g) for g in goals), strict=True)
+    wall = time.perf_counter() - t0
+    err = np.asarray(errs)
+    return dict(
+        peer="mink",
+        version=__import__("importlib.metadata").metadata.version("mink"),
+        settings="solve_ik daqp, position FrameTask per effector, ConfigurationLimit, "
+        "dt 1, ≤ 200 iterations from the rest pose (no ball or swing–twist limits)",
+        goals=len(goals),
+        solves_per_s=len(goals) / wall,
+        cpu_per_wall=(cpu_seconds() - c0) / wall,
+        success_1e6=float(np.mean(err <= 1e-6)),
+        success_1e4=float(np.mean(err <= 1e-4)),
+        median_error=float(np.median(err)),
+        mean_iterations=float(np.mean(iters)),
+    )
 
 
 def _rpy(r: float, p: float, y: float) -> np.ndarray:
@@ -146,10 +273,7 @@ class UrdfChain:
             return np.linalg.norm(T[:, :3, 3] - goals, axis=1), np.zeros(len(goals))
         pos = np.linalg.norm(T[:, :3, 3] - goals[:, :3, 3], axis=1)
         rel = goals[:, :3, :3] @ np.swapaxes(T[:, :3, :3], 1, 2)
-        skew = rel - np.swapaxes(rel, 1, 2)
-        sin = np.linalg.norm(skew[:, [2, 0, 1], [1, 2, 0]], axis=1) / 2
-        cos = (np.trace(rel, axis1=1, axis2=2) - 1) / 2
-        return pos, np.arctan2(sin, cos)
+        return pos, rotation_angle(rel)
 
     def within(self, q: np.ndarray) -> np.ndarray:
         return np.all((q >= self.lower - 1e-9) & (q <= self.upper + 1e-9), axis=1)

@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 
 from .._registry import pose_solvers
-from .bench import BASELINE, BenchConfig
-from .peers import UrdfChain, cpu_seconds, hhh_goals, numpy_fk
+from .bench import BASELINE, HUMANOID_PROBLEMS, BenchConfig
+from .peers import UrdfChain, cpu_seconds, hhh_goals, humanoid_goals, numpy_fk, tree_errors
 
 
 def _problem(config: BenchConfig, name: str, size: int, dtype):
@@ -32,6 +32,9 @@ def _problem(config: BenchConfig, name: str, size: int, dtype):
         poses, _ = UrdfChain(urdf, tip).goals(seed, size)
         target = poses if pose else poses[:, :3, 3]
         return jk.Arm.from_urdf(urdf, tip=tip, dtype=dtype), jnp.asarray(target, dtype)
+    if name in HUMANOID_PROBLEMS:
+        body = humanoid_goals(seed, size, pose=name == "humanoid-pose")
+        return jk.humanoid(dtype=dtype), jnp.asarray(body, dtype)
     if name == "HHH":
         hhh, _ = hhh_goals(seed, size)
         return jk.Arm.from_code("HHH", dtype=dtype), jnp.asarray(hhh, dtype)
@@ -157,7 +160,11 @@ def step_inputs(config: BenchConfig, problem: str, n: int, dtype):
     from .._kinematics import lanes
 
     arms, goals = _problem(config, problem, n, dtype)
-    if goals.ndim == 3:
+    if problem in HUMANOID_PROBLEMS:  # the driver's packed per-effector goals
+        from .._inputs import goal_input
+
+        goals = goal_input("goals", goals, jk.get_solver("lm"), 1.0, arms, ("batch",))
+    elif goals.ndim == 3:
         goals = pack(goals, 1.0)
     if arms.joint_types.ndim == 1:
         pose = arms.default_pose()
@@ -225,9 +232,14 @@ def child(config: BenchConfig, dtype_name: str) -> dict:
             for size in sorted(config.sizes):
                 row: dict = dict(problem=problem, solver=solver, dtype=dtype_name, batch=size)
                 spec = config.urdf_problem(problem)
-                pose = spec is not None and spec[2]
+                pose = (spec is not None and spec[2]) or problem == "humanoid-pose"
+                skeleton = problem in HUMANOID_PROBLEMS
                 if pose and solver not in pose_solvers() + (BASELINE,):
                     row["skipped"] = "position goals only"
+                    rows.append(row)
+                    continue
+                if skeleton and solver == BASELINE:
+                    row["skipped"] = "arms only (the baseline's residual is an arm's)"
                     rows.append(row)
                     continue
                 done = [
@@ -242,7 +254,9 @@ def child(config: BenchConfig, dtype_name: str) -> dict:
                 arms, goals = _problem(config, problem, size, dtype)
                 min_time = 0.5 if config.quick else 2.0
                 q, steps, first, steady, cpu_ratio = _measure(solver, arms, goals, min_time)
-                if spec is not None:  # position and angle, both within tol
+                if skeleton:  # every effector's position (and angle), by the NumPy tree FK
+                    err = tree_errors(arms, np.asarray(q), np.asarray(goals))
+                elif spec is not None:  # position and angle, both within tol
                     urdf, tip, _ = spec
                     flat = np.asarray(jax.vmap(arms.to_flat)(q), np.float64)
                     pos, ang = UrdfChain(urdf, tip).errors(flat, np.asarray(goals, np.float64))
