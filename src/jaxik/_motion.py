@@ -35,7 +35,7 @@ from ._arm import BALL, AbstractModel, Arm, checked, default_poses
 from ._batching import TRACES, append_copies, bucket, first_rows
 from ._driver import attempt, map_arms
 from ._inputs import goal_input
-from ._kinematics import Lanes, effector_frames, end_effector, end_pose, lanes, pose_input
+from ._kinematics import Lanes, effector_frames, lanes, pose_input
 from ._limits import (
     from_swing_twist,
     project,
@@ -60,7 +60,8 @@ TIMINGS: dict[str, Callable] = {
 class Motion(eqx.Module):
     """Frames of a motion: padded poses ``q`` (T, n, 3) (`Arm.to_flat` for the flat
     layout), the goal of each frame, the tip reached — positions (T, 3), or tip poses
-    (T, 4, 4) when the goals are poses —, the goal's error (`Solution.error`: the norm
+    (T, 4, 4) when the goals are poses; a skeleton's with the effector axis, (T, k, 3)
+    or (T, k, 4, 4) —, the goal's error (`Solution.error`: the norm
     of the residual), and the solver steps each frame took (0 in joint space). From
     `animate`: each key's IK error and whether it converged (key poses: 0 and True; goal
     keys: their solves)."""
@@ -99,7 +100,7 @@ def slerp_rotvec(w0: Float[Array, "3"], w1: Float[Array, "3"], s) -> Float[Array
     return _so3.rotvec_from_quat(quat / jnp.linalg.norm(quat))
 
 
-def _key_pose(arm: Arm, q, name: str) -> Float[Array, "n 3"]:
+def _key_pose(arm: AbstractModel, q, name: str) -> Float[Array, "n 3"]:
     q = jnp.asarray(q)
     try:
         qp = arm.to_padded(q)
@@ -121,7 +122,7 @@ def _check_frames(frames) -> int:
 
 
 @eqx.filter_jit
-def _interpolate(arm: Arm, q0, q1, s):
+def _interpolate(arm: AbstractModel, q0, q1, s):
     ball = (arm.joint_types == BALL)[:, None]
 
     if arm.has_swing_twist:
@@ -147,7 +148,7 @@ def _interpolate(arm: Arm, q0, q1, s):
 
 
 def interpolate(
-    arm: Arm,
+    arm: AbstractModel,
     start: Float[Array, "..."],
     end: Float[Array, "..."],
     frames: int = 60,
@@ -186,8 +187,8 @@ def follow_lanes(solver: AbstractSolver, arm: Lanes, goals, q0, steps, tol):
 _NO_PATIENCE = 2**30
 
 
-def frame(solver: AbstractSolver, arm: Arm, goal, q, steps, tol):
-    """One tracking frame for one arm (the viewer's): up to ``steps`` steps from q.
+def frame(solver: AbstractSolver, arm: AbstractModel, goal, q, steps, tol):
+    """One tracking frame for one model (the viewer's): up to ``steps`` steps from q.
     Returns the new pose, its error and the steps taken."""
     q1, e, taken = follow_lanes(
         solver, lanes(arm), goal[None, :, None], q[..., None], steps[None], tol
@@ -324,7 +325,7 @@ def _grow_runs(arms: Arm, goals, q0, steps, size: int):
 
 
 def animate(
-    arm: Arm,
+    arm: AbstractModel,
     start: Float[Array, "..."],
     end: Float[Array, "..."],
     frames: int = 60,
@@ -338,16 +339,18 @@ def animate(
     tol: float = DEFAULT_TOL,
     orientation_weight: float = 1.0,
 ) -> Motion:
-    """The motion between two keys, ``frames`` frames long.
+    """The motion between two keys, ``frames`` frames long, of an arm or a skeleton.
 
     ``keys="pose"``: ``start``/``end`` are joint vectors within limits. ``keys="goal"``:
-    they are tip goals — positions (3,), or tip poses (4, 4) with ``pose=True`` — first
-    solved by IK (`solve`, from the default pose; the end key from the start key's
-    solution) into key poses. ``mode="joint"`` interpolates the key poses
-    (`interpolate`); ``mode="task"`` moves the goal from the start key's tip to the end
-    key's with ``timing`` — the position along the straight segment and, with
-    ``pose=True``, the orientation along the geodesic between the keys' — solving each
-    frame from the previous one (`follow`; ``orientation_weight`` as in `solve`).
+    they are goals — an arm's tip position (3,), or tip pose (4, 4) with ``pose=True``;
+    a skeleton's (k, 3) or (k, 4, 4), one per effector — first solved by IK (`solve`,
+    from the default pose; the end key from the start key's solution) into key poses.
+    ``mode="joint"`` interpolates the key poses (`interpolate`); ``mode="task"`` moves
+    every effector's goal from the start key's to the end key's with ``timing`` — the
+    position along the straight segment and, with ``pose=True``, the orientation along
+    the geodesic between the keys' — solving each frame from the previous one
+    (`follow`; ``orientation_weight`` as in `solve`). A skeleton's goals and effectors
+    have the effector axis: (T, k, 3) or (T, k, 4, 4).
     """
     frames = _check_frames(frames)
     if mode not in ("joint", "task"):
@@ -355,10 +358,15 @@ def animate(
     if not isinstance(pose, bool):
         raise TypeError(f"pose must be True or False, got {pose!r}")
     weight = orientation_weight if pose else 1.0
+    several = _several(arm)
     if keys == "goal":
         kind = "tip poses (4, 4)" if pose else "positions (3,)"
+        want: tuple[int, ...] = (4, 4) if pose else (3,)
+        if several:
+            k = len(arm.effector_names)  # type: ignore[attr-defined]
+            kind, want = f"one goal per effector, shape {(k, *want)}", (k, *want)
         for name, g in (("start", start), ("end", end)):
-            if np.shape(g) != ((4, 4) if pose else (3,)):
+            if np.shape(g) != want:
                 raise ValueError(
                     f"{name}: with keys='goal'{' and pose=True' if pose else ''} the keys "
                     f"are {kind}, got shape {np.shape(g)}"
@@ -378,8 +386,7 @@ def animate(
     s = _timing(timing, frames, arm.dtype)
     if mode == "joint":
         q = _interpolate(arm, q_start, q_end, s)
-        tip = end_pose if pose else end_effector
-        eff = jax.vmap(tip, in_axes=(None, 0))(arm, q)
+        eff = _tips(arm, q, pose)
         zeros = jnp.zeros(frames, jnp.int32)
         m = Motion(q=q, goals=eff, effector=eff, error=jnp.zeros(frames, arm.dtype), steps=zeros)
     else:
@@ -401,19 +408,34 @@ def animate(
     )
 
 
+def _several(model) -> bool:
+    """Whether the model's goals carry an effector axis (a `Skeleton`'s named effectors)."""
+    return getattr(model, "effector_names", None) is not None
+
+
+@functools.partial(jax.jit, static_argnums=2)
+def _tips(arm: AbstractModel, q: Float[Array, "T n 3"], pose: bool):
+    """Each frame's effectors: positions (T, 3) or poses (T, 4, 4) of an arm's tip; a
+    skeleton's (T, k, 3) or (T, k, 4, 4)."""
+    ends = jax.vmap(effector_frames, in_axes=(None, 0, None))(arm, q, pose)
+    return ends if _several(arm) else ends[:, 0]
+
+
 @functools.partial(jax.jit, static_argnums=4)
-def _tip_path(arm: Arm, q0, q1, s, pose: bool):
-    """Goals from q0's tip to q1's at path fractions s: positions on the segment and,
-    for poses, R(s) = R₀·exp(s·log(R₀ᵀR₁)) (the geodesic; the short way round)."""
-    T0, T1 = end_pose(arm, q0), end_pose(arm, q1)
-    p = T0[:3, 3] + s[:, None] * (T1[:3, 3] - T0[:3, 3])
-    if not pose:
-        return p
-    w = _so3.log(T0[:3, :3].T @ T1[:3, :3])
-    R = jax.vmap(lambda si: T0[:3, :3] @ _so3.exp(si * w))(s)
-    top = jnp.concatenate([R, p[:, :, None]], axis=2)
-    bottom = jnp.broadcast_to(jnp.asarray([0, 0, 0, 1], p.dtype), (len(s), 1, 4))
-    return jnp.concatenate([top, bottom], axis=1)
+def _tip_path(arm: AbstractModel, q0, q1, s, pose: bool):
+    """Goals from q0's effectors to q1's at path fractions s, every effector at once:
+    positions on the segment and, for poses, R(s) = R₀·exp(s·log(R₀ᵀR₁)) (the geodesic;
+    the short way round). Shaped as `_tips`."""
+    T0, T1 = effector_frames(arm, q0, True), effector_frames(arm, q1, True)  # (k, 4, 4)
+    p = T0[None, :, :3, 3] + s[:, None, None] * (T1[:, :3, 3] - T0[:, :3, 3])[None]
+    if pose:
+        w = jax.vmap(lambda a, b: _so3.log(a.T @ b))(T0[:, :3, :3], T1[:, :3, :3])  # (k, 3)
+        turns = jax.vmap(jax.vmap(_so3.exp))(s[:, None, None] * w[None])  # (T, k, 3, 3)
+        R = T0[None, :, :3, :3] @ turns
+        top = jnp.concatenate([R, p[..., None]], axis=-1)
+        bottom = jnp.broadcast_to(jnp.asarray([0, 0, 0, 1], p.dtype), top.shape[:-2] + (1, 4))
+        p = jnp.concatenate([top, bottom], axis=-2)
+    return p if _several(arm) else p[:, 0]
 
 
 def unreached_keys(key_error, key_converged) -> str:

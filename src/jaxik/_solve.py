@@ -18,7 +18,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from . import _checks as checks, _goal
-from ._arm import Arm, checked, default_poses
+from ._arm import AbstractModel, Arm, checked, default_poses
 from ._batching import TRACES, bucket, first_rows, padded
 from ._driver import Policy, map_arms, solve_lanes
 from ._implicit import arm_tangents, implicit_solution
@@ -128,7 +128,7 @@ def make_options(options: "Options | None" = None, **kwargs) -> Options:
     return Options(**kwargs) if options is None else dataclasses.replace(options, **kwargs)
 
 
-def _prepare(arm: Arm, goal, q0, solver: AbstractSolver, opts: Options):
+def _prepare(arm: AbstractModel, goal, q0, solver: AbstractSolver, opts: Options):
     checked(arm)
     if arm.joint_types.ndim != 1:
         raise ValueError("solve takes one arm; use solve_batch for a stacked arm batch")
@@ -349,7 +349,7 @@ _KEYS: dict[str, tuple] = {}  # solver name → (solver, options, {flat: key}): 
 
 
 def solve(
-    arm: Arm,
+    arm: AbstractModel,
     goal: Float[Array, "3"] | Float[Array, "4 4"],
     q0: Float[Array, "..."] | None = None,
     *,
