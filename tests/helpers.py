@@ -280,3 +280,19 @@ def humanoid(dtype=None) -> "jk.Skeleton":
     """The shipped humanoid (`jaxik.humanoid`): 20 joints, 52 DoF, 5 effectors, every kind
     of limit."""
     return jk.humanoid(dtype)
+
+
+def fork(root_limit=None, root="pinned"):
+    """A ball root with two branches (a hinge, then a ball with a swing limit), an
+    effector at each end: a tree whose root moves both (pinned, or on a free base)."""
+    joints = [
+        dict(name="root", parent=None, type="B", offset=(0, 0, 0), ball_limit=root_limit),
+        dict(name="l", parent="root", type="H", offset=(0.4, 0.1, 0), axis=(0, 0, 1),
+             limits=(-2.0, 2.0)),
+        dict(name="l_ball", parent="l", type="B", offset=(0.3, 0, 0), swing_limit=1.2),
+        dict(name="r", parent="root", type="H", offset=(-0.4, 0.1, 0), axis=(0, 1, 0),
+             limits=(-2.0, 2.0)),
+        dict(name="r_ball", parent="r", type="B", offset=(-0.3, 0, 0), swing_limit=1.2),
+    ]  # fmt: skip
+    ends = {"left": ("l_ball", (0.25, 0, 0)), "right": ("r_ball", (-0.25, 0, 0.05))}
+    return jk.Skeleton.build(joints, ends, root=root)

@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import jaxik as jk
-from helpers import CODES, key, numpy_all_within, numpy_effector, numpy_rotation, numpy_tree
+from helpers import CODES, fork, key, numpy_all_within, numpy_effector, numpy_rotation, numpy_tree
 
 pytestmark = pytest.mark.xdist_group("ccd")
 
@@ -85,28 +85,12 @@ def test_the_hinge_move_is_the_best_angle_in_any_range():
         assert 1 - np.cos(x - (t + f)) <= best.min() + 1e-9, (t, f, a, b, x)
 
 
-def _fork(root_limit=None, root="pinned"):
-    """A ball root with two branches (a hinge, then a ball with a swing limit), an
-    effector at each end: a tree whose root moves both (pinned, or on a free base)."""
-    joints = [
-        dict(name="root", parent=None, type="B", offset=(0, 0, 0), ball_limit=root_limit),
-        dict(name="l", parent="root", type="H", offset=(0.4, 0.1, 0), axis=(0, 0, 1),
-             limits=(-2.0, 2.0)),
-        dict(name="l_ball", parent="l", type="B", offset=(0.3, 0, 0), swing_limit=1.2),
-        dict(name="r", parent="root", type="H", offset=(-0.4, 0.1, 0), axis=(0, 1, 0),
-             limits=(-2.0, 2.0)),
-        dict(name="r_ball", parent="r", type="B", offset=(-0.3, 0, 0), swing_limit=1.2),
-    ]  # fmt: skip
-    ends = {"left": ("l_ball", (0.25, 0, 0)), "right": ("r_ball", (-0.25, 0, 0.05))}
-    return jk.Skeleton.build(joints, ends, root=root)
-
-
 def _tree_poses(body, count, seed):
     return jax.vmap(jk.random_pose, in_axes=(0, None))(jax.random.split(key(seed, 5), count), body)
 
 
 def test_on_a_tree_a_sweep_never_raises_the_weighted_error_and_the_root_ends_at_its_best():
-    body = _fork().replace(weights=[1.0, 2.5])
+    body = fork().replace(weights=[1.0, 2.5])
     c = np.asarray(body.weights, np.float64)
     goals = np.stack([numpy_tree(body, q)[0] for q in _tree_poses(body, 32, 1)])
     q0 = np.asarray(_tree_poses(body, 32, 2))
@@ -132,7 +116,7 @@ def test_on_a_tree_a_sweep_never_raises_the_weighted_error_and_the_root_ends_at_
 
 
 def test_ccd_solves_a_tree_within_its_limits():
-    body = _fork(root_limit=1.5)
+    body = fork(root_limit=1.5)
     goals = np.stack([numpy_tree(body, q)[0] for q in _tree_poses(body, 48, 4)])
     sol = jk.solve_batch(body, goals, solver="ccd")
     assert float(np.mean(sol.converged)) >= 0.95

@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 
 import numpy as np
 import pytest
@@ -30,9 +31,14 @@ from jaxik._cli import main
         (["view", "--host", "10.255.255.7", "--port", "0"], "cannot serve on host"),
         (["view", "--code", "HXH", "--port", "0"], "unknown joint letter"),
         (["view", "--damping", "-1", "--port", "0"], "λ (damping) must be a positive"),
-        (["view", "--urdf", "arm.urdf", "--port", "0"], "--urdf FILE and --tip LINK go together"),
-        (["view", "--urdf", "x", "--tip", "t", "--code", "HH"], "give --code or --urdf, not both"),
+        (["view", "--urdf", "arm.urdf", "--port", "0"], "takes --tip LINK (a chain)"),
+        (["view", "--urdf", "x", "--tip", "t", "--code", "HH"], "not --code and --urdf"),
+        (["view", "--bvh", "x.bvh", "--urdf", "y"], "not --urdf and --bvh"),
+        (["view", "--tip", "t"], "--tip, --effectors and --base describe a --urdf FILE"),
+        (["view", "--urdf", "x", "--tip", "t", "--effectors", "a=b"], "takes --tip LINK"),
+        (["view", "--urdf", "x", "--effectors", "hand"], "--effectors takes name=link pairs"),
         (["view", "--urdf", "missing.urdf", "--tip", "t", "--port", "0"], "missing.urdf"),
+        (["view", "--bvh", "missing.bvh", "--port", "0"], "missing.bvh"),
         (["view", "--code", "HHH", "--pose", "--solver", "ccd"], "ccd solves position targets"),
     ],
 )
@@ -246,3 +252,69 @@ def test_bench_runs_the_humanoid_with_mink_beside_it(tmp_path):
         assert mink["problem"] == "humanoid-position"
         assert mink["success_1e6"] >= 0.9 and mink["goals"] == 1000
         assert results["speedup_vs_mink_humanoid-position"]["ratio"] > 0
+
+
+TINY_BVH = """HIERARCHY
+ROOT hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT l_leg
+  {
+    OFFSET 0.1 -0.4 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    End Site
+    {
+      OFFSET 0 -0.4 0
+    }
+  }
+  JOINT r_leg
+  {
+    OFFSET -0.1 -0.4 0
+    CHANNELS 1 Xrotation
+    End Site
+    {
+      OFFSET 0 -0.4 0
+    }
+  }
+}
+MOTION
+Frames: 1
+Frame Time: 0.04
+0 0.9 0 0 0 0 5 0 0 -10
+"""
+
+
+def test_view_serves_a_bvh_skeleton_with_a_target_per_end_site_until_interrupted(tmp_path):
+    import urllib.request
+
+    path = tmp_path / "tiny.bvh"
+    path.write_text(TINY_BVH)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "jaxik", "view", "--bvh", str(path), "--port", "0", "--no-cache"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    lines: list[str] = []  # stdout, read aside: viser prints its banner first
+    threading.Thread(
+        target=lambda: lines.extend(iter(proc.stdout.readline, "")), daemon=True
+    ).start()
+
+    def ready():  # the line printed once the first frame has compiled
+        return next((x for x in lines if x.startswith("jaxik viewer: ")), None)
+
+    try:
+        assert wait_for(lambda: ready() or proc.poll() is not None, timeout=300), lines
+        line = ready()
+        assert line is not None and line.startswith("jaxik viewer: http://127.0.0.1:"), lines
+        assert "skeleton, effectors l_leg_end, r_leg_end, solver lm" in line
+        url = line.split()[2]
+        with urllib.request.urlopen(url, timeout=30) as page:
+            assert page.status == 200
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130 and "interrupted; viewer stopped" in err
+    assert "Traceback" not in err

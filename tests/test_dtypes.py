@@ -30,7 +30,7 @@ SCRIPT = textwrap.dedent(
     out["fk_dtype"] = str(jk.forward(arm, jnp.ones(5) * 0.1).dtype)
     if "dls" in NAMES:  # the viewer's session in float32: a frame keeps the dtype
         s = jk.Session("BHP", solver="dls", max_steps=20)
-        s.move_target(np.asarray(jk.end_effector(s.arm, jnp.full((3, 3), 0.2))))
+        s.move_target(np.asarray(jk.end_effector(s.model, jnp.full((3, 3), 0.2))))
         s.step()
         out["session"] = [str(s.q.dtype), s.error]
     print(json.dumps(out))

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import jaxik as jk
-from helpers import key, numpy_all_within, numpy_effector, numpy_frames, numpy_tree
+from helpers import fork, key, numpy_all_within, numpy_effector, numpy_frames, numpy_tree
 from jaxik._kinematics import lanes
 
 pytestmark = pytest.mark.xdist_group("fabrik")
@@ -138,9 +138,8 @@ def test_fabrik_solves_most_of_a_trees_goals_within_its_limits():
     # sub-bases: the root's two branches pull their joints to the centroid of where each
     # puts them (goals from FK of random poses, scored by the NumPy FK; limits by the
     # NumPy check)
-    from test_ccd import _fork
 
-    body = _fork(root_limit=1.5)
+    body = fork(root_limit=1.5)
     poses = jax.vmap(jk.random_pose, in_axes=(0, None))(jax.random.split(key(4, 5), 48), body)
     goals = np.stack([numpy_tree(body, q)[0] for q in poses])
     sol = jk.solve_batch(body, goals, solver="fabrik")
@@ -152,7 +151,6 @@ def test_fabrik_solves_most_of_a_trees_goals_within_its_limits():
 
 
 def test_fabrik_refuses_a_tree_with_slides_or_a_free_root():
-    from test_ccd import _fork
 
     joints = [
         dict(name="root", parent=None, type="B"),
@@ -160,6 +158,6 @@ def test_fabrik_refuses_a_tree_with_slides_or_a_free_root():
         dict(name="b", parent="root", type="H", offset=(-0.3, 0, 0), axis=(0, 0, 1)),
     ]
     body = jk.Skeleton.build(joints, {"l": ("a", (0.2, 0, 0)), "r": ("b", (-0.2, 0, 0))})
-    for model in (body, _fork(root="free")):
+    for model in (body, fork(root="free")):
         with pytest.raises(ValueError, match="pinned trees of hinges and balls"):
             jk.solve(model, np.zeros((2, 3)), solver="fabrik")

@@ -1,6 +1,7 @@
 """The viewer's logic through its Python API (`Session`), no browser and no server."""
 
 import math
+import re
 
 import jax
 import jax.numpy as jnp
@@ -9,7 +10,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import jaxik as jk
-from helpers import URDF_SAMPLE, key, numpy_effector, numpy_tip_pose
+from helpers import URDF_SAMPLE, fork, key, numpy_effector, numpy_tip_pose, numpy_tree
 from jaxik._batching import compile_count
 from jaxik._viewer.session import JointSpec, Session, arm_from_specs
 
@@ -63,7 +64,7 @@ def test_target_moves_the_arm_and_edits_do_not_recompile():
         if not s.step():
             break
     assert compile_count("live_frame") == traces  # types, limits, λ, steps are data
-    assert bool(jk.within_limits(s.arm, s.q))
+    assert bool(jk.within_limits(s.model, s.q))
     assert abs(float(s.q[0, 0])) <= math.pi / 2 + 1e-12
     assert s.error < 0.1  # λ = 0.3 and the new link: near, not necessarily exact
 
@@ -122,7 +123,7 @@ def test_poses_stay_within_limits_and_finite(code, limited, seed):
         s.move_target(g)
         s.step()
         assert np.isfinite(np.asarray(s.q)).all() and np.isfinite(s.positions).all()
-        assert bool(jk.within_limits(s.arm, s.q, slack=1e-9))
+        assert bool(jk.within_limits(s.model, s.q, slack=1e-9))
 
 
 def test_keys_and_replay_in_joint_and_task_space():
@@ -141,13 +142,13 @@ def test_keys_and_replay_in_joint_and_task_space():
     assert m.q.shape == (12, 3, 3)
     np.testing.assert_allclose(m.q[0], start, atol=1e-12)
     np.testing.assert_allclose(m.q[-1], end, atol=1e-12)
-    assert all(bool(jk.within_limits(s.arm, q, slack=1e-9)) for q in m.q)
+    assert all(bool(jk.within_limits(s.model, q, slack=1e-9)) for q in m.q)
     np.testing.assert_allclose(s.q, start, atol=1e-12)  # the replay shows frame 0
     s.show(11)
     np.testing.assert_allclose(s.q, end, atol=1e-12)
     np.testing.assert_allclose(s.goal, s.effector, atol=1e-12)  # the target rides along
     m = s.replay("task")
-    e_end = np.asarray(jk.end_effector(s.arm, jnp.asarray(end)))
+    e_end = np.asarray(jk.end_effector(s.model, jnp.asarray(end)))
     np.testing.assert_allclose(m.goals[-1], e_end, atol=1e-12)
     assert float(m.error[-1]) <= 1e-6  # the last task frame reaches the end key
     s.set_joint(0, type="H")
@@ -160,7 +161,7 @@ def test_reset_returns_to_the_default_pose_and_clears_keys():
     s.move_target(_reachable("HPH", 6))
     s.store_start()
     s.reset()
-    np.testing.assert_allclose(s.q, s.arm.default_pose())
+    np.testing.assert_allclose(s.q, s.model.default_pose())
     assert s.error == 0.0 and s.start is None and s.motion is None
     assert s.step() is False  # nothing to do: no frame is solved
 
@@ -220,19 +221,21 @@ def test_a_swing_twist_ball_joint_is_the_arm_the_spec_says_and_shares_the_frame(
     s.step()
     traces = dict(_batching.TRACES)
     s.set_joint(1, ball_kind="swing-twist", swing_limit=30.0, twist_lower=-10.0, twist_upper=45.0)
-    np.testing.assert_allclose(s.arm.swing_limit[1], np.radians(30.0))
-    np.testing.assert_allclose([s.arm.twist_lower[1], s.arm.twist_upper[1]], np.radians([-10, 45]))
-    assert np.isinf(s.arm.ball_limit[1])
+    np.testing.assert_allclose(s.model.swing_limit[1], np.radians(30.0))
+    twist = [s.model.twist_lower[1], s.model.twist_upper[1]]
+    np.testing.assert_allclose(twist, np.radians([-10, 45]))
+    assert np.isinf(s.model.ball_limit[1])
     s.move_target([1.5, 1.0, 0.8])
     for _ in range(20):
         s.step()
-        assert bool(jk.within_limits(s.arm, s.q, slack=1e-9))
+        assert bool(jk.within_limits(s.model, s.q, slack=1e-9))
     assert _batching.TRACES == traces  # no new compile for the new kind of limit
 
 
 def _sample_session(**kwargs) -> Session:
     """A fixed URDF arm (every joint kind of the parser) with a pose target."""
-    return Session(arm=jk.Arm.from_urdf(URDF_SAMPLE, tip="tool"), pose=True, solver="dls", **kwargs)
+    arm = jk.Arm.from_urdf(URDF_SAMPLE, tip="tool")
+    return Session(model=arm, pose=True, solver="dls", **kwargs)
 
 
 def _sample_target(s: Session, seed: int) -> np.ndarray:
@@ -240,13 +243,13 @@ def _sample_target(s: Session, seed: int) -> np.ndarray:
     pose moved by up to 0.3 per joint, within limits (a 4-joint arm cannot reach most
     poses: a far one may leave DLS in a local minimum of the pose error)."""
     step = jax.random.uniform(key(seed), s.q.shape, s.dtype, -0.3, 0.3)
-    return numpy_tip_pose(s.arm, jk.project(s.arm, s.q + step.at[:, 1:].set(0.0)))
+    return numpy_tip_pose(s.model, jk.project(s.model, s.q + step.at[:, 1:].set(0.0)))
 
 
 def test_a_pose_target_on_a_urdf_arm_is_reached_in_an_independent_fk():
     s = _sample_session(max_steps=20, frames=6)
     assert not s.editable and s.code == "HPHH"
-    np.testing.assert_allclose(s.goal_rotation, s.tip_rotation)  # reset: the target on the tip
+    np.testing.assert_allclose(s.goal_rotation, s.effector_rotation)  # reset: the target on the tip
     assert s.orientation_error == pytest.approx(0.0, abs=1e-7)
     for seed in (11, 12):
         T = _sample_target(s, seed)
@@ -254,21 +257,21 @@ def test_a_pose_target_on_a_urdf_arm_is_reached_in_an_independent_fk():
         for _ in range(40):
             if not s.step():
                 break
-        reached = numpy_tip_pose(s.arm, s.q)
+        reached = numpy_tip_pose(s.model, s.q)
         assert np.linalg.norm(reached[:3, 3] - T[:3, 3]) <= 1e-6, seed
         cos = (np.trace(T[:3, :3] @ reached[:3, :3].T) - 1.0) / 2.0
         assert math.acos(min(cos, 1.0)) <= 2e-6, seed
         assert s.orientation_error == pytest.approx(math.acos(min(cos, 1.0)), abs=1e-6)
-        assert bool(jk.within_limits(s.arm, s.q, slack=1e-9))
+        assert bool(jk.within_limits(s.model, s.q, slack=1e-9))
         (s.store_start if seed == 11 else s.store_end)()
     m = s.replay("task")  # the tip pose moves between the keys' (position and orientation)
     assert m.goals.shape == (6, 4, 4) and m.effector.shape == (6, 4, 4)
-    np.testing.assert_allclose(m.goals[0], numpy_tip_pose(s.arm, s.start.q), atol=1e-9)
-    np.testing.assert_allclose(m.goals[-1], numpy_tip_pose(s.arm, s.end.q), atol=1e-9)
+    np.testing.assert_allclose(m.goals[0], numpy_tip_pose(s.model, s.start.q), atol=1e-9)
+    np.testing.assert_allclose(m.goals[-1], numpy_tip_pose(s.model, s.end.q), atol=1e-9)
     # a 4-joint arm cannot follow the interpolated poses exactly: each frame's error is
     # the pose residual's norm √(d² + θ²) in the NumPy FK, and the last frame reaches the key
     for q, goal, error in zip(m.q, np.asarray(m.goals), m.error, strict=True):
-        T = numpy_tip_pose(s.arm, q)
+        T = numpy_tip_pose(s.model, q)
         cos = (np.trace(goal[:3, :3] @ T[:3, :3].T) - 1.0) / 2.0
         d, theta = np.linalg.norm(goal[:3, 3] - T[:3, 3]), math.acos(np.clip(cos, -1.0, 1.0))
         assert float(error) == pytest.approx(math.hypot(d, theta), abs=1e-6)
@@ -288,10 +291,82 @@ def test_a_fixed_arm_and_a_pose_target_reject_what_does_not_apply():
         s.move_target(s.goal, np.diag([1.0, 1.0, -1.0]))
     with pytest.raises(ValueError, match="3×3 matrix"):
         s.move_target(s.goal, np.eye(4))
-    assert s.solver_name == "dls" and np.allclose(s.goal_rotation, s.tip_rotation)
+    assert s.solver_name == "dls" and np.allclose(s.goal_rotation, s.effector_rotation)
     with pytest.raises(ValueError, match="has no orientation"):
         Session("HHH").move_target(np.zeros(3), np.eye(3))
     with pytest.raises(ValueError, match="not a stacked batch"):
-        Session(arm=jk.stack_arms([jk.Arm.from_code("HH")] * 2))
-    with pytest.raises(ValueError, match="a code or an arm, not both"):
-        Session("BHB", arm=s.arm)
+        Session(model=jk.stack_arms([jk.Arm.from_code("HH")] * 2))
+    with pytest.raises(ValueError, match="a code or a model, not both"):
+        Session("BHB", model=s.model)
+
+
+def _settle(s: Session, frames: int = 60) -> None:
+    for _ in range(frames):
+        if not s.step():
+            return
+
+
+def test_a_skeleton_has_one_target_per_effector_and_a_named_move_keeps_the_others():
+    body = fork()
+    s = Session(model=body, solver="lm", max_steps=20, frames=6)
+    assert s.effector_names == ("left", "right") and s.goal.shape == (2, 3)
+    np.testing.assert_allclose(s.goal, numpy_tree(body, np.asarray(s.q))[0], atol=1e-12)
+    # both targets at a pose near the default (the NumPy FK, not the session's kernel)
+    nudge = jax.random.uniform(key(21), s.q.shape, s.dtype, -0.4, 0.4)
+    qa = np.asarray(jk.project(body, s.q + nudge))
+    s.move_target(numpy_tree(body, qa)[0])
+    _settle(s)
+    reached = numpy_tree(body, np.asarray(s.q))[0]
+    assert np.abs(reached - s.goal).max() <= 1e-6 and s.error <= 1e-6
+    np.testing.assert_allclose(s.errors, np.linalg.norm(reached - s.goal, axis=1), atol=1e-12)
+    assert bool(jk.within_limits(body, s.q, slack=1e-9))
+    s.store_start()
+    # the right branch alone moves (joints r, r_ball): the left target stays where it was
+    qb = qa.copy()
+    qb[3:] = np.asarray(jk.project(body, jnp.asarray(qa) + 0.3))[3:]
+    left = s.goal[0].copy()
+    s.move_target({"right": numpy_tree(body, qb)[0][1]})
+    np.testing.assert_array_equal(s.goal[0], left)
+    _settle(s)
+    reached = numpy_tree(body, np.asarray(s.q))[0]
+    assert np.abs(reached - numpy_tree(body, qb)[0]).max() <= 1e-6
+    s.store_end()
+    m = s.replay("task")  # every effector's target moves from the start key's to the end's
+    assert m.goals.shape == (6, 2, 3) and m.effector.shape == (6, 2, 3)
+    np.testing.assert_allclose(m.goals[0], numpy_tree(body, s.start.q)[0], atol=1e-9)
+    np.testing.assert_allclose(m.goals[-1], numpy_tree(body, s.end.q)[0], atol=1e-9)
+    np.testing.assert_allclose(m.goals[:, 0], np.broadcast_to(left, (6, 3)), atol=2e-6)
+    for q, eff in zip(np.asarray(m.q), np.asarray(m.effector), strict=True):
+        np.testing.assert_allclose(eff, numpy_tree(body, q)[0], atol=1e-9)
+        assert bool(jk.within_limits(body, jnp.asarray(q), slack=1e-9))
+    s.show(3)
+    np.testing.assert_allclose(s.goal, m.goals[3])
+
+
+@pytest.mark.parametrize(
+    "goal, fragment",
+    [
+        ({"head": [0.0, 0.0, 0.0]}, "unknown effector(s) ['head']"),
+        (np.zeros(3), "one row per effector, shape (2, 3)"),
+        ({"left": [0.0, 0.0]}, "the target of 'left' must be 3 finite numbers"),
+        ({"left": [np.nan, 0.0, 0.0]}, "the target of 'left' must be 3 finite numbers"),
+        ("left", "one row per effector"),
+    ],
+)
+def test_a_skeletons_bad_targets_are_named_and_change_nothing(goal, fragment):
+    s = Session(model=fork(), solver="lm", max_steps=20)
+    before = s.goal.copy()
+    with pytest.raises(ValueError, match=re.escape(fragment)):
+        s.move_target(goal)
+    np.testing.assert_array_equal(s.goal, before)
+
+
+def test_the_solvers_offered_are_those_that_solve_the_model():
+    s = Session(model=fork(root="free"), solver="lm")
+    with pytest.raises(ValueError, match="fabrik cannot solve this model"):
+        s.set_solver("fabrik")  # FABRIK's trees are pinned
+    s.set_solver("ccd")
+    with pytest.raises(ValueError, match="an arm has one effector"):
+        Session("HHH").move_target({"tip": [0.0, 0.0, 0.0]})
+    with pytest.raises(ValueError, match="not a stacked batch"):
+        Session(model=jk.stack_arms([fork(), fork()]))

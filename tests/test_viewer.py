@@ -6,7 +6,16 @@ import numpy as np
 import pytest
 
 import jaxik as jk
-from helpers import URDF_SAMPLE, free_port, key, numpy_frames, numpy_tip_pose, wait_for
+from helpers import (
+    URDF_SAMPLE,
+    fork,
+    free_port,
+    key,
+    numpy_frames,
+    numpy_tip_pose,
+    numpy_tree,
+    wait_for,
+)
 from jaxik._so3 import exp
 from jaxik._viewer.server import Viewer, _matrix, _wxyz
 from jaxik._viewer.session import Session
@@ -51,7 +60,7 @@ def test_gui_edits_reach_the_session_and_errors_stay_in_the_gui(viewer):
     assert controls.swing_limit.visible and not controls.ball_limit.visible
     assert s.specs[1].ball_kind == "swing-twist" and viewer._cones[1][0] is not None
     controls.swing_limit.value = 45.0
-    assert abs(float(s.arm.swing_limit[1]) - np.radians(45.0)) < 1e-12
+    assert abs(float(s.model.swing_limit[1]) - np.radians(45.0)) < 1e-12
     controls.ball_kind.value = "angle"
     assert viewer._cones[1][0] is None and controls.ball_limit.visible
     controls.type.value = "P — prismatic"  # the new type's own limits, not the old ones
@@ -84,7 +93,7 @@ def test_target_drag_solves_and_the_loop_keeps_solving(viewer):
     with viewer._lock:  # hold the loop back to look at the first frame alone
         viewer.set_target(goal)
         assert s.last_steps == 1 and s.error > 1e-3
-    np.testing.assert_allclose(viewer._target.position, goal, atol=1e-6)
+    np.testing.assert_allclose(viewer._targets[0].position, goal, atol=1e-6)
     assert viewer.wait_still(timeout=20)  # the loop went on solving, frame by frame
     assert s.error <= s.tol
     np.testing.assert_allclose(viewer._links.points[-1, 1], s.effector, atol=1e-6)
@@ -130,7 +139,7 @@ def test_buttons_store_keys_and_play_the_replay(viewer):
 
 def test_a_urdf_arm_with_a_pose_target_turns_the_target_and_draws_the_joint_axes():
     arm = jk.Arm.from_urdf(URDF_SAMPLE, tip="tool")
-    v = Viewer(Session(arm=arm, pose=True, solver="dls", max_steps=20), port=free_port())
+    v = Viewer(Session(model=arm, pose=True, solver="dls", max_steps=20), port=free_port())
     try:
         s = v.session
         assert v.joint_controls == [] and "ccd" not in v.solver.options
@@ -140,12 +149,12 @@ def test_a_urdf_arm_with_a_pose_target_turns_the_target_and_draws_the_joint_axes
         q = jk.project(arm, s.q + nudge)
         T = numpy_tip_pose(arm, q)
         v.set_target(T[:3, 3], T[:3, :3])
-        np.testing.assert_allclose(_matrix(v._target.wxyz), T[:3, :3], atol=1e-12)
+        np.testing.assert_allclose(_matrix(v._targets[0].wxyz), T[:3, :3], atol=1e-12)
         assert v.wait_still(timeout=30) and v.last_error is None
         assert s.error <= 1e-6 and s.orientation_error <= 2e-6
         reached = numpy_tip_pose(arm, s.q)  # the tip's axes are drawn at the tip's pose
-        np.testing.assert_allclose(_matrix(v._effector.wxyz), reached[:3, :3], atol=1e-9)
-        assert "°" in v._label.text
+        np.testing.assert_allclose(_matrix(v._effectors[0].wxyz), reached[:3, :3], atol=1e-9)
+        assert "°" in v._labels[0].text
         # each joint's shape turns its own axis (a hinge's disc z, a slider's block y)
         # onto the joint's world axis, as the NumPy FK has it
         _, rotations = numpy_frames(arm, s.q)
@@ -155,10 +164,41 @@ def test_a_urdf_arm_with_a_pose_target_turns_the_target_and_draws_the_joint_axes
             np.testing.assert_allclose(_matrix(node.wxyz) @ shape_axis, world, atol=1e-9)
         # the rings turn the target: the client sends a new orientation, the arm follows
         turned = exp(jnp.asarray([0.0, 0.0, 0.15])) @ reached[:3, :3]
-        v._target.wxyz = _wxyz(np.asarray(turned))
+        v._targets[0].wxyz = _wxyz(np.asarray(turned))
         v._guarded(v._on_drag)
         np.testing.assert_allclose(s.goal_rotation, turned, atol=1e-12)
         assert v.wait_still(timeout=30) and v.last_error is None
+    finally:
+        v.close()
+
+
+def test_a_skeleton_gets_a_target_per_driven_effector_and_its_bones_drawn():
+    body = fork().replace(weights=[1.0, 0.0])  # the right effector free: no target
+    v = Viewer(Session(model=body, solver="lm", max_steps=20), port=free_port())
+    try:
+        s = v.session
+        assert v._targets[1] is None and v._targets[0] is not None
+        assert len(v._effectors) == 2 and v.up_axis == "+z"
+        # drag the left target (as the client would send it) to a pose a nudge away
+        q = np.asarray(jk.project(body, s.q + 0.3))
+        goal = numpy_tree(body, q)[0][0]
+        v._targets[0].position = tuple(goal)
+        v._guarded(lambda: v._on_drag(0))
+        assert v.wait_still(timeout=60) and v.last_error is None
+        ends, _ = numpy_tree(body, np.asarray(s.q))
+        assert np.linalg.norm(ends[0] - goal) <= 1e-6 and s.errors[1] == 0.0
+        np.testing.assert_allclose(v._effectors[0].position, ends[0], atol=1e-6)
+        assert v._labels[1].text == "" and "2 effectors" in v._status.content
+        # the bones: each joint's pivot to its parent's, each effector to its joint's
+        # pivot, where the NumPy FK puts them (a pivot: the effector less its point,
+        # turned by the joint's frame R_j = R_k·tipᵀ)
+        _, rots = numpy_tree(body, np.asarray(s.q))
+        frame = rots @ np.swapaxes(np.asarray(body.tips, np.float64), -1, -2)
+        pivots = ends - np.einsum("kij,kj->ki", frame, np.asarray(body.points, np.float64))
+        segments = np.asarray(v._links.points, np.float64)
+        assert segments.shape == (6, 2, 3)
+        np.testing.assert_allclose(segments[4:, 1], ends, atol=1e-5)  # float32 in viser
+        np.testing.assert_allclose(segments[4:, 0], pivots, atol=1e-5)
     finally:
         v.close()
 

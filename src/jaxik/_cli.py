@@ -206,11 +206,32 @@ def build_parser() -> argparse.ArgumentParser:
 
     vi = sub.add_parser("view", help="the interactive viewer in a web browser (viewer extra)")
     vi.add_argument("--code", default=None, help="arm code over H/P/B (default HHH)")
-    vi.add_argument("--urdf", default=None, help="view a URDF's chain instead (with --tip)")
-    vi.add_argument("--tip", default=None, help="the --urdf chain's tip link")
-    vi.add_argument("--base", default=None, help="the --urdf chain's base (default: its root)")
     vi.add_argument(
-        "--pose", action="store_true", help="the target is a full tip pose (turn it by its rings)"
+        "--urdf",
+        default=None,
+        help="view a URDF instead: its chain to --tip, or its tree with --effectors",
+    )
+    vi.add_argument("--tip", default=None, help="the --urdf chain's tip link")
+    vi.add_argument(
+        "--effectors",
+        type=_csv,
+        default=(),
+        help="the --urdf tree's effectors as name=link pairs, one target each",
+    )
+    vi.add_argument(
+        "--base", default=None, help="where the --urdf model starts (default: its root)"
+    )
+    vi.add_argument(
+        "--bvh", default=None, help="view a BVH file's skeleton, one target per End Site"
+    )
+    vi.add_argument(
+        "--pose", action="store_true", help="each target is a full pose (turn it by its rings)"
+    )
+    vi.add_argument(
+        "--up-axis",
+        choices=["+y", "+z"],
+        default=None,
+        help="the vertical (default: +y for --code, +z for --urdf, a --bvh file's tallest)",
     )
     vi.add_argument(
         "--solver", default=DEFAULT_SOLVER, help=f"live solver (default {DEFAULT_SOLVER})"
@@ -237,18 +258,10 @@ def _view(args) -> int:
     from ._viewer.session import Session
 
     check_address(args.host, args.port)
-    arm = None
-    if args.urdf is not None or args.tip is not None or args.base is not None:
-        if args.urdf is None or args.tip is None:
-            raise ValueError("--urdf FILE and --tip LINK go together (--base is optional)")
-        if args.code is not None:
-            raise ValueError("give --code or --urdf, not both")
-        from ._arm import Arm
-
-        arm = Arm.from_urdf(args.urdf, tip=args.tip, base=args.base)
+    model = _view_model(args)
     session = Session(
         args.code,
-        arm=arm,
+        model=model,
         pose=args.pose,
         solver=args.solver,
         max_steps=args.max_steps,
@@ -256,8 +269,42 @@ def _view(args) -> int:
         damping=args.damping,
         tol=args.tol,
     )
-    serve(session, args.host, args.port)
+    up_axis = args.up_axis
+    if up_axis is None and args.bvh is not None:
+        from ._viewer.server import tallest_axis
+
+        up_axis = tallest_axis(session)
+    serve(session, args.host, args.port, up_axis)
     return 0
+
+
+def _view_model(args):
+    """The model ``jaxik view`` shows: None (the report's arm, ``--code``), a URDF's chain
+    (``--urdf --tip``) or tree (``--urdf --effectors``), or a BVH file's skeleton."""
+    given = [flag for flag, v in (("--code", args.code), ("--urdf", args.urdf),
+                                  ("--bvh", args.bvh)) if v is not None]  # fmt: skip
+    if len(given) > 1:
+        raise ValueError(f"give one of --code, --urdf and --bvh, not {' and '.join(given)}")
+    if args.urdf is None and (args.tip is not None or args.base is not None or args.effectors):
+        raise ValueError("--tip, --effectors and --base describe a --urdf FILE")
+    if args.bvh is not None:
+        from ._skeleton import Skeleton
+
+        return Skeleton.from_bvh(args.bvh)[0]
+    if args.urdf is None:
+        return None
+    if (args.tip is None) == (not args.effectors):
+        raise ValueError(
+            "--urdf FILE takes --tip LINK (a chain) or --effectors name=link,... (a tree)"
+        )
+    if args.tip is not None:
+        from ._arm import Arm
+
+        return Arm.from_urdf(args.urdf, tip=args.tip, base=args.base)
+    from ._skeleton import Skeleton
+    from ._urdf import effector_links
+
+    return Skeleton.from_urdf(args.urdf, effectors=effector_links(args.effectors), base=args.base)
 
 
 def _sweep(args) -> int:

@@ -292,3 +292,12 @@ def parse(source, *, tip: str, base: str | None = None) -> Chain:
         base=np.asarray(joints[0]["offset"]),
         tip=tree.tips[0],
     )
+
+
+def effector_links(items) -> dict[str, str]:
+    """The CLI's ``--effectors name=link,...`` as a mapping, or a ValueError naming the
+    item that is not one name=link pair."""
+    for item in items:
+        if item.count("=") != 1 or not all(item.split("=")):
+            raise ValueError(f"--effectors takes name=link pairs, got {item!r}")
+    return dict(item.split("=") for item in items)

@@ -105,6 +105,8 @@ WORDS: dict[str, str] = {
     "clip": "a BVH motion: a file (jaxik retarget), or Skeleton.from_bvh's Clip",
     "onto": "the skeleton a clip is retargeted onto: a .bvh or .urdf file (CLI)",
     "urdf": "a URDF file (CLI)",
+    "bvh": "a BVH file (CLI)",
+    "up_axis": "the viewer's vertical world axis: '+y' or '+z'",
     "index": "a joint's (or a frame's) index",
     "dtype": "float32 or float64",
     "dtypes": "several dtypes",
@@ -129,7 +131,8 @@ WORDS: dict[str, str] = {
     "converged": "error ≤ tol",
     "effector_errors": "each effector's own error ‖r_k‖, unweighted (Solution; 0 where free)",
     "result": "why the last attempt stopped (Result)",
-    "effector": "the tip's position (or pose) per frame",
+    "effector": "the effectors reached (per frame): the tip's position or pose; a "
+    "skeleton's one per effector",
     "key_error": "the IK error of a motion's keys",
     "key_converged": "whether a motion's keys converged",
     "positions": "joint positions p_0 … p_n (a skeleton's pivots, then its effectors)",

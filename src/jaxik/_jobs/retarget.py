@@ -26,6 +26,7 @@ from .._kinematics import chain, effector_positions, lanes
 from .._motion import follow
 from .._registry import SOLVERS
 from .._skeleton import Skeleton
+from .._urdf import effector_links
 from .._vocabulary import DEFAULT_SOLVER
 from .results import check_dtype, check_out, provenance, results_folder
 
@@ -53,9 +54,7 @@ class RetargetConfig:
             raise ValueError("a URDF target needs --effectors name=link,... (the clip's names)")
         if kind != "urdf" and self.effectors:
             raise ValueError("--effectors names a URDF target's links: give --onto FILE.urdf")
-        for item in self.effectors:
-            if item.count("=") != 1 or not all(item.split("=")):
-                raise ValueError(f"--effectors takes name=link pairs, got {item!r}")
+        effector_links(self.effectors)
 
 
 def _kind(onto: str | None) -> str | None:
@@ -73,8 +72,7 @@ def _target(config: RetargetConfig, source: Skeleton, dtype) -> Skeleton:
         return source
     if kind == "bvh":
         return Skeleton.from_bvh(config.onto, dtype=dtype)[0]
-    pairs = dict(item.split("=") for item in config.effectors)
-    return Skeleton.from_urdf(config.onto, effectors=pairs, dtype=dtype)
+    return Skeleton.from_urdf(config.onto, effectors=effector_links(config.effectors), dtype=dtype)
 
 
 def _root_point(skeleton: Skeleton) -> np.ndarray:

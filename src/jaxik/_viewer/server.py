@@ -1,10 +1,12 @@
-"""`jaxik view`: the report's interactive arm in a web browser, drawn with viser.
+"""`jaxik view`: the report's interactive arm, or a robot's chain or a skeleton, in a
+web browser, drawn with viser.
 
 The viewer owns no IK logic: it draws a `Session` (`session.py`) and forwards the
-user's edits to it. The target is a drag gizmo (with rotation rings for a pose target,
-its orientation drawn as a frame beside the tip's); each move solves one frame from the
-current pose, and a background loop keeps solving (30 frames a second) while the arm is
-still moving, so a Jacobian-transpose arm closes its gap once the target stops.
+user's edits to it. Each target is a drag gizmo — one per effector a target drives, with
+rotation rings for a pose target, its orientation drawn as a frame beside the
+effector's; each move solves one frame from the current pose, and a background loop
+keeps solving (30 frames a second) while the model is still moving, so a
+Jacobian-transpose arm closes its gap once the target stops.
 
 Every callback runs under one lock and inside a guard: an exception (a bad limit typed
 in, a replay without keys, a solver failure) is shown in the GUI's status line and
@@ -69,6 +71,32 @@ def _align(u: np.ndarray, v: np.ndarray) -> np.ndarray:
         return 2.0 * np.outer(n, n) - np.eye(3)
     K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]]) / s
     return np.eye(3) + s * K + (1 - c) * K @ K
+
+
+#: The world's vertical, as viser takes it, and its unit vector.
+UP_AXES = ("+y", "+z")
+_UP = {"+y": np.array([0.0, 1.0, 0.0]), "+z": np.array([0.0, 0.0, 1.0])}
+
+
+def tallest_axis(session: Session) -> str:
+    """Of "+y" and "+z", the axis along which the session's model stands tallest at its
+    default pose: a BVH file's vertical (y by convention; z where the file was written
+    from a z-up model)."""
+    p = session.positions
+    return "+y" if np.ptp(p[:, 1]) >= np.ptp(p[:, 2]) else "+z"
+
+
+def _extent(session: Session, up_axis: str) -> tuple[float, np.ndarray, float]:
+    """A fixed model's size at its default pose: the farthest a joint or an effector is
+    from the first pivot (an arm: its reach), the centre of its box, and the height of
+    its lowest point along ``up_axis`` (where the grid goes)."""
+    p = session.positions
+    if session.effector_names is None:
+        reach = float(session.model.reach())  # type: ignore[attr-defined]
+        return reach, np.zeros(3), 0.0
+    up = _UP[up_axis]
+    reach = max(float(np.linalg.norm(p - p[0], axis=1).max()), 1e-9)
+    return reach, (p.min(0) + p.max(0)) / 2.0, float((p @ up).min())
 
 
 #: The axis of each joint shape as viser draws it: a hinge's disc about z, a slider's
@@ -170,9 +198,11 @@ def _label(joint_type: str) -> str:
 class Viewer:
     """A viser server showing ``session``: ``Viewer(Session("BHH"), port=8080)``.
 
-    ``url`` is the address to open; `set_target` moves the target from Python (as a
+    ``url`` is the address to open; `set_target` moves the targets from Python (as a
     drag would); `close` stops the loop and the server. The GUI's buttons call the
     methods of the same names (`store_start`, `store_end`, `play`, `reset`).
+    ``up_axis`` is the world's vertical ("+y" or "+z"; default: "+y" for the report's
+    arm, "+z" for a fixed model, as in a URDF; a BVH file's is "+y").
     """
 
     def __init__(
@@ -182,12 +212,18 @@ class Viewer:
         port: int = 8080,
         *,
         rate: float = 30.0,
+        up_axis: str | None = None,
         log: Callable[[str], Any] | None = None,
     ):
         viser = _import_viser()
         port = check_address(host, port)
         if not rate > 0:
             raise ValueError(f"rate must be > 0 frames per second, got {rate!r}")
+        if up_axis is None:
+            up_axis = "+y" if session.editable else "+z"
+        if up_axis not in UP_AXES:
+            raise ValueError(f"up_axis must be one of {UP_AXES}, got {up_axis!r}")
+        self.up_axis = up_axis
         self.session = session
         self._log = log or (lambda text: print(text, file=sys.stderr))
         self._lock = threading.RLock()
@@ -218,54 +254,83 @@ class Viewer:
     # -- scene -----------------------------------------------------------------------
     def _build_scene(self) -> None:
         scene, s = self.server.scene, self.session
-        if s.specs is not None:  # the report's arm, y up
+        if s.specs is not None:  # the report's arm
             reach = sum(x.length + max(x.upper, 0.0) * (x.type == "P") for x in s.specs)
-            self._size = 1.0
-            scene.set_up_direction("+y")
-            scene.add_grid("/grid", width=2 * reach, height=2 * reach, plane="xz", cell_size=0.25)
-            self.server.initial_camera.position = (0.5 * reach, 0.8 * reach, 1.3 * reach)
-            self.server.initial_camera.look_at = (0.0, 0.35 * reach, 0.0)
-        else:  # a URDF arm: z up (REP 103); shapes scaled to its reach (the report's is 3)
-            reach = s.arm.reach()
-            self._size = reach / 3.0
-            scene.set_up_direction("+z")
-            cell = 10.0 ** math.floor(math.log10(reach / 4.0))
-            scene.add_grid("/grid", width=2 * reach, height=2 * reach, plane="xy", cell_size=cell)
-            self.server.initial_camera.position = (1.3 * reach, 0.6 * reach, 0.8 * reach)
-            self.server.initial_camera.look_at = (0.0, 0.0, 0.35 * reach)
+            self._size, low, centre = 1.0, 0.0, np.zeros(3)
+        else:  # a fixed model: shapes scaled to its size (the report's arm reaches 3)
+            reach, centre, low = _extent(s, self.up_axis)
+            self._size = reach / 3.0 if s.effector_names is None else reach / 5.0
+        up = _UP[self.up_axis]
+        scene.set_up_direction(self.up_axis)
+        cell = 0.25 if s.specs is not None else 10.0 ** math.floor(math.log10(reach / 4.0))
+        grid = "xz" if self.up_axis == "+y" else "xy"
+        scene.add_grid("/grid", width=2 * reach, height=2 * reach, plane=grid, cell_size=cell,
+                       position=tuple(low * up))  # fmt: skip
+        side, depth = np.eye(3)[0], _UP["+z" if self.up_axis == "+y" else "+y"]
+        if s.specs is not None:  # the camera: in front of the model, a little above
+            view = 0.5 * side + 0.8 * up + 1.3 * depth
+        elif s.effector_names is None:
+            view = 1.3 * side + 0.6 * depth + 0.8 * up
+        else:  # a skeleton: a whole body in view
+            view = 0.9 * side + 0.4 * up + 1.6 * depth
+        self.server.initial_camera.position = tuple(centre + reach * view)
+        self.server.initial_camera.look_at = tuple(
+            centre + 0.35 * reach * up * (s.specs is not None)
+        )
         size = self._size
         self._links = scene.add_line_segments(
-            "/arm/links", self._segments(), colors=(70, 70, 80), thickness=0.06
+            "/model/links", self._segments(), colors=(70, 70, 80), thickness=0.06 * size
         )
         self._joints: list[Any] = []
         self._cones: dict[int, tuple[Any, Any]] = {}  # joint: (mesh, the swing it shows)
         self._joint_code = ""
         self.keys: dict[str, Any] = {}  # ghost line segments of the stored keys
         self._key_shown: dict[str, Any] = {}
-        self._effector = scene.add_icosphere(
-            "/arm/effector", radius=0.07 * size, color=(30, 30, 30), position=s.effector
-        )
-        self._label = scene.add_label(
-            "/arm/effector/error", "", position=(0.08 * size, 0.08 * size, 0.0)
-        )
-        pose = s.goal_rotation is not None
-        self._target = scene.add_transform_controls(
-            "/target",
-            scale=0.35 * size,
-            disable_rotations=not pose,
-            position=s.goal,
-            wxyz=(1.0, 0.0, 0.0, 0.0) if s.goal_rotation is None else _wxyz(s.goal_rotation),
-        )
-        scene.add_icosphere("/target/ball", radius=0.09 * size, color=(220, 30, 40))
-        if pose:  # the target's axes and the tip's: they coincide when the pose is reached
-            axes = dict(axes_length=0.3 * size, axes_radius=0.012 * size, origin_radius=0.0)
-            scene.add_frame("/target/axes", **axes)
-            scene.add_frame("/arm/effector/axes", **axes)
-        self._target.on_update(lambda _: self._guarded(self._on_drag))
+        ends = s.positions[len(s.rotations) :]
+        names = s.effector_names or ("tip",)
+        pose = s.pose
+        #: Per effector: its sphere, its error label, and its target's drag gizmo (None
+        #: for a free effector: a target would move nothing).
+        self._effectors: list[Any] = []
+        self._labels: list[Any] = []
+        self._targets: list[Any] = []
+        rotations = self._rows(s.goal_rotation) if pose else None
+        axes = dict(axes_length=0.3 * size, axes_radius=0.012 * size, origin_radius=0.0)
+        for e, name in enumerate(names):
+            node = f"/model/effector/{name}"
+            self._effectors.append(
+                scene.add_icosphere(node, radius=0.07 * size, color=(30, 30, 30), position=ends[e])
+            )
+            self._labels.append(
+                scene.add_label(f"{node}/error", "", position=(0.08 * size, 0.08 * size, 0.0))
+            )
+            if pose:  # the target's axes and the effector's coincide when the pose is reached
+                scene.add_frame(f"{node}/axes", **axes)
+            if e not in s.driven:
+                self._targets.append(None)
+                continue
+            target = scene.add_transform_controls(
+                f"/target/{name}",
+                scale=0.35 * size,
+                disable_rotations=not pose,
+                position=self._rows(s.goal)[e],
+                wxyz=(1.0, 0.0, 0.0, 0.0) if rotations is None else _wxyz(rotations[e]),
+            )
+            scene.add_icosphere(f"/target/{name}/ball", radius=0.09 * size, color=(220, 30, 40))
+            if pose:
+                scene.add_frame(f"/target/{name}/axes", **axes)
+            target.on_update(lambda _, e=e: self._guarded(lambda: self._on_drag(e)))
+            self._targets.append(target)
+
+    def _rows(self, x) -> np.ndarray:
+        """A session's per-effector value with the effector axis (an arm's one row too)."""
+        x = np.asarray(x)
+        return x[None] if self.session.effector_names is None else x
 
     def _segments(self, positions: np.ndarray | None = None) -> np.ndarray:
         p = (self.session.positions if positions is None else positions).astype(np.float32)
-        return np.stack([p[:-1], p[1:]], axis=1)
+        bones = np.asarray(self.session.bones)
+        return np.stack([p[bones[:, 0]], p[bones[:, 1]]], axis=1)
 
     def _draw_keys(self) -> None:
         """Thin ghosts of the stored start and end poses (while they fit the arm)."""
@@ -281,7 +346,7 @@ class Viewer:
                     f"/keys/{name}",
                     self._segments(key.positions),
                     KEY_COLORS[name],
-                    thickness=0.025,
+                    thickness=0.025 * self._size,
                 )
                 self._key_shown[name] = key
             elif not shown and node is not None:
@@ -307,7 +372,7 @@ class Viewer:
                     node = self.server.scene.add_icosphere(name, 0.13 * size, color)
                 self._joints.append(node)
             self._joint_code = s.code
-        axes = np.asarray(s.arm.axes, np.float64)
+        axes = np.asarray(s.model.axes, np.float64)
         for i, node in enumerate(self._joints):  # a joint's shape turns with it
             turn = np.eye(3)
             if s.code[i] in _SHAPE_AXIS:  # the shape's axis onto the joint's (local) axis
@@ -349,24 +414,41 @@ class Viewer:
                 node.remove()
 
     def redraw(self) -> None:
-        """Draw the session's state: arm, effector, target, error and status."""
+        """Draw the session's state: the model, its effectors, the targets, the errors
+        and the status."""
         s = self.session
         self._links.points = self._segments()
         self._draw_joints()
         self._draw_keys()
-        self._effector.position = s.effector
-        if not np.allclose(self._target.position, s.goal):
-            with self._quiet():
-                self._target.position = s.goal
-        error = f"error {s.error:.2e}"
-        if s.goal_rotation is not None:
-            self._effector.wxyz = _wxyz(s.tip_rotation)
-            if not np.allclose(_matrix(self._target.wxyz), s.goal_rotation, atol=1e-9):
+        goals, ends = self._rows(s.goal), self._rows(s.effector)
+        errors = s.errors
+        angles = s.orientation_errors
+        for e, (node, label, target) in enumerate(
+            zip(self._effectors, self._labels, self._targets, strict=True)
+        ):
+            node.position = ends[e]
+            text = f"{errors[e]:.2e}"
+            if angles is not None:
+                node.wxyz = _wxyz(self._rows(s.effector_rotation)[e])
+                text += f" · {math.degrees(angles[e]):.2g}°"
+            label.text = "" if target is None else text
+            if target is None:
+                continue
+            if not np.allclose(target.position, goals[e]):
                 with self._quiet():
-                    self._target.wxyz = _wxyz(s.goal_rotation)
+                    target.position = goals[e]
+            if angles is not None:
+                R = self._rows(s.goal_rotation)[e]
+                if not np.allclose(_matrix(target.wxyz), R, atol=1e-9):
+                    with self._quiet():
+                        target.wxyz = _wxyz(R)
+        error = f"error {s.error:.2e}"
+        if angles is not None:
             error += f" · {math.degrees(s.orientation_error or 0.0):.2g}°"
-        self._label.text = error
-        status = f"**{s.code}** · {s.solver_name} · {error} · {s.last_steps} step(s) last frame"
+        what = (
+            s.code if s.effector_names is None else f"{s.code} ({len(s.effector_names)} effectors)"
+        )
+        status = f"**{what}** · {s.solver_name} · {error} · {s.last_steps} step(s) last frame"
         if self.last_error is not None:
             status = f"**⚠ {self.last_error}**\n\n{status}"
         self._status.content = status
@@ -377,12 +459,15 @@ class Viewer:
         legend = " · ".join(
             f"<span style='color:rgb{COLORS[t]}'>●</span> {_NAMES[t]}" for t in CODE
         )
-        drag = "drag the red target (its rings turn it)" if s.pose else "drag the red target"
+        drag = "drag the red target" + ("s" if len(s.driven) > 1 else "")
+        drag += " (the rings turn them)" if s.pose else ""
         gui.add_markdown(f"**jaxik** — {drag}.  \n{legend}")
         self._status = gui.add_markdown("")
         self.joint_controls: list[_JointControls] = []
         if s.specs is None:
-            gui.add_markdown(f"{s.arm.n_joints} joints from the arm's file (not editable here).")
+            gui.add_markdown(
+                f"{s.model.n_joints} joints from the model's file (not editable here)."
+            )
         for i, spec in enumerate(s.specs or ()):
             with gui.add_folder(f"Joint {i + 1}", expand_by_default=i == 0):
                 controls = _JointControls(gui, spec)
@@ -392,7 +477,7 @@ class Viewer:
                 )
             self.joint_controls.append(controls)
         with gui.add_folder("Solver"):
-            offered = live_solvers(s.pose)
+            offered = live_solvers(s.pose, s.model)
             self.solver = gui.add_dropdown("solver", offered, initial_value=s.solver_name)
             self.alpha = gui.add_number("α (jt)", s.alpha, min=1e-6, step=0.01)
             self.damping = gui.add_number("λ (dls)", s.damping, min=1e-6, step=0.01)
@@ -454,10 +539,16 @@ class Viewer:
             except Exception as exc:
                 self._log(f"jaxik view: redraw failed: {exc}")
 
-    def _on_drag(self) -> None:
+    def _on_drag(self, e: int = 0) -> None:
+        """Effector e's target was dragged (or turned)."""
         self._playing = False
-        rotation = _matrix(self._target.wxyz) if self.session.pose else None
-        self.session.move_target(np.asarray(self._target.position, np.float64), rotation)
+        s, target = self.session, self._targets[e]
+        goal: Any = np.asarray(target.position, np.float64)
+        rotation: Any = _matrix(target.wxyz) if s.pose else None
+        if s.effector_names is not None:
+            name = s.effector_names[e]
+            goal, rotation = {name: goal}, None if rotation is None else {name: rotation}
+        s.move_target(goal, rotation)
 
     def _on_joint(self, i: int) -> None:
         c, specs = self.joint_controls[i], self.session.specs
@@ -499,8 +590,9 @@ class Viewer:
 
     # -- actions (the GUI's buttons) ---------------------------------------------------
     def set_target(self, goal, rotation=None) -> None:
-        """Move the target to ``goal`` (and, for a pose target, turn it to ``rotation``,
-        3×3) and solve a frame, as a drag in the page would."""
+        """Move the target to ``goal`` (and, for a pose target, turn it to ``rotation``)
+        and solve a frame, as a drag in the page would: an arm's (3,) and (3, 3), a
+        skeleton's per effector or a dict of effector names (`Session.move_target`)."""
         self._guarded(lambda: self._set_target(goal, rotation))
 
     def _set_target(self, goal, rotation) -> None:
@@ -569,7 +661,7 @@ class Viewer:
         self.server.stop()
 
 
-def serve(session: Session, host: str, port: int) -> None:
+def serve(session: Session, host: str, port: int, up_axis: str | None = None) -> None:
     """Run the viewer until Ctrl-C (the CLI's `jaxik view`)."""
     t0 = time.perf_counter()
     if not is_loopback(host):
@@ -579,11 +671,13 @@ def serve(session: Session, host: str, port: int) -> None:
             file=sys.stderr,
             flush=True,
         )
-    viewer = Viewer(session, host, port)
+    viewer = Viewer(session, host, port, up_axis=up_axis)
     viewer.set_target(session.goal)  # compile the first frame before anyone drags
     busy = f" (port {port} was busy)" if port and viewer.server.get_port() != port else ""
+    names = session.effector_names
+    what = f"arm {session.code}" if names is None else f"skeleton, effectors {', '.join(names)}"
     print(
-        f"jaxik viewer: {viewer.url}{busy}  (arm {session.code}, solver "
+        f"jaxik viewer: {viewer.url}{busy}  ({what}, solver "
         f"{session.solver_name}, ready in {time.perf_counter() - t0:.1f} s; Ctrl-C stops)",
         flush=True,
     )

@@ -14,9 +14,12 @@ the current pose towards the target (`_motion.frame`), so the Jacobian transpose
 between target and effector shows while the target moves.
 
 A session holds either the report's editable arm (joint specs, ``Session("BHH")``) or a
-fixed arm — a URDF chain, ``Session(arm=Arm.from_urdf(...))`` — whose joints come from
-its file. With ``pose=True`` the target is a full tip pose (position and orientation:
-the packed goal of `_goal`) and only the solvers that take pose goals are offered.
+fixed model whose joints come from its file: a URDF chain,
+``Session(model=Arm.from_urdf(...))``, or a skeleton, ``Session(model=skeleton)``, with
+one target per effector. With ``pose=True`` each target is a full pose (position and
+orientation: the packed goal of `_goal`) and only the solvers that take pose goals are
+offered. The goal and what is reached are shaped as everywhere: an arm's (3,) (and
+(3, 3) rotations), a skeleton's (k, 3) (and (k, 3, 3)), in ``effector_names`` order.
 """
 
 import dataclasses
@@ -34,12 +37,14 @@ from .._arm import (
     DEFAULT_BALL_LIMIT,
     DEFAULT_HINGE_LIMITS,
     DEFAULT_PRISMATIC_LIMITS,
+    AbstractModel,
     Arm,
     _check_code,
     default_float,
 )
+from .._inputs import goal_input
 from .._joints import CODE
-from .._kinematics import frames
+from .._kinematics import effector_frames, frames, tree
 from .._limits import project
 from .._motion import Motion, animate, frame
 from .._registry import LIVE_SOLVERS, get_solver
@@ -146,21 +151,39 @@ def arm_from_specs(specs: Sequence[JointSpec], dtype=None) -> Arm:
     )
 
 
-def live_solvers(pose: bool) -> tuple[str, ...]:
-    """The live solvers for a position target, or (``pose``) the ones taking pose goals."""
-    return tuple(n for n in LIVE_SOLVERS if not pose or get_solver(n).pose_goals)
+def live_solvers(pose: bool, model: AbstractModel | None = None) -> tuple[str, ...]:
+    """The live solvers for a position target, or (``pose``) the ones taking pose goals;
+    with ``model``, only those that solve it (CCD and FABRIK have their own rules)."""
+    return tuple(
+        n for n in LIVE_SOLVERS if (not pose or get_solver(n).pose_goals) and _solves(n, model)
+    )
+
+
+def _solves(name: str, model: AbstractModel | None) -> bool:
+    if model is None:
+        return True
+    solver = get_solver(name)
+    try:
+        solver.check_model(tree(model))
+    except ValueError:
+        return False
+    return model.posture is None or solver.posture_term
 
 
 @eqx.filter_jit
 def _live_frame(solver, arm, goal, q, steps, tol):
     _batching.TRACES["live_frame"] = _batching.TRACES.get("live_frame", 0) + 1
     q1, _, taken = frame(solver, arm, goal, q, steps, tol)
-    return q1, taken, jnp.max(jnp.abs(q1 - q)), frames(arm, q1)
+    fr, ends = _frames_and_ends(arm, q1)
+    return q1, taken, jnp.max(jnp.abs(q1 - q)), fr, ends
 
 
-@eqx.filter_jit
-def _pose_frames(arm, q):
-    return frames(arm, q)
+def _frames_and_ends(arm, q):
+    """The joint frames and every effector's pose (k, 4, 4) of one pose."""
+    return frames(arm, q), effector_frames(arm, arm.to_padded(q), True)
+
+
+_pose_frames = eqx.filter_jit(_frames_and_ends)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -174,16 +197,17 @@ class Key:
 
 
 class Session:
-    """The viewer's state: joint specs (None for a fixed ``arm``), the arm, its pose,
-    the target (a position, or with ``pose=True`` a tip pose), the solver and its
-    settings, stored key poses and the last replay. Every method validates its input
-    and raises ValueError before changing anything; the viewer shows the message."""
+    """The viewer's state: joint specs (None for a fixed ``model``), the model, its
+    pose, the goal (positions, or with ``pose=True`` poses: one per effector), the
+    solver and its settings, stored key poses and the last replay. Every method
+    validates its input and raises ValueError before changing anything; the viewer
+    shows the message."""
 
     def __init__(
         self,
         code: str | None = None,
         *,
-        arm: Arm | None = None,
+        model: AbstractModel | None = None,
         pose: bool = False,
         solver: str = DEFAULT_SOLVER,
         alpha: float = 0.05,
@@ -197,20 +221,36 @@ class Session:
             raise TypeError(f"pose must be True or False, got {pose!r}")
         self.pose = pose
         self.specs: tuple[JointSpec, ...] | None
-        if arm is None:
+        self.model: AbstractModel
+        if model is None:
             self.dtype = jnp.dtype(default_float() if dtype is None else dtype)
             codes = _check_code("HHH" if code is None else code)
             self.specs = tuple(JointSpec.default(CODE[t]) for t in codes)
-            self.arm = arm_from_specs(self.specs, self.dtype)
+            self.model = arm_from_specs(self.specs, self.dtype)
         else:
             if code is not None:
-                raise ValueError("give a code or an arm, not both")
-            if not isinstance(arm, Arm) or arm.joint_types.ndim != 1:
-                raise ValueError("arm must be one jaxik.Arm (not a stacked batch)")
-            self.dtype = jnp.dtype(arm.dtype if dtype is None else dtype)
-            if self.dtype != arm.dtype:
-                raise ValueError(f"dtype {self.dtype} does not match the arm's {arm.dtype}")
-            self.specs, self.arm = None, arm
+                raise ValueError("give a code or a model, not both")
+            if not isinstance(model, AbstractModel) or model.joint_types.ndim != 1:
+                raise ValueError(
+                    "model must be one jaxik.Arm or jaxik.Skeleton (not a stacked batch)"
+                )
+            self.dtype = jnp.dtype(model.dtype if dtype is None else dtype)
+            if self.dtype != model.dtype:
+                raise ValueError(f"dtype {self.dtype} does not match the model's {model.dtype}")
+            self.specs, self.model = None, model
+        view = tree(self.model)
+        #: The effectors' names (an arm's one tip: None) and which of them a target
+        #: drives (weight > 0; a free effector's target moves nothing).
+        self.effector_names: tuple[str, ...] | None = getattr(model, "effector_names", None)
+        k = len(view.effector_joints)
+        weights = np.ones(k) if self.effector_names is None else np.asarray(model.weights)  # type: ignore[union-attr]
+        self.driven = tuple(int(i) for i in np.flatnonzero(weights > 0))
+        n = len(view.parents)
+        #: The drawn bones: index pairs into ``positions`` (a joint's pivot and its
+        #: parent's; an effector and its joint's pivot).
+        self.bones = tuple((p, i) for i, p in enumerate(view.parents) if p >= 0) + tuple(
+            (j, n + e) for e, j in enumerate(view.effector_joints)
+        )
         self.solver_name, self.alpha, self.damping = DEFAULT_SOLVER, 0.05, 0.05
         self.max_steps, self.tol = 10, DEFAULT_TOL
         self.solver: AbstractSolver = get_solver(DEFAULT_SOLVER)
@@ -219,12 +259,12 @@ class Session:
         self.start: Key | None = None
         self.end: Key | None = None
         self.motion: Motion | None = None
-        self.q: Array = self.arm.default_pose()
-        self.positions: np.ndarray = np.zeros((self.arm.n_joints + 1, 3))
-        self.rotations: np.ndarray = np.zeros((self.arm.n_joints, 3, 3))
-        self.goal: np.ndarray = np.zeros(3)
-        #: The target's orientation (3, 3) when ``pose``, else None.
-        self.goal_rotation: np.ndarray | None = None
+        self.q: Array = self.home()
+        self.positions: np.ndarray = np.zeros((n + k, 3))
+        self.rotations: np.ndarray = np.zeros((n, 3, 3))
+        self._ends: np.ndarray = np.zeros((k, 4, 4))  # every effector's pose
+        self._goals: np.ndarray = np.zeros((k, 3))
+        self._goal_rotations: np.ndarray | None = None  # (k, 3, 3) when ``pose``
         self.last_steps = 0
         self._moved = False
         self.reset()
@@ -232,21 +272,38 @@ class Session:
     # -- what the viewer draws -----------------------------------------------------
     @property
     def code(self) -> str:
-        return "".join(CODE[int(t)] for t in np.asarray(self.arm.joint_types))
+        return "".join(CODE[int(t)] for t in np.asarray(self.model.joint_types))
 
     @property
     def editable(self) -> bool:
-        """Whether the joints can be edited (the report's arm; not a fixed URDF arm)."""
+        """Whether the joints can be edited (the report's arm; not a fixed model)."""
         return self.specs is not None
+
+    def _shown(self, x: np.ndarray) -> np.ndarray:
+        """Per-effector rows as the caller sees them: an arm's one, a skeleton's all."""
+        return x[0] if self.effector_names is None else x
+
+    @property
+    def goal(self) -> np.ndarray:
+        """The target positions: an arm's (3,), a skeleton's (k, 3)."""
+        return self._shown(self._goals)
+
+    @property
+    def goal_rotation(self) -> np.ndarray | None:
+        """The targets' orientations when ``pose`` ((3, 3), a skeleton's (k, 3, 3)),
+        else None."""
+        return None if self._goal_rotations is None else self._shown(self._goal_rotations)
 
     @property
     def effector(self) -> np.ndarray:
-        return self.positions[-1]
+        """Where the effectors are: an arm's tip (3,), a skeleton's (k, 3)."""
+        return self._shown(self._ends[:, :3, 3])
 
     @property
-    def tip_rotation(self) -> np.ndarray:
-        """The tip's orientation (3, 3): the last joint's rotation times ``arm.tip``."""
-        return self.rotations[-1] @ np.asarray(self.arm.tip, np.float64)
+    def effector_rotation(self) -> np.ndarray:
+        """The effectors' orientations (an arm's tip: the last joint's rotation times
+        ``tip``; (3, 3), a skeleton's (k, 3, 3))."""
+        return self._shown(self._ends[:, :3, :3])
 
     @property
     def moving(self) -> bool:
@@ -255,17 +312,32 @@ class Session:
         return self._moved
 
     @property
+    def errors(self) -> np.ndarray:
+        """Each effector's distance to its target (k,) (0 for a free effector)."""
+        d = np.linalg.norm(self._goals - self._ends[:, :3, 3], axis=1)
+        return np.where(np.isin(np.arange(len(d)), self.driven), d, 0.0)
+
+    @property
     def error(self) -> float:
-        """Distance from the end effector to the target."""
-        return float(np.linalg.norm(self.goal - self.effector))
+        """The largest distance from an effector to its target."""
+        return float(self.errors.max())
+
+    @property
+    def orientation_errors(self) -> np.ndarray | None:
+        """Each effector's angle (rad) to its target's orientation (pose only)."""
+        if self._goal_rotations is None:
+            return None
+        rel = self._goal_rotations @ np.swapaxes(self._ends[:, :3, :3], -1, -2)
+        cos = (np.trace(rel, axis1=-2, axis2=-1) - 1.0) / 2.0
+        angle = np.arccos(np.clip(cos, -1.0, 1.0))
+        return np.where(np.isin(np.arange(len(angle)), self.driven), angle, 0.0)
 
     @property
     def orientation_error(self) -> float | None:
-        """The angle (rad) between the tip's orientation and the target's (pose only)."""
-        if self.goal_rotation is None:
-            return None
-        rel = self.goal_rotation @ self.tip_rotation.T
-        return float(np.arccos(np.clip((np.trace(rel) - 1.0) / 2.0, -1.0, 1.0)))
+        """The largest angle (rad) between an effector's orientation and its target's
+        (pose only)."""
+        angles = self.orientation_errors
+        return None if angles is None else float(angles.max())
 
     # -- edits -----------------------------------------------------------------------
     def set_joint(
@@ -287,7 +359,7 @@ class Session:
         limits (unless given) and its default start value; the pose is projected onto
         the new limits. The compiled frame is reused (types and limits are data)."""
         if self.specs is None:
-            raise ValueError("this arm's joints come from its file; they cannot be edited here")
+            raise ValueError("this model's joints come from its file; they cannot be edited here")
         if not isinstance(index, int) or not 0 <= index < len(self.specs):
             raise ValueError(f"joint index must be 0…{len(self.specs) - 1}, got {index!r}")
         old = self.specs[index]
@@ -316,7 +388,7 @@ class Session:
         q = np.asarray(self.q).copy()
         if spec.type != old.type:
             q[index] = np.asarray(arm.default_pose())[index]
-        self.specs, self.arm = specs, arm
+        self.specs, self.model = specs, arm
         self.motion = None
         self._set_pose(project(arm, jnp.asarray(q, self.dtype)))
         self._moved = True
@@ -335,8 +407,10 @@ class Session:
         at error ≤ tol). α, λ, max_steps and tol are data: changing them does not
         recompile."""
         name = self.solver_name if name is None else name
-        offered = live_solvers(self.pose)
+        offered = live_solvers(self.pose, self.model)
         if name not in offered:
+            if name in live_solvers(self.pose):
+                raise ValueError(f"{name} cannot solve this model; choose one of {offered}")
             if name in LIVE_SOLVERS:
                 raise ValueError(f"{name} solves position targets only; choose one of {offered}")
             raise ValueError(f"unknown live solver {name!r}; choose one of {offered}")
@@ -357,59 +431,101 @@ class Session:
         self._moved = True
 
     def move_target(self, goal, rotation=None) -> None:
-        """Put the target at ``goal`` (3,) — and, for a pose target, its orientation at
-        ``rotation`` (3, 3; default: unchanged) — and solve one frame towards it."""
-        g = np.asarray(goal, dtype=np.float64)
-        if g.shape != (3,) or not np.isfinite(g).all():
-            raise ValueError(f"the target must be 3 finite numbers, got {goal!r}")
-        R = self.goal_rotation
+        """Put the target at ``goal`` — an arm's (3,); a skeleton's (k, 3), or a dict
+        from effector names to positions (3,) that moves only those targets — and, for
+        a pose target, its orientation at ``rotation`` ((3, 3); (k, 3, 3) or a dict;
+        default: unchanged), then solve one frame towards it."""
+        goals = self._rows("the target", goal, (3,), self._goals)
+        R = self._goal_rotations
         if rotation is not None:
             if not self.pose:
                 raise ValueError("a position target has no orientation (Session(pose=True))")
-            R = np.asarray(rotation, dtype=np.float64)
-            if R.shape != (3, 3) or not np.isfinite(R).all():
-                raise ValueError(f"the target's rotation must be a 3×3 matrix, got {rotation!r}")
-            T = np.eye(4)
-            T[:3, :3] = R
+            assert R is not None
+            R = self._rows("the target's rotation", rotation, (3, 3), R)
+            T = np.broadcast_to(np.eye(4), (len(R), 4, 4)).copy()
+            T[:, :3, :3] = R
             _goal.check_pose("the target's rotation", T, self.dtype)
-        self.goal, self.goal_rotation = g, R
+        self._goals, self._goal_rotations = goals, R
         self._moved = True
         self.step()
 
+    def _rows(self, what: str, x, shape: tuple[int, ...], old: np.ndarray) -> np.ndarray:
+        """``old`` (k, *shape) with the rows ``x`` gives: one array for an arm's one
+        effector, (k, *shape) for a skeleton's, or a dict of effector names. Finite and
+        of that shape, or a ValueError naming it."""
+        text = "3 finite numbers" if shape == (3,) else "a 3×3 matrix"
+        names = self.effector_names
+        if isinstance(x, dict):
+            if names is None:
+                raise ValueError(f"{what}: an arm has one effector; give {text}, not a dict")
+            unknown = sorted(str(key) for key in x if key not in names)
+            if unknown:
+                raise ValueError(f"{what}: unknown effector(s) {unknown}; these are {list(names)}")
+            rows = {names.index(key): v for key, v in x.items()}
+        elif names is None:
+            rows = {0: x}
+        else:
+            arr = np.asarray(x, np.float64) if _numeric(x) else None
+            if arr is None or arr.shape != (len(names), *shape):
+                raise ValueError(
+                    f"{what} must be one row per effector, shape {(len(names), *shape)}, or a "
+                    f"dict of effector names, got {x!r}"
+                )
+            rows = dict(enumerate(arr))
+        out = old.copy()
+        for i, v in rows.items():
+            row = np.asarray(v, np.float64) if _numeric(v) else None
+            if row is None or row.shape != shape or not np.isfinite(row).all():
+                label = what if names is None else f"{what} of {names[i]!r}"
+                raise ValueError(f"{label} must be {text}, got {v!r}")
+            out[i] = row
+        return out
+
     def _packed_goal(self) -> Array:
-        """The target as the driver takes it: (3,) or the packed pose (13,)."""
-        if self.goal_rotation is None:
-            return jnp.asarray(self.goal, self.dtype)
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = self.goal_rotation, self.goal
-        return jnp.asarray(_goal.pack(T, 1.0), self.dtype)  # type: ignore[arg-type]
+        """The goal as the driver takes it (`goal_input`): an arm's (3,) or packed pose
+        (13,), a skeleton's rows per effector with their weights."""
+        if self._goal_rotations is None:
+            goal = self._goals
+        else:
+            goal = np.broadcast_to(np.eye(4), (len(self._goals), 4, 4)).copy()
+            goal[:, :3, :3], goal[:, :3, 3] = self._goal_rotations, self._goals
+        goal = np.asarray(self._shown(goal), self.dtype)
+        return jnp.asarray(goal_input("the target", goal, self.solver, 1.0, self.model))
 
     def step(self) -> bool:
         """One frame: up to ``max_steps`` solver steps from the current pose towards the
         target. Returns whether the pose changed (False once converged or stalled)."""
         if not self._moved:  # nothing changed since a frame that did not move the arm
             return False
-        q, taken, change, fr = _live_frame(
+        q, taken, change, fr, ends = _live_frame(
             self.solver,
-            self.arm,
+            self.model,
             self._packed_goal(),
             self.q,
             jnp.asarray(self.max_steps, jnp.int32),
             jnp.asarray(self.tol, self.dtype),
         )
         self.q = q
-        self._read_frames(fr)
+        self._read_frames(fr, ends)
         self.last_steps = int(taken)
         self._moved = float(change) > 10 * float(jnp.finfo(self.dtype).eps)
         return self._moved
 
+    def home(self) -> Array:
+        """Where the session starts and `reset` returns: an arm's default pose (bent,
+        as the report's); a skeleton's rest pose, q = 0 projected onto its limits (a
+        BVH file's bind pose, a URDF's zero)."""
+        if self.effector_names is None:
+            return self.model.default_pose()
+        return project(self.model, jnp.zeros((self.model.n_joints, 3), self.dtype))
+
     def reset(self) -> None:
-        """The default pose with the target on its end effector; keys and replay cleared
-        (joint types, limits and solver settings are kept)."""
+        """The home pose (`home`) with each target on its effector; keys and replay
+        cleared (joint types, limits and solver settings are kept)."""
         self.start = self.end = self.motion = None
-        self._set_pose(self.arm.default_pose())
-        self.goal = self.effector.copy()
-        self.goal_rotation = self.tip_rotation.copy() if self.pose else None
+        self._set_pose(self.home())
+        self._goals = self._ends[:, :3, 3].copy()
+        self._goal_rotations = self._ends[:, :3, :3].copy() if self.pose else None
         self._moved = False
 
     # -- keys and replay ---------------------------------------------------------------
@@ -440,7 +556,7 @@ class Session:
         assert self.start is not None and self.end is not None
         self.frames = frames
         self.motion = animate(
-            self.arm,
+            self.model,
             jnp.asarray(self.start.q, self.dtype),
             jnp.asarray(self.end.q, self.dtype),
             frames,
@@ -463,22 +579,33 @@ class Session:
         if not 0 <= index < total:
             raise ValueError(f"frame index must be 0…{total - 1}, got {index}")
         self._set_pose(self.motion.q[index])
-        goal = np.asarray(self.motion.goals[index], np.float64)
-        if self.pose:  # a tip pose (4, 4)
-            self.goal, self.goal_rotation = goal[:3, 3].copy(), goal[:3, :3].copy()
+        shown = np.asarray(self.motion.goals[index], np.float64)
+        goal = shown.reshape((-1, 4, 4) if self.pose else (-1, 3))  # (k, …)
+        if self.pose:  # poses (k, 4, 4)
+            self._goals, self._goal_rotations = goal[:, :3, 3].copy(), goal[:, :3, :3].copy()
         else:
-            self.goal = goal
+            self._goals = goal.copy()
         self._moved = False
 
     def _set_pose(self, q) -> None:
         self.q = q
-        self._read_frames(_pose_frames(self.arm, q))
+        self._read_frames(*_pose_frames(self.model, q))
         self.last_steps = 0
 
-    def _read_frames(self, fr) -> None:
-        """Joint positions (n+1, 3) and the rotation after each joint (n, 3, 3)."""
+    def _read_frames(self, fr, ends) -> None:
+        """Joint positions (n + k, 3: the pivots, then the effectors; an arm's n + 1),
+        the rotation after each joint (n, 3, 3) and the effectors' poses (k, 4, 4)."""
         self.positions = np.asarray(fr.positions, np.float64)
         self.rotations = np.asarray(fr.rotations, np.float64)[1:]
+        self._ends = np.asarray(ends, np.float64)
+
+
+def _numeric(x) -> bool:
+    """Whether x reads as a float array (not a string, a dict or an object)."""
+    try:
+        return np.asarray(x).dtype.kind in "biuf"
+    except (TypeError, ValueError):
+        return False
 
 
 def _frames(frames) -> int:
