@@ -79,17 +79,19 @@ _UP = {"+y": np.array([0.0, 1.0, 0.0]), "+z": np.array([0.0, 0.0, 1.0])}
 
 
 def tallest_axis(session: Session) -> str:
-    """Of "+y" and "+z", the axis along which the session's model stands tallest at its
-    default pose: a BVH file's vertical (y by convention; z where the file was written
-    from a z-up model)."""
+    """Of "+y" and "+z", the axis along which the session's model stands tallest in its
+    current pose (a new session's: its rest pose): what `jaxik view --bvh` takes as a
+    BVH file's vertical (y by convention; z where the file was written from a z-up
+    model)."""
     p = session.positions
     return "+y" if np.ptp(p[:, 1]) >= np.ptp(p[:, 2]) else "+z"
 
 
 def _extent(session: Session, up_axis: str) -> tuple[float, np.ndarray, float]:
-    """A fixed model's size at its default pose: the farthest a joint or an effector is
-    from the first pivot (an arm: its reach), the centre of its box, and the height of
-    its lowest point along ``up_axis`` (where the grid goes)."""
+    """A fixed model's size in the session's current pose (when the scene is built: its
+    home): the farthest a joint or an effector is from the first pivot (an arm: its
+    reach), the centre of its box, and the height of its lowest point along ``up_axis``
+    (where the grid goes)."""
     p = session.positions
     if session.effector_names is None:
         reach = float(session.model.reach())  # type: ignore[attr-defined]
@@ -202,7 +204,7 @@ class Viewer:
     drag would); `close` stops the loop and the server. The GUI's buttons call the
     methods of the same names (`store_start`, `store_end`, `play`, `reset`).
     ``up_axis`` is the world's vertical ("+y" or "+z"; default: "+y" for the report's
-    arm, "+z" for a fixed model, as in a URDF; a BVH file's is "+y").
+    arm, "+z" for a fixed model, as in a URDF; `jaxik view --bvh` passes `tallest_axis`).
     """
 
     def __init__(
