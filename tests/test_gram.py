@@ -139,3 +139,49 @@ def test_a_skeletons_large_systems_are_arrays_and_agree_with_numpy():
     x = np.asarray(spd_solve(singular, jnp.ones((k, 2))))
     np.testing.assert_array_equal(x[:, 0], np.zeros(k))  # no pivot: no step
     np.testing.assert_allclose(x[:, 1], np.ones(k))
+
+
+def test_a_trees_products_add_only_its_non_zero_blocks_and_match_the_dense_ones():
+    """`_columns`: the humanoid's sparsity from its topology (a joint moves the rows of
+    the effectors below it), and JJᵀ, Jᵀv and Jz computed block by block from it,
+    against NumPy's dense products of the same columns with the other blocks zero — and
+    a value planted in a block no joint moves changes none of them."""
+    import jaxik as jk
+    from jaxik._kinematics import tree
+    from jaxik._solver._base import transpose_times
+    from jaxik._solver._columns import Columns, sparsity, times
+
+    view = tree(jk.humanoid())
+    moves = sparsity(view)
+    assert moves is not None
+    names = jk.humanoid().joint_names
+    ends = [names[j] for j in view.effector_joints]  # the joint each effector hangs from
+    assert ends == ["head", "l_wrist", "r_wrist", "l_ankle", "r_ankle"]
+    expect = {"pelvis": (0, 1, 2, 3, 4), "chest": (0, 1, 2), "neck": (0,), "l_elbow": (1,),
+              "r_shoulder": (2,), "l_knee": (3,), "r_hip": (4,)}  # fmt: skip
+    for joint, effectors in expect.items():  # by hand, from the humanoid's drawing
+        assert moves[names.index(joint)] == effectors
+    rng = np.random.default_rng(16)
+    n, K, lanes = len(moves), 5, 7
+    for r in (3, 6):  # position rows, pose rows
+        dense = rng.normal(size=(n, 3, K * r, lanes))
+        for i, m in enumerate(moves):
+            for k in range(K):
+                if k not in m:
+                    dense[i, :, k * r : (k + 1) * r] = 0.0
+        planted = dense.copy()
+        planted[names.index("l_knee"), :, 0:r] = 5.0  # the head's rows: no knee moves them
+        C = Columns(jnp.asarray(planted), moves)
+        v = rng.normal(size=(K * r, lanes))
+        z = rng.normal(size=(n, 3, lanes))
+        A = np.asarray(gram(C))
+        Jtv = np.asarray(transpose_times(C, jnp.asarray(v)))
+        Jz = np.asarray(times(C, jnp.asarray(z)))
+        for b in range(lanes):
+            J = dense[..., b].reshape(n * 3, K * r).T
+            np.testing.assert_allclose(A[..., b], J @ J.T, rtol=1e-12, atol=1e-12)
+            close = dict(rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(Jtv[..., b].reshape(-1), J.T @ v[:, b], **close)
+            np.testing.assert_allclose(Jz[:, b], J @ z[..., b].reshape(-1), **close)
+    chain = tree(jk.Arm.from_code("BHB"))
+    assert sparsity(chain) is None  # a chain: every joint moves its one effector

@@ -28,6 +28,7 @@ from .._jacobian import columns, heuristic_axes, retract
 from .._joints import BALL
 from .._kinematics import Lanes, chain, parent_rotation
 from .._limits import project
+from ._columns import Columns, parts, sparse_transpose_times, sparsity, times
 from ._gram import damped_solve, gram
 
 _JACOBIANS = ("analytic", "autodiff", "heuristic")
@@ -138,12 +139,16 @@ def _check_jacobian(method: str) -> None:
 
 
 def transpose_times(
-    C: Float[Array, "n 3 k ..."], v: Float[Array, "k ..."], reduce: bool = False
+    C: "Float[Array, 'n 3 k ...'] | Columns", v: Float[Array, "k ..."], reduce: bool = False
 ) -> Float[Array, "n 3 ..."]:
-    """Jᵀ v, with J given by its columns C (n, 3 slots, k, …): a sum of k products, or
-    with ``reduce`` one reduction over k (the rule: `_so3`'s docstring). Which one is
-    right depends on the step around it: the fixed-α Jᵀ step reads Jᵀe many times and
-    reduces; DLS, LM and SDLS read it once and add (measured: docs/performance.md)."""
+    """Jᵀ v, with J given by its columns C (n, 3 slots, k, …, or `Columns`): a sum of k
+    products, or with ``reduce`` one reduction over k (the rule: `_so3`'s docstring).
+    Which one is right depends on the step around it: the fixed-α Jᵀ step reads Jᵀe
+    many times and reduces; DLS, LM and SDLS read it once and add (measured:
+    docs/performance.md). A tree's adds only the rows each joint moves."""
+    C, moves = parts(C)
+    if moves is not None:
+        return sparse_transpose_times(C, moves, v)
     if reduce:
         return jnp.sum(C * v[None, None], axis=2)
     out = C[:, :, 0] * v[0]
@@ -152,9 +157,7 @@ def transpose_times(
     return out
 
 
-def tangent_at_rim(
-    arm: Lanes, y: Float[Array, "n 3 B"], Rs, dq: Float[Array, "n 3 B"], C: Float[Array, "n 3 k B"]
-) -> Float[Array, "n 3 k B"]:
+def tangent_at_rim(arm: Lanes, y: Float[Array, "n 3 B"], Rs, dq: Float[Array, "n 3 B"], C):
     """The columns C with each ball joint that sits on its angle limit |ω| = θmax and
     that the step dq pushes outward restricted to steps along the limit sphere: its
     radial direction r removed from its three columns (C ← C − r rᵀC over the slots).
@@ -172,12 +175,20 @@ def tangent_at_rim(
         unit = jnp.stack([_so3.mv(parent_rotation(arm, Rs, i), unit[i]) for i in range(y.shape[0])])
     out = rim & (jnp.sum(unit * dq, axis=1) > 0)
     unit = _barrier(jnp.where(out[:, None], unit, 0.0))
-    radial = jnp.sum(unit[:, :, None] * C, axis=1)
-    return C - unit[:, :, None] * radial[:, None]
+    values, moves = parts(C)
+    if moves is None:  # a chain's few columns: one fused reduction
+        radial = jnp.sum(unit[:, :, None] * values, axis=1)
+        values = values - unit[:, :, None] * radial[:, None]
+    else:  # a tree's many: the slots added, materialised once (`_columns`)
+        radial = unit[:, 0, None] * values[:, 0]
+        for s in range(1, values.shape[1]):
+            radial = radial + unit[:, s, None] * values[:, s]
+        values = _barrier(values - unit[:, :, None] * radial[:, None])
+    return Columns(values, moves) if isinstance(C, Columns) else values
 
 
 def posture_pull(
-    arm: Lanes, y: Float[Array, "n 3 B"], Rs, C: Float[Array, "n s k B"], held: Bool[Array, "n s B"]
+    arm: Lanes, y: Float[Array, "n 3 B"], Rs, C: Columns, held: Bool[Array, "n s B"]
 ) -> Float[Array, "n s B"]:
     """The posture term's step (`AbstractModel.with_posture`): N·z with z = W(q_ref ⊖ y)
     per joint — a ball's the world rotation δ that takes ω to ω_ref in `retract`'s
@@ -202,13 +213,13 @@ def posture_pull(
             rows.append(jnp.where(arm.joint_types[i] == BALL, ball, gap[i]))
         gap = jnp.stack(rows)
     z = jnp.where(held, 0.0, pull[:, None] * gap[:, :used])
-    C = jnp.where(held[:, :, None], 0.0, C)
+    C = C.zero_where(held)
     k = C.shape[2]
     A = gram(C)
-    trace = jnp.sum(C * C, axis=(0, 1, 2))
+    trace = jnp.sum(C.values * C.values, axis=(0, 1, 2))
     eps = 16 * jnp.finfo(y.dtype).eps * trace / k + jnp.finfo(y.dtype).tiny ** 0.5
     for _ in range(2):
-        z = z - transpose_times(C, damped_solve(A, jnp.sum(C * z[:, :, None], axis=(0, 1)), eps))
+        z = z - transpose_times(C, damped_solve(A, times(C, z), eps))
     return z
 
 
@@ -241,17 +252,17 @@ class AbstractDifferentialSolver(AbstractSolver):
                 checks.number(f"{name} ({what} of a step)", value, positive=True)
 
     @abc.abstractmethod
-    def direction(
-        self, C: Float[Array, "n s k B"], e: Float[Array, "k B"], state: Any
-    ) -> Float[Array, "n s B"]:
-        """The joint step Δq for the Jacobian's columns C and the (clamped) error e
-        (k = 3 rows, or 6 for a pose goal; for a position goal 6 with `spin_rows`), in
-        C's slot layout: s = 3 slots per joint, or 1 for an arm without balls (`move`).
+    def direction(self, C: Columns, e: Float[Array, "k B"], state: Any) -> Float[Array, "n s B"]:
+        """The joint step Δq for the Jacobian's columns C (`Columns`: with a tree's
+        static sparsity, which `gram` and `transpose_times` use) and the (clamped) error
+        e (k = 3 rows, or 6 for a pose goal; for a position goal 6 with `spin_rows`; a
+        skeleton's effectors stacked), in C's slot layout: s = 3 slots per joint, or 1
+        for an arm without balls (`move`).
         ``state`` is the solver's per-lane state for this step (what `step` hands to
         `move`: LM's damping factor, for one); a stateless rule ignores it."""
 
     def trial_direction(
-        self, C: Float[Array, "n s k B"], e: Float[Array, "k B"], state: Any
+        self, C: Columns, e: Float[Array, "k B"], state: Any
     ) -> Float[Array, "n s B"]:
         """The trial step whose signs pick the joints a step pushes against their limits
         (the active set, `move`): `direction` unless a solver has a cheaper stand-in."""
@@ -322,7 +333,8 @@ class AbstractDifferentialSolver(AbstractSolver):
         # pinned at 0): the step's linear algebra runs on those n columns, not on 3n of
         # which 2n are zero (XLA does not fold a float times a zero).
         used = 3 if arm.has_balls else 1
-        C, yu, lower, upper = C[:, :used], y[:, :used], arm.lower[:, :used], arm.upper[:, :used]
+        C = Columns(C[:, :used], sparsity(arm))
+        yu, lower, upper = y[:, :used], arm.lower[:, :used], arm.upper[:, :used]
         dq = self.trial_direction(C, e, state)
         # Active set, one pass: a joint at a box limit that the step pushes outward is
         # frozen (its column removed) and the step recomputed, so the other joints take
@@ -331,7 +343,7 @@ class AbstractDifferentialSolver(AbstractSolver):
         # step's part along the limit sphere (its radial direction removed from its
         # columns), so that the others take up the rest instead of the projection.
         blocked = ((yu <= lower) & (dq < 0)) | ((yu >= upper) & (dq > 0))
-        C = jnp.where(blocked[:, :, None], 0.0, C)
+        C = C.zero_where(blocked)
         manifold = self.jacobian != "autodiff"
         if axis is None and arm.has_balls:
             C = tangent_at_rim(arm, y, Rs if manifold else None, dq, C)
@@ -341,7 +353,9 @@ class AbstractDifferentialSolver(AbstractSolver):
             # pass) the joints the projection would clip: what it cuts from the pull
             # would move the goals
             held = blocked | (lower >= upper)
-            cols, frames = C[:, :, : e.shape[0]], Rs if manifold else None
+            rows = e.shape[0]  # a chain's position rows, without LM's spin rows
+            cols = C if C.shape[2] == rows else Columns(C[:, :, :rows], C.moves)
+            frames = Rs if manifold else None
             pull = posture_pull(arm, y, frames, cols, held)
             pulled = dq + pull
             if used < 3:

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._lapack import blocked
+from ._columns import Columns, parts, sparse_gram
 
 # cyclic Jacobi converges quadratically: at rounding in float64 after 4 sweeps on 3×3,
 # after 7 on 6×6 (tests/test_gram.py checks both against LAPACK)
@@ -28,12 +29,16 @@ _SWEEPS = {3: 4, 6: 7}
 UNROLLED = 6
 
 
-def gram(C: Float[Array, "n 3 k ..."]):
-    """JJᵀ for J given by its columns C (n, 3 slots, k, …), as a nested k×k list
-    (``A[r][s]`` a lane array), or above `UNROLLED` rows one (k, k, …) array (indexed
-    the same way). The entries are reductions, read by many ops (`_so3`'s rule)."""
+def gram(C: "Float[Array, 'n 3 k ...'] | Columns"):
+    """JJᵀ for J given by its columns C (n, 3 slots, k, …, or `Columns`), as a nested
+    k×k list (``A[r][s]`` a lane array), or above `UNROLLED` rows one (k, k, …) array
+    (indexed the same way): a tree's by its non-zero blocks (`sparse_gram`). The
+    entries are reductions, read by many ops (`_so3`'s rule)."""
+    C, moves = parts(C)
     cols = C.reshape((-1,) + C.shape[2:])  # (m, k, …)
     k = cols.shape[1]
+    if k > UNROLLED and moves is not None:
+        return sparse_gram(C, moves)
     if k > UNROLLED:  # one contraction
         return jnp.einsum("mr...,ms...->rs...", cols, cols)
     A: list[list] = [[None] * k for _ in range(k)]
@@ -128,8 +133,9 @@ def spd_solve(A, b: Float[Array, "k ..."]):
 
 
 def _cholesky_solve(a: Float[Array, "b k k"], r: Float[Array, "b k"]) -> Float[Array, "b k"]:
-    """A⁻¹r per matrix, by LAPACK's Cholesky factorisation and triangular solves."""
-    factor = jnp.linalg.cholesky(a)
+    """A⁻¹r per matrix, by LAPACK's Cholesky factorisation and triangular solves (A is
+    symmetric by construction: not symmetrised again, a pass over every matrix saved)."""
+    factor = jax.lax.linalg.cholesky(a, symmetrize_input=False)
     return jax.scipy.linalg.cho_solve((factor, True), r[..., None])[..., 0]
 
 

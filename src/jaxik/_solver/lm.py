@@ -98,7 +98,8 @@ class LevenbergMarquardt(AbstractDifferentialSolver):
     def trial_direction(self, C, e, state):
         # the active set's trial step: Chan's, without the curvature passes (the
         # step's signs, not its length, are what the trial is for)
-        return damped_step(C[:, :, : e.shape[0]], e, self.lam2(e, state))
+        rows = e.shape[0]  # a chain's spin rows dropped (a tree has none)
+        return damped_step(C if C.shape[2] == rows else C[:, :, :rows], e, self.lam2(e, state))
 
     def direction(self, C, e, state):
         lam2 = self.lam2(e, state)
