@@ -723,6 +723,9 @@ def arm_fields(arm) -> tuple:
 #: `Arm.default_pose` of every arm of a stacked batch, (B, n, 3): one compiled call
 #: (eager, the vmap would be traced again on every call).
 default_poses = jax.jit(jax.vmap(Arm.default_pose))
+#: `AbstractModel.default_pose` of one model as one compiled call: eager, a skeleton's
+#: projection onto its swing–twist limits is hundreds of dispatches (docs/performance.md).
+compiled_default_pose = jax.jit(AbstractModel.default_pose)
 
 
 _Model = TypeVar("_Model", bound=AbstractModel)
