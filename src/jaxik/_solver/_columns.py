@@ -11,7 +11,6 @@ lanes to the front, and a reduction over a 3-long axis is several times slower t
 loop fusion of the same adds (docs/performance.md)."""
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
@@ -56,12 +55,17 @@ def _block(values, i: int, k: int, r: int):
     return values[i, :, k * r : (k + 1) * r]
 
 
+def _shape(values, moves: tuple) -> tuple[int, int]:
+    """The effectors K (every one hangs from a joint, which moves it) and the rows r of
+    each (3, or 6 for a pose goal): values has K·r rows."""
+    K = 1 + max(k for m in moves for k in m)
+    return K, values.shape[2] // K
+
+
 def sparse_gram(values: Float[Array, "n s k ..."], moves: tuple) -> Float[Array, "k k ..."]:
     """JJᵀ as one (k, k, …) array, each r×r block of effectors (a, b) the sum over the
     joints that move both, slot by slot."""
-    K = max(max(m) for m in moves if m) + 1
-    k = values.shape[2]
-    r = k // K
+    K, r = _shape(values, moves)
     zero = jnp.zeros((r, r) + values.shape[3:], values.dtype)
     blocks: list[list] = [[zero] * K for _ in range(K)]
     for a in range(K):
@@ -84,8 +88,7 @@ def sparse_transpose_times(
     values: Float[Array, "n s k ..."], moves: tuple, v: Float[Array, "k ..."]
 ) -> Float[Array, "n s ..."]:
     """Jᵀv: joint i's slots from the rows it moves only."""
-    K = max(max(m) for m in moves if m) + 1
-    r = values.shape[2] // K
+    _, r = _shape(values, moves)
     out = []
     for i, m in enumerate(moves):
         total = jnp.zeros(values.shape[1:2] + v.shape[1:], values.dtype)
@@ -101,8 +104,7 @@ def times(C, z: Float[Array, "n s ..."]) -> Float[Array, "k ..."]:
     values, moves = parts(C)
     if moves is None:
         return jnp.sum(values * z[:, :, None], axis=(0, 1))
-    K = max(max(m) for m in moves if m) + 1
-    r = values.shape[2] // K
+    K, r = _shape(values, moves)
     rows = []
     for k in range(K):
         total = jnp.zeros((r,) + z.shape[2:], values.dtype)
@@ -111,4 +113,4 @@ def times(C, z: Float[Array, "n s ..."]) -> Float[Array, "k ..."]:
                 for s in range(values.shape[1]):
                     total = total + _block(values, i, k, r)[s] * z[i, s]
         rows.append(total)
-    return jax.lax.optimization_barrier(jnp.concatenate(rows))
+    return jnp.concatenate(rows)
