@@ -244,6 +244,10 @@ class AbstractDifferentialSolver(AbstractSolver):
 
     pose_goals: ClassVar[bool] = True
     posture_term: ClassVar[bool] = True
+    #: Whether `direction` takes the columns as `Columns` (with a tree's static
+    #: sparsity, read through `gram` and `transpose_times`: jaxik's own rules) rather
+    #: than the plain (n, s, k, B) array, the documented form for a custom rule.
+    sparse_columns: ClassVar[bool] = False
 
     def __check_init__(self):
         for name, what in (("max_step", "the largest joint change"), ("clamp", "the bound on ‖e‖")):
@@ -252,18 +256,16 @@ class AbstractDifferentialSolver(AbstractSolver):
                 checks.number(f"{name} ({what} of a step)", value, positive=True)
 
     @abc.abstractmethod
-    def direction(self, C: Columns, e: Float[Array, "k B"], state: Any) -> Float[Array, "n s B"]:
-        """The joint step Δq for the Jacobian's columns C (`Columns`: with a tree's
-        static sparsity, which `gram` and `transpose_times` use) and the (clamped) error
-        e (k = 3 rows, or 6 for a pose goal; for a position goal 6 with `spin_rows`; a
-        skeleton's effectors stacked), in C's slot layout: s = 3 slots per joint, or 1
-        for an arm without balls (`move`).
+    def direction(self, C, e: Float[Array, "k B"], state: Any) -> Float[Array, "n s B"]:
+        """The joint step Δq for the Jacobian's columns C (the (n, s, k, B) array, or
+        with `sparse_columns` `Columns`) and the (clamped) error e (k = 3 rows, or 6 for
+        a pose goal; for a position goal 6 with `spin_rows`; a skeleton's effectors
+        stacked), in C's slot layout: s = 3 slots per joint, or 1 for an arm without
+        balls (`move`).
         ``state`` is the solver's per-lane state for this step (what `step` hands to
         `move`: LM's damping factor, for one); a stateless rule ignores it."""
 
-    def trial_direction(
-        self, C: Columns, e: Float[Array, "k B"], state: Any
-    ) -> Float[Array, "n s B"]:
+    def trial_direction(self, C, e: Float[Array, "k B"], state: Any) -> Float[Array, "n s B"]:
         """The trial step whose signs pick the joints a step pushes against their limits
         (the active set, `move`): `direction` unless a solver has a cheaper stand-in."""
         return self.direction(C, e, state)
@@ -335,7 +337,8 @@ class AbstractDifferentialSolver(AbstractSolver):
         used = 3 if arm.has_balls else 1
         C = Columns(C[:, :used], sparsity(arm))
         yu, lower, upper = y[:, :used], arm.lower[:, :used], arm.upper[:, :used]
-        dq = self.trial_direction(C, e, state)
+        given = (lambda C: C) if self.sparse_columns else (lambda C: C.values)
+        dq = self.trial_direction(given(C), e, state)
         # Active set, one pass: a joint at a box limit that the step pushes outward is
         # frozen (its column removed) and the step recomputed, so the other joints take
         # up its share instead of losing it to the projection.
@@ -347,7 +350,7 @@ class AbstractDifferentialSolver(AbstractSolver):
         manifold = self.jacobian != "autodiff"
         if axis is None and arm.has_balls:
             C = tangent_at_rim(arm, y, Rs if manifold else None, dq, C)
-        dq = jnp.where(blocked, 0.0, self.direction(C, e, state))
+        dq = jnp.where(blocked, 0.0, self.direction(given(C), e, state))
         if arm.posture is not None:
             # held: pushed against a box by the goals, or locked; then (one active-set
             # pass) the joints the projection would clip: what it cuts from the pull

@@ -33,6 +33,7 @@ class DampedLeastSquares(AbstractSettlingSolver):
     settle: bool = True  # the error clamp tightens where ‖e‖ stops falling
 
     default_max_steps: ClassVar[int] = 50
+    sparse_columns: ClassVar[bool] = True
 
     def __check_init__(self):
         _check_jacobian(self.jacobian)

@@ -28,6 +28,7 @@ class JacobianTranspose(AbstractSettlingSolver):
     settle: bool = True  # the error clamp tightens where ‖e‖ stops falling
 
     default_max_steps: ClassVar[int] = 1000
+    sparse_columns: ClassVar[bool] = True
     default_patience: ClassVar[int] = 100  # linear convergence: slow is not stuck
 
     def __check_init__(self):

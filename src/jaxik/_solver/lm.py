@@ -55,6 +55,7 @@ class LevenbergMarquardt(AbstractDifferentialSolver):
     curvature: bool = False
 
     default_max_steps: ClassVar[int] = 10
+    sparse_columns: ClassVar[bool] = True
 
     def __check_init__(self):
         _check_jacobian(self.jacobian)

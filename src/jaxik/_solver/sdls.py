@@ -28,6 +28,7 @@ class SelectivelyDampedLeastSquares(AbstractSettlingSolver):
     rcond: float = 1e-6
 
     default_max_steps: ClassVar[int] = 50
+    sparse_columns: ClassVar[bool] = True
 
     def __check_init__(self):
         _check_jacobian(self.jacobian)
