@@ -187,7 +187,11 @@ class AbstractModel(eqx.Module):
 
     def to_padded(self, q: Float[Array, "..."]) -> Float[Array, "n 3"]:
         """A joint vector in padded (n, 3) form; flat (n_dof,) vectors are scattered."""
-        q = jnp.asarray(q)
+        return jnp.asarray(self._padded(jnp.asarray(q)))
+
+    def _padded(self, q):
+        """`to_padded` in q's own kind: a NumPy array stays on the host (no dispatch),
+        a JAX one is gathered in JAX."""
         n = self.n_joints
         if q.shape == (n, 3):
             return q
@@ -201,9 +205,13 @@ class AbstractModel(eqx.Module):
                 f"(or padded ({n}, 3)), "
                 f"got {q.shape}"
             )
-        if not jnp.issubdtype(q.dtype, jnp.floating):
+        xp = np if isinstance(q, np.ndarray) else jnp
+        if not xp.issubdtype(q.dtype, xp.floating):
             q = q.astype(self.dtype)
-        return jnp.zeros((3 * n,), q.dtype).at[self._flat_index()].set(q).reshape(n, 3)
+        # each padded slot reads its flat entry, or the zero appended after the last
+        source = np.full(3 * n, self.n_dof, np.int32)
+        source[self._flat_index()] = np.arange(self.n_dof)
+        return xp.concatenate([q, xp.zeros(1, q.dtype)])[source].reshape(n, 3)
 
     def to_flat(self, q_padded: Float[Array, "n 3"]) -> Float[Array, " n_dof"]:
         return q_padded.reshape(-1)[self._flat_index()]

@@ -63,7 +63,7 @@ def goal_input(name: str, x, solver: AbstractSolver, weight, model, lead=()) -> 
     names the leading axes: () for one goal, ("batch",) for a batch, ("T",) for a path.
     A model with named effectors (a `Skeleton`) takes one goal per effector
     (`skeleton_goals`). Refuses a solver that cannot solve ``model`` (`check_model`)."""
-    solver.check_model(model)
+    type(solver).check_model(solver, model)  # through the class: see `check_model`
     if model.posture is not None and not solver.posture_term:
         raise ValueError(
             f"{type(solver).__name__} does not apply a posture term; solve this model with "

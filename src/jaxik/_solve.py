@@ -137,7 +137,7 @@ def _prepare(arm: AbstractModel, goal, q0, solver: AbstractSolver, opts: Options
     if q0 is None:  # the default pose is made inside the compiled call
         return goal, None, flat
     q0 = float_input("q0", q0, arm.dtype, "(n_dof,) or (n, 3)", jnp.ndim(q0))
-    return goal, arm.to_padded(q0), flat
+    return goal, arm._padded(q0), flat  # NumPy stays NumPy: the compiled call moves it
 
 
 def _empty(arms: Arm, opts: Options, solver: AbstractSolver) -> Solution:

@@ -282,7 +282,9 @@ class AbstractDifferentialSolver(AbstractSolver):
                 "jacobian='heuristic' is the report's ball axis of a chain, toward its one "
                 "goal; use 'analytic' or 'autodiff' for a skeleton"
             )
-        if self.spin_rows() and not arm.is_chain:
+        # through the class: a Module's bound method is a Module built per access (~40 µs
+        # a call, on every `solve`)
+        if type(self).spin_rows(self) and not arm.is_chain:
             raise ValueError(f"{type(self).__name__}(curvature=True) is for chains")
 
     def init(self, arm, goal, y):
