@@ -41,16 +41,23 @@ def _urdf_text(path: str) -> str:
         return f.read()
 
 
-def test_panda_pose_matches_pinocchio():
-    arm = jk.Arm.from_urdf(jk.PANDA_URDF, tip="panda_hand")
-    names = jk.urdf_joints(jk.PANDA_URDF, tip="panda_hand")
+@pytest.mark.parametrize(
+    "path, tip, prefix",
+    [
+        (jk.PANDA_URDF, "panda_hand", "panda_joint"),
+        (jk.IIWA14_URDF, "lbr_iiwa_link_7", "lbr_iiwa_joint_"),
+    ],
+)
+def test_shipped_arm_poses_match_pinocchio(path, tip, prefix):
+    arm = jk.Arm.from_urdf(path, tip=tip)
+    names = jk.urdf_joints(path, tip=tip)
     assert arm.code == "HHHHHHH"
-    assert names == [f"panda_joint{i}" for i in range(1, 8)]
+    assert names == [f"{prefix}{i}" for i in range(1, 8)]
     rng = np.random.default_rng(7)
-    text = _urdf_text(jk.PANDA_URDF)
+    text = _urdf_text(path)
     for q in _random_in_limits(arm, rng, 25):
         ours = np.asarray(jk.end_pose(arm, q))
-        theirs = _pinocchio_pose(text, names, q, "panda_hand")
+        theirs = _pinocchio_pose(text, names, q, tip)
         np.testing.assert_allclose(ours, theirs, atol=1e-9, rtol=0)
         np.testing.assert_allclose(np.asarray(jk.end_effector(arm, q)), theirs[:3, 3], atol=1e-9)
 

@@ -91,7 +91,11 @@ if TYPE_CHECKING:
     from ._viewer.server import Viewer as Viewer
     from ._viewer.session import JointSpec as JointSpec, Session as Session
     from ._vocabulary import DEFAULT_SOLVER as DEFAULT_SOLVER
-    from .robots import HUMANOID_BVH as HUMANOID_BVH, PANDA_URDF as PANDA_URDF
+    from .robots import (
+        HUMANOID_BVH as HUMANOID_BVH,
+        IIWA14_URDF as IIWA14_URDF,
+        PANDA_URDF as PANDA_URDF,
+    )
     from .robots._humanoid import humanoid as humanoid
 
 _MODULES = {  # where each public name lives
@@ -143,7 +147,7 @@ _MODULES = {  # where each public name lives
     ),
     "._viewer.server": ("Viewer",),
     "._viewer.session": ("JointSpec", "Session"),
-    ".robots": ("HUMANOID_BVH", "PANDA_URDF"),
+    ".robots": ("HUMANOID_BVH", "IIWA14_URDF", "PANDA_URDF"),
     ".robots._humanoid": ("humanoid",),
 }
 _WHERE = {name: module for module, names in _MODULES.items() for name in names}

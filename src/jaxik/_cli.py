@@ -157,6 +157,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="HHH,mixed,panda-position,panda-pose (default); also humanoid-position,humanoid-pose",
     )
     be.add_argument("--peers", type=_csv, default=None, help="ikpy,rtb,mink or none")
+    be.add_argument(
+        "--protocol",
+        choices=["pyroki", "trac-ik"],
+        default=None,
+        help="a published benchmark's rules instead of the problems: pyroki (Panda, batches "
+        "1–2,000, 5 mm / 0.05 rad) or trac-ik (Panda and iiwa14, one query at a time, 1e-5, "
+        "5 ms); with --quick fewer goals",
+    )
     be.add_argument("--urdf", default=None, help="a URDF file: problems urdf-position,urdf-pose")
     be.add_argument("--tip", default=None, help="the --urdf chain's tip link")
     be.add_argument(
@@ -451,11 +459,58 @@ def _retarget(args) -> int:
     return 0
 
 
+def _bench_protocol(args, config) -> int:
+    """``jaxik bench --protocol``: run it and print its table."""
+    import dataclasses
+
+    from ._jobs.bench import run_bench
+
+    changes: dict = {k: v for k, v in dict(dtypes=args.dtypes, solvers=args.solvers).items() if v}
+    if args.peers is not None:
+        changes["peers"] = () if args.peers == ("none",) else args.peers
+    if args.inline_dispatch:
+        changes["inline_dispatch"] = True
+    config = dataclasses.replace(config, **changes)
+    results = run_bench(config, args.out, overwrite=args.overwrite)
+    p = results["protocol"]
+    pct = f"p{p['percentile']:g}"
+    print(
+        f"protocol {p['name']} ({p['source']}): success = position < {p['position_tol']:g} m "
+        f"and angle < {p['angle_tol']:g} rad"
+        + (f" within {p['budget_s'] * 1e3:g} ms a query" if p["budget_s"] else "")
+    )
+    print(
+        f"{'arm':>7} {'who':>8} {'dtype':>8} {'goals':>6} {'success':>8} {'ms':>9} "
+        f"{'solves/s':>10} {pct + ' pos mm':>12} {pct + ' rad':>10}"
+    )
+    for r in results["rows"] + results["peers"]:
+        who = r.get("solver") or r["peer"]
+        if "skipped" in r:
+            print(f"{r['arm']:>7} {who:>8}  skipped: {r['skipped']}")
+            continue
+        ms = r.get("median_call_ms", r.get("mean_query_ms"))
+        pos, ang = r[f"{pct}_position_error_mm"], r[f"{pct}_angle_error_rad"]
+        print(
+            f"{r['arm']:>7} {who:>8} {r.get('dtype', 'float64'):>8} {r['goals']:>6} "
+            f"{r['success']:>8.4f} {ms:>9.3f} {r['solves_per_s']:>10,.0f} "
+            f"{pos if pos is None else f'{pos:.2e}':>12} {ang if ang is None else f'{ang:.2e}':>10}"
+        )
+    print("ms: a batch call's median (pyroki) or the mean time a query (trac-ik)")
+    print(os.path.join(args.out, "bench.json"))
+    return 0
+
+
 def _bench(args) -> int:
     import dataclasses
 
     from ._jobs.bench import BenchConfig, run_bench
 
+    if args.protocol is not None:
+        named = dict(problems=args.problems, sizes=args.sizes, urdf=args.urdf, tip=args.tip)
+        given = [f"--{k}" for k, v in named.items() if v is not None]
+        if given:
+            raise ValueError(f"--protocol sets the arms, goals and sizes: drop {', '.join(given)}")
+        return _bench_protocol(args, BenchConfig.protocol_config(args.protocol, args.quick))
     config = BenchConfig.quick_config() if args.quick else BenchConfig()
     changes = {
         k: v

@@ -150,6 +150,7 @@ WORDS: dict[str, str] = {
     "problems": "the bench's problems",
     "sizes": "the bench's batch sizes",
     "peers": "the bench's peer libraries",
+    "protocol": "a published benchmark's rules (arm, goals, success, timing)",
     "inline_dispatch": "run one-device programs in the calling thread",
     "processes": "how many processes a run has (jax.distributed)",
     "process_id": "this process's index",

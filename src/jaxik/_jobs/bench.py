@@ -21,6 +21,9 @@ repeated calls after it (at least two, then until 2 s in all or 20 calls); compi
 first − steady. solves/s = batch / steady. A batch-1 row of a one-arm problem also times
 ``jk.solve`` itself, warm, one goal at a time (``latency_goals`` goals: median and p90 in
 µs).
+
+``--protocol pyroki`` or ``--protocol trac-ik`` replaces the problems with a published
+benchmark's own rules (`protocols`).
 """
 
 import json
@@ -69,6 +72,9 @@ class BenchConfig:
     # (jax_cpu_enable_async_dispatch=False): a one-goal `solve`'s latency halves
     inline_dispatch: bool = False
     latency_goals: int = 200  # warm `jk.solve` calls timed per batch-1 row
+    # one of the field's protocols (`protocols.PROTOCOLS`) instead of the problems and
+    # sizes; ``sizes`` then holds the protocol's batch sizes (or query count)
+    protocol: str | None = None
 
     @classmethod
     def quick_config(cls) -> "BenchConfig":
@@ -82,6 +88,24 @@ class BenchConfig:
             problems=("HHH", "mixed"),
         )
 
+    @classmethod
+    def protocol_config(cls, name: str, quick: bool = False) -> "BenchConfig":
+        """A protocol's run: its batch sizes (fewer goals with ``quick``), float32,
+        jaxik's default solver, roboticstoolbox beside it."""
+        from .protocols import PROTOCOLS, QUICK_SIZES
+
+        if name not in PROTOCOLS:
+            raise ValueError(f"--protocol must be one of {', '.join(PROTOCOLS)}, got {name!r}")
+        p = PROTOCOLS[name]
+        sizes = QUICK_SIZES[name] if quick else p.sizes
+        # one query at a time: one device, run in the calling thread (the latency setting)
+        inline = p.one_at_a_time
+        return cls(
+            quick=quick, dtypes=("float32",), problems=(), solvers=("lm",), sizes=sizes,
+            peers=("rtb",), peer_goals=max(sizes) if inline else min(max(sizes), 1000),
+            protocol=name, devices=1 if inline else 0, inline_dispatch=inline,
+        )  # fmt: skip
+
     def validate(self) -> None:
         bad = [d for d in self.dtypes if d not in ("float32", "float64")]
         if bad or not self.dtypes:
@@ -91,12 +115,14 @@ class BenchConfig:
         for name, values in [("--dtypes", self.dtypes), ("--solvers", self.solvers),
                              ("--sizes", self.sizes), ("--problems", self.problems)]:  # fmt: skip
             checks.distinct(name, values)
+        if not self.sizes or min(self.sizes) < 1:
+            raise ValueError(f"--sizes must be positive integers, got {list(self.sizes)}")
+        if self.protocol is not None:
+            return self._validate_protocol()
         known = GENERAL + (BASELINE,)
         unknown = [s for s in self.solvers if s not in known]
         if unknown or not self.solvers:
             raise ValueError(f"unknown solver(s) {unknown}; choose from {list(known)}")
-        if not self.sizes or min(self.sizes) < 1:
-            raise ValueError(f"--sizes must be positive integers, got {list(self.sizes)}")
         bad = [p for p in self.peers if p not in PEERS]
         if bad:
             raise ValueError(f"unknown peer(s) {bad}; choose from {', '.join(PEERS)}")
@@ -113,6 +139,22 @@ class BenchConfig:
             import jaxik as jk
 
             jk.Arm.from_urdf(self.urdf, tip=self.tip or "")  # a clear error now, not in a child
+
+    def _validate_protocol(self) -> None:
+        from .._registry import pose_solvers
+        from .protocols import PROTOCOLS
+
+        if self.protocol not in PROTOCOLS:
+            raise ValueError(f"--protocol must be one of {', '.join(PROTOCOLS)}")
+        unknown = [s for s in self.solvers if s not in pose_solvers()]
+        if unknown or not self.solvers:
+            raise ValueError(
+                f"--protocol {self.protocol} takes full-pose solvers: {list(unknown)} are "
+                f"not; choose from {list(pose_solvers())}"
+            )
+        bad = [p for p in self.peers if p not in ("ikpy", "rtb")]
+        if bad:
+            raise ValueError(f"--protocol {self.protocol}'s peers are ikpy and rtb, got {bad}")
 
     def urdf_problem(self, problem: str) -> tuple[str, str, bool] | None:
         """(file, tip, pose goals?) of a URDF problem, or None for a coded one."""
@@ -180,6 +222,43 @@ def _start_pose(path: str, tip: str):
     return np.asarray(arm.to_flat(arm.default_pose()), np.float64)
 
 
+def _child(config: BenchConfig, dtype: str, folder: str) -> dict:
+    """One dtype's measurements, in a child process of its own (`timing`)."""
+    path = os.path.join(folder, f"child-{dtype}.json")
+    cmd = [sys.executable, "-m", "jaxik._jobs.timing", json.dumps(asdict(config)), dtype, path]
+    proc = subprocess.run(cmd, text=True, capture_output=True)
+    if proc.returncode != 0:
+        tail = proc.stderr.strip().splitlines()[-1:] or ["(no output)"]
+        raise RuntimeError(f"bench child for {dtype} failed: {tail[0]}")
+    with open(path) as f:
+        result = json.load(f)
+    os.remove(path)
+    return result
+
+
+def _run_protocol(config: BenchConfig, out: str, overwrite: bool) -> dict:
+    """``--protocol``: jaxik's rows (a child per dtype) and the peers' on the same goals;
+    ``bench.json`` holds the protocol's rules, the rows and the provenance."""
+    from .protocols import PROTOCOLS, peer_rows
+    from .results import provenance, results_folder
+
+    protocol = PROTOCOLS[config.protocol or ""]
+    with results_folder(out, "bench", overwrite) as tmp:
+        children = {dtype: _child(config, dtype, tmp) for dtype in config.dtypes}
+        peers = peer_rows(protocol, config.peers, config.seed, config.peer_goals, tmp)
+        results = {
+            "provenance": provenance(config)
+            | {"child_devices": {d: c["devices"] for d, c in children.items()}}
+            | {"child_async_dispatch": {d: c["async_dispatch"] for d, c in children.items()}},
+            "protocol": protocol.describe(),
+            "rows": [r for c in children.values() for r in c["rows"]],
+            "peers": peers,
+        }
+        with open(os.path.join(tmp, "bench.json"), "w") as f:
+            json.dump(results, f, indent=1)
+    return results
+
+
 def run_bench(config: BenchConfig, out: str, *, overwrite: bool = False) -> dict:
     """Run the children and the peers; write ``out``/bench.json and throughput.png."""
     import numpy as np
@@ -189,25 +268,12 @@ def run_bench(config: BenchConfig, out: str, *, overwrite: bool = False) -> dict
     from .results import provenance, results_folder
 
     config.validate()
+    if config.protocol is not None:
+        return _run_protocol(config, out, overwrite)
     with results_folder(out, "bench", overwrite) as tmp:
         children = {}
         for dtype in config.dtypes:
-            path = os.path.join(tmp, f"child-{dtype}.json")
-            cmd = [
-                sys.executable,
-                "-m",
-                "jaxik._jobs.timing",
-                json.dumps(asdict(config)),
-                dtype,
-                path,
-            ]
-            proc = subprocess.run(cmd, text=True, capture_output=True)
-            if proc.returncode != 0:
-                tail = proc.stderr.strip().splitlines()[-1:] or ["(no output)"]
-                raise RuntimeError(f"bench child for {dtype} failed: {tail[0]}")
-            with open(path) as f:
-                children[dtype] = json.load(f)
-            os.remove(path)
+            children[dtype] = _child(config, dtype, tmp)
         peers = []
         urdf = os.path.join(tmp, "hhh.urdf")
         write_urdf(urdf)

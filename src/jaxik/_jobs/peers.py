@@ -275,8 +275,12 @@ class UrdfChain:
         rel = goals[:, :3, :3] @ np.swapaxes(T[:, :3, :3], 1, 2)
         return pos, rotation_angle(rel)
 
-    def within(self, q: np.ndarray) -> np.ndarray:
-        return np.all((q >= self.lower - 1e-9) & (q <= self.upper + 1e-9), axis=1)
+    def within(self, q: np.ndarray, slack: float = 0.0) -> np.ndarray:
+        """Whether each joint vector (B, n) is within the limits, to 1e-9 and a relative
+        ``slack`` of each bound."""
+        lo = self.lower - 1e-9 - slack * np.abs(self.lower)
+        hi = self.upper + 1e-9 + slack * np.abs(self.upper)
+        return np.all((q >= lo) & (q <= hi), axis=1)
 
     def write_chain(self, path: str) -> None:
         """The same URDF with only the chain's links and joints (other branches — a
@@ -291,10 +295,10 @@ class UrdfChain:
         ET.ElementTree(robot).write(path)
 
 
-def urdf_peer(name: str, chain: UrdfChain, urdf: str, goals: np.ndarray, q0) -> dict:
-    """A peer on a URDF problem (the HHH arm's URDF too), one target at a time from
-    ``q0`` (jaxik's start pose), after a warm-up: position goals (B, 3) or tip poses
-    (B, 4, 4), scored by the independent URDF FK (`UrdfChain`)."""
+def peer_solve(name: str, chain: UrdfChain, urdf: str, goals: np.ndarray, q0):
+    """A peer on a URDF chain, one target at a time from ``q0``, after a warm-up:
+    position goals (B, 3) or tip poses (B, 4, 4). Returns the joint vectors (B, n), each
+    query's seconds (B,) and the peer's name, version and settings."""
     pose = goals.ndim == 3
     n = len(chain.lower)
     if name == "ikpy":
@@ -343,16 +347,25 @@ def urdf_peer(name: str, chain: UrdfChain, urdf: str, goals: np.ndarray, q0) -> 
         )
         version = __import__("roboticstoolbox").__version__
     solve(goals[0])
+    qs, times = [], []
+    for g in goals:
+        t0 = time.perf_counter()
+        qs.append(np.asarray(solve(g), np.float64)[:n])
+        times.append(time.perf_counter() - t0)
+    return np.stack(qs), np.asarray(times), dict(peer=name, version=version, settings=settings)
+
+
+def urdf_peer(name: str, chain: UrdfChain, urdf: str, goals: np.ndarray, q0) -> dict:
+    """A peer on a URDF problem (the HHH arm's URDF too), one target at a time from
+    ``q0`` (jaxik's start pose), after a warm-up (`peer_solve`), scored by the
+    independent URDF FK (`UrdfChain`)."""
     c0, t0 = cpu_seconds(), time.perf_counter()
-    qs = np.stack([np.asarray(solve(g), np.float64)[:n] for g in goals])
+    qs, _, about = peer_solve(name, chain, urdf, goals, q0)
     wall = time.perf_counter() - t0
     cpu = cpu_seconds() - c0
     pos, ang = chain.errors(qs, goals)
     err = np.maximum(pos, ang)
-    return dict(
-        peer=name,
-        version=version,
-        settings=settings,
+    return about | dict(
         goals=len(goals),
         solves_per_s=len(goals) / wall,
         cpu_per_wall=cpu / wall,

@@ -227,6 +227,11 @@ def child(config: BenchConfig, dtype_name: str) -> dict:
 
     dtype = jnp.float64 if dtype_name == "float64" else jnp.float32
     rows: list[dict] = []
+    if config.protocol is not None:
+        from .protocols import PROTOCOLS, measure
+
+        protocol = PROTOCOLS[config.protocol]
+        rows = measure(protocol, config.sizes, config.solvers, config.seed, dtype_name)
     for problem in config.problems:
         for solver in config.solvers:
             for size in sorted(config.sizes):
