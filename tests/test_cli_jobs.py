@@ -230,20 +230,20 @@ def test_bench_smoke_writes_json_with_ratios_and_provenance(tmp_path):
 
 
 def test_bench_runs_the_humanoid_with_mink_beside_it(tmp_path):
-    # the limited humanoid's 5 effectors, positions and full poses, scored by the NumPy
-    # tree FK; the arm-only baseline says why it has no row; mink (the bench extra) runs
-    # the position goals, or says it is not installed
+    # the limited humanoid's 5 effectors' positions, scored by the NumPy tree FK (its
+    # full poses: the test below and tests/test_skeleton.py); the arm-only baseline says
+    # why it has no row; mink (the bench extra) runs the same goals, or says it is not
+    # installed
     out = tmp_path / "bench"
     argv = ["bench", "--solvers", "lm,optimistix", "--sizes", "4", "--dtypes", "float32"]
-    argv += ["--problems", "humanoid-position,humanoid-pose", "--peers", "mink"]
+    argv += ["--problems", "humanoid-position", "--peers", "mink"]
     assert main(argv + ["--out", str(out)]) == 0
     results = json.loads((out / "bench.json").read_text())
     rows = {(r["problem"], r["solver"]): r for r in results["rows"]}
-    for problem in ("humanoid-position", "humanoid-pose"):
-        lm = rows[problem, "lm"]
-        assert lm["batch"] == 4 and lm["success_1e4"] == 1.0 and lm["mean_steps"] > 1
-        assert "arms only" in rows[problem, "optimistix"]["skipped"]
-        assert results["against_machine"][f"{problem}/float32"]["flops_per_step"] > 1e4
+    lm = rows["humanoid-position", "lm"]
+    assert lm["batch"] == 4 and lm["success_1e4"] == 1.0 and lm["mean_steps"] > 1
+    assert "arms only" in rows["humanoid-position", "optimistix"]["skipped"]
+    assert results["against_machine"]["humanoid-position/float32"]["flops_per_step"] > 1e4
     (mink,) = results["peers"]
     assert mink["peer"] == "mink"
     if "skipped" in mink:
@@ -252,6 +252,28 @@ def test_bench_runs_the_humanoid_with_mink_beside_it(tmp_path):
         assert mink["problem"] == "humanoid-position"
         assert mink["success_1e6"] >= 0.9 and mink["goals"] == 1000
         assert results["speedup_vs_mink_humanoid-position"]["ratio"] > 0
+
+
+def test_the_bench_scores_a_humanoid_pose_by_its_worst_position_or_angle():
+    import jax
+
+    import jaxik as jk
+    from jaxik._jobs.peers import numpy_tree, tree_errors
+
+    sk = jk.humanoid()
+    q = np.asarray(jk.random_pose(jax.random.key(3), sk))  # padded
+    pos, rot = numpy_tree(sk, q)
+    goals = np.zeros((1, len(pos), 4, 4))
+    goals[0, :, :3, :3], goals[0, :, :3, 3], goals[0, :, 3, 3] = rot, pos, 1.0
+    assert tree_errors(sk, q[None], goals)[0] < 1e-12
+    c, s = np.cos(0.3), np.sin(0.3)
+    turned = goals.copy()  # effector 2's goal turned by 0.3 rad about its own z axis
+    turned[0, 2, :3, :3] = rot[2] @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    assert tree_errors(sk, q[None], turned)[0] == pytest.approx(0.3, abs=1e-12)
+    moved = goals.copy()  # effector 4's goal 2 mm along x: the position error counts
+    moved[0, 4, 0, 3] += 0.002
+    assert tree_errors(sk, q[None], moved)[0] == pytest.approx(0.002, abs=1e-12)
+    assert tree_errors(sk, q[None], goals[..., :3, 3])[0] < 1e-12  # position goals
 
 
 TINY_BVH = """HIERARCHY

@@ -104,17 +104,21 @@ def test_derivative_is_finite_at_a_singular_and_at_a_limit_active_solution():
 def test_vmap_of_grad_and_float32():
     """float32, vmapped: the derivative of the solution moves the tip with the goal —
     d E(q*(G)) / dG = I at a reached goal, whatever the (redundant) arm's minimum-norm
-    choice — and a vmapped grad is the grad of each lane."""
+    choice — and a vmapped reverse-mode grad is each lane's forward-mode derivative
+    contracted (two modes of autodiff through the implicit rule, compiled apart)."""
     arm = jk.Arm.from_code("BHH", dtype=jnp.float32)
     goals, _ = _interior_goals(arm, 6, 5)
     solved = lambda g: jk.solve(arm, g, solver="dls").q  # noqa: E731
-    tip = jax.vmap(jax.jacfwd(lambda g: jk.end_effector(arm, solved(g))))(goals)
-    assert tip.shape == (6, 3, 3) and tip.dtype == jnp.float32
+    # dq*/dG per lane, forward mode (6, 5, 3), and q* itself as the auxiliary output
+    D, q = jax.vmap(jax.jacfwd(lambda g: (solved(g),) * 2, has_aux=True))(goals)
+    assert D.shape == (6, 5, 3) and D.dtype == jnp.float32
+    J = jax.vmap(lambda q: jk.jacobian(arm, q))(q)  # dE/dq at the solutions (6, 3, 5)
+    tip = J @ D
     np.testing.assert_allclose(tip, np.broadcast_to(np.eye(3), (6, 3, 3)), atol=2e-3)
-    f = lambda g: jnp.sum(solved(g) ** 2)  # noqa: E731
-    grads = jax.vmap(jax.grad(f))(goals)
+    grads = jax.vmap(jax.grad(lambda g: jnp.sum(solved(g) ** 2)))(goals)
     assert grads.shape == (6, 3) and bool(jnp.all(jnp.isfinite(grads)))
-    np.testing.assert_allclose(grads[2], jax.grad(f)(goals[2]), rtol=1e-4, atol=1e-5)
+    expect = 2 * jnp.einsum("bi,bij->bj", q, D)
+    np.testing.assert_allclose(grads, expect, rtol=1e-4, atol=1e-5)
 
 
 def test_unreachable_goal_derivatives_are_the_analytic_ones():
