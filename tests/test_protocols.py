@@ -87,6 +87,27 @@ def test_a_tiny_protocol_run_meets_its_goals_by_the_urdf_fk(name):
         assert row["batch"] == 3 and 0 < row["best_call_ms"] <= row["median_call_ms"]
 
 
+def test_the_protocol_table_prints_every_row(monkeypatch, capsys, tmp_path):
+    # the CLI's table from a run's results (the run itself: the test above)
+    from jaxik._cli import main
+    from jaxik._jobs import bench
+
+    trac = PROTOCOLS["trac-ik"]
+    ok = _Errors([1e-6, 2e-6], [1e-7, 1e-7], [True, True])
+    row = score(trac, ok, np.zeros((2, 7)), np.zeros((2, 4, 4)), [1e-3, 2e-3])
+    rows = [dict(arm="panda", solver="lm", dtype="float32", solves_per_s=667.0) | row]
+    peers = [dict(arm="panda", peer="rtb", solves_per_s=5000.0) | row]
+    peers.append(dict(arm="iiwa14", peer="ikpy", skipped="not installed (ikpy)"))
+    results = dict(protocol=trac.describe(), rows=rows, peers=peers)
+    monkeypatch.setattr(bench, "run_bench", lambda config, out, overwrite: results)
+    assert main(["bench", "--protocol", "trac-ik", "--out", str(tmp_path / "b")]) == 0
+    out = capsys.readouterr().out
+    assert "within 5 ms a query" in out and "from the middle of the limits" in out
+    lines = [line.split() for line in out.splitlines()]
+    assert ["panda", "lm", "float32", "2", "1.0000", "1.500", "667"] == lines[3][:7]
+    assert lines[4][:2] == ["panda", "rtb"] and "skipped:" in lines[5]
+
+
 @pytest.mark.parametrize(
     "args, fragment",
     [

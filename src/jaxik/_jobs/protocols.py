@@ -19,6 +19,7 @@ Goals are FK of uniform in-limit joint vectors by the benchmark's own URDF FK
 start (trac-ik: mid-limits).
 """
 
+import json
 import time
 from dataclasses import asdict, dataclass
 
@@ -158,7 +159,7 @@ def measure(protocol: Protocol, sizes, solvers, seed: int, dtype_name: str) -> l
                     }
                 row["mean_steps"] = float(np.mean(steps))
                 rows.append(row)
-                print(row, flush=True)
+                print(json.dumps(row), flush=True)
     return rows
 
 
