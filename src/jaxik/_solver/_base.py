@@ -282,8 +282,8 @@ class AbstractDifferentialSolver(AbstractSolver):
                 "jacobian='heuristic' is the report's ball axis of a chain, toward its one "
                 "goal; use 'analytic' or 'autodiff' for a skeleton"
             )
-        # through the class: a Module's bound method is a Module built per access (~40 µs
-        # a call, on every `solve`)
+        # through the class: a Module's bound method is a Module built per access, and
+        # this runs on every `solve` (docs/performance.md, "the field's protocols")
         if type(self).spin_rows(self) and not arm.is_chain:
             raise ValueError(f"{type(self).__name__}(curvature=True) is for chains")
 
