@@ -236,20 +236,28 @@ def _child(config: BenchConfig, dtype: str, folder: str) -> dict:
     return result
 
 
+def _provenance(config: BenchConfig, children: dict) -> dict:
+    """The run's provenance, with each dtype child's devices and dispatch mode."""
+    from .results import provenance
+
+    return provenance(config) | {
+        "child_devices": {d: c["devices"] for d, c in children.items()},
+        "child_async_dispatch": {d: c["async_dispatch"] for d, c in children.items()},
+    }
+
+
 def _run_protocol(config: BenchConfig, out: str, overwrite: bool) -> dict:
     """``--protocol``: jaxik's rows (a child per dtype) and the peers' on the same goals;
     ``bench.json`` holds the protocol's rules, the rows and the provenance."""
     from .protocols import PROTOCOLS, peer_rows
-    from .results import provenance, results_folder
+    from .results import results_folder
 
     protocol = PROTOCOLS[config.protocol or ""]
     with results_folder(out, "bench", overwrite) as tmp:
         children = {dtype: _child(config, dtype, tmp) for dtype in config.dtypes}
         peers = peer_rows(protocol, config.peers, config.seed, config.peer_goals, tmp)
         results = {
-            "provenance": provenance(config)
-            | {"child_devices": {d: c["devices"] for d, c in children.items()}}
-            | {"child_async_dispatch": {d: c["async_dispatch"] for d, c in children.items()}},
+            "provenance": _provenance(config, children),
             "protocol": protocol.describe(),
             "rows": [r for c in children.values() for r in c["rows"]],
             "peers": peers,
@@ -265,7 +273,7 @@ def run_bench(config: BenchConfig, out: str, *, overwrite: bool = False) -> dict
 
     from .peers import UrdfChain, hhh_goals, humanoid_goals, mink_peer, urdf_peer, write_urdf
     from .plots import plot_bench
-    from .results import provenance, results_folder
+    from .results import results_folder
 
     config.validate()
     if config.protocol is not None:
@@ -323,9 +331,7 @@ def run_bench(config: BenchConfig, out: str, *, overwrite: bool = False) -> dict
                     **c["ceiling"],
                 }
         results = {
-            "provenance": provenance(config)
-            | {"child_devices": {d: c["devices"] for d, c in children.items()}}
-            | {"child_async_dispatch": {d: c["async_dispatch"] for d, c in children.items()}},
+            "provenance": _provenance(config, children),
             "rows": rows,
             "peers": peers,
             "against_machine": against,
