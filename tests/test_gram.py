@@ -77,6 +77,33 @@ def test_sdls_direction_is_buss_and_kims_from_the_svd():
         np.testing.assert_allclose(dq[..., b].reshape(9), ref, atol=1e-9 * (1 + abs(ref).max()))
 
 
+def test_a_float32_gram_matrix_at_a_fold_still_gives_a_step():
+    """JJᵀ of a 3×3 J with singular values (1, d, d), d ∈ [1e-3, 5e-3] (the z-y-y arm's
+    elbow folded at its limit), in float32: `damped_solve` against NumPy's float64 solve
+    of the same float32 matrix. Its pivots are resolved (error ≲ eps/d² ≤ 0.06 of the
+    step); the adjugate it replaced cancelled its determinant (~d⁴, from terms ~d²) to
+    ≤ 0 on most of these lanes and returned no step."""
+    from jaxik._solver._gram import damped_solve
+
+    rng = np.random.default_rng(16)
+    lanes = 400
+    d = rng.uniform(1e-3, 5e-3, lanes)
+    C = np.empty((3, 1, 3, lanes))
+    for b in range(lanes):
+        U, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        V, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        C[:, 0, :, b] = (U @ np.diag([1.0, d[b], d[b]]) @ V.T).T  # column j = J[:, j]
+    C32 = jnp.asarray(C, jnp.float32)
+    e = rng.normal(size=(3, lanes)) * 1e-4
+    lam2 = np.float32(0.1) * np.sum(e * e, axis=0)  # LM's damping at that error
+    e32, lam32 = jnp.asarray(e, jnp.float32), jnp.asarray(lam2, jnp.float32)
+    x = np.asarray(damped_solve(gram(C32), e32, lam32))
+    G = np.einsum("jskb,jslb->klb", np.asarray(C32, np.float64), np.asarray(C32, np.float64))
+    for b in range(lanes):
+        ref = np.linalg.solve(G[:, :, b] + lam2[b] * np.eye(3), e[:, b])
+        assert np.linalg.norm(x[:, b] - ref) <= 0.1 * np.linalg.norm(ref), (b, d[b])
+
+
 def test_six_by_six_eigh_and_cholesky_match_lapack():
     """A pose goal's 6×6 Gram matrix (7 joints, 21 slots): the Jacobi eigenpairs (a loop
     of sweeps) and the unrolled Cholesky solve, against NumPy."""

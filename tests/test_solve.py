@@ -13,6 +13,7 @@ from hypothesis import given, settings, strategies as st
 
 import jaxik as jk
 from helpers import CODES, key, numpy_all_within, numpy_effector
+from jaxik.robots import ZYY_URDF
 
 ALL_SOLVERS = list(jk.SOLVERS)
 OWN = [s for s in ALL_SOLVERS if not s.startswith("optx-")]
@@ -585,3 +586,23 @@ def test_a_coded_arm_takes_the_general_steps(code):
         np.testing.assert_array_equal(np.asarray(lone.steps), np.asarray(general.steps))
         np.testing.assert_allclose(np.asarray(lone.q), np.asarray(general.q), atol=1e-10)
         np.testing.assert_allclose(np.asarray(lone.error), np.asarray(general.error), atol=1e-12)
+
+
+def test_float32_goals_at_the_z_y_y_arms_fold_converge():
+    """The bench's ``zyy`` arm (hinges about z, y, y; 1 m links; ±π) in float32, goals
+    whose elbow folds to within 1e-3–5e-3 of its limit (the end within ~2e-3 of the
+    second joint, where JJᵀ's small eigenvalues are ~d²): every one within 1e-6 by the
+    NumPy FK. With the 3×3 solve by the adjugate, float32 stalled on 14 of the 20 such
+    goals in 10,000 uniform ones (`experiments/hard_goals.py`)."""
+    arm = jk.Arm.from_urdf(ZYY_URDF, tip="tip", dtype=jnp.float32)
+    rng = np.random.default_rng(17)
+    n = 64
+    fold = np.pi - rng.uniform(1e-3, 5e-3, n)
+    theta = np.stack([rng.uniform(-np.pi, np.pi, n), rng.uniform(-np.pi, np.pi, n),
+                      np.where(rng.random(n) < 0.5, fold, -fold)], axis=1)  # fmt: skip
+    arm64 = jk.Arm.from_urdf(ZYY_URDF, tip="tip", dtype=jnp.float64)
+    padded = lambda t: np.stack([t, 0 * t, 0 * t], axis=-1)  # noqa: E731 (hinges: slot 0)
+    goals = numpy_effector(arm64, padded(theta))
+    sol = jk.solve_batch(arm, jnp.asarray(goals, jnp.float32))
+    err = np.linalg.norm(numpy_effector(arm64, np.asarray(sol.q)) - goals, axis=1)
+    assert np.all(err <= 1e-6), np.sort(err)[-5:]

@@ -153,26 +153,12 @@ def _lanes_first(fn, cost: int, A, *rest):
 def damped_solve(
     A: list[list[Float[Array, "..."]]], e: Float[Array, "k ..."], lam2: Float[Array, "..."]
 ) -> Float[Array, "k ..."]:
-    """x = (A + λ²I)⁻¹ e for a Gram matrix A = JJᵀ (`gram`). The k×k system is
-    symmetric positive definite for λ² > 0: solved in closed form (the adjugate) for a
-    position goal's 3×3, by an unrolled Cholesky for a pose goal's 6×6; a lane whose
-    determinant (or a pivot) underflows gets x = 0 (no step)."""
-    if len(A) != 3:
-        return spd_solve(add_diagonal(A, lam2), e)
-    (a, b, c), (_, d, f), (_, _, g) = A
-    a, d, g = a + lam2, d + lam2, g + lam2
-    c00, c01, c02 = d * g - f * f, c * f - b * g, b * f - c * d
-    c11, c12, c22 = a * g - c * c, b * c - a * f, a * d - b * b
-    det = a * c00 + b * c01 + c * c02
-    ok = det > 0
-    x = jnp.stack(
-        [
-            c00 * e[0] + c01 * e[1] + c02 * e[2],
-            c01 * e[0] + c11 * e[1] + c12 * e[2],
-            c02 * e[0] + c12 * e[1] + c22 * e[2],
-        ]
-    )
-    return jnp.where(ok, x / jnp.where(ok, det, 1.0), 0.0)
+    """x = (A + λ²I)⁻¹ e for a Gram matrix A = JJᵀ (`gram`): symmetric positive
+    definite for λ² > 0, solved by `spd_solve` (a lane whose pivot is not positive gets
+    x = 0, no step). Not by the adjugate: near a fold its determinant is a sum of terms
+    each far larger than it, and in float32 it cancelled to ≤ 0 (no step) where the
+    factorisation's pivots are still well resolved."""
+    return spd_solve(add_diagonal(A, lam2), e)
 
 
 def combine(

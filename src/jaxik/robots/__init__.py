@@ -11,6 +11,10 @@ PANDA_URDF = str(Path(__file__).with_name("panda.urdf"))
 #: 7-joint arm.
 IIWA14_URDF = str(Path(__file__).with_name("iiwa14.urdf"))
 
+#: jaxik's hard 3-hinge arm (axes z, y, y; 1 m links; ±π), the bench's ``zyy`` problem:
+#: ``jaxik.Arm.from_urdf(jaxik.robots.ZYY_URDF, tip="tip")``.
+ZYY_URDF = str(Path(__file__).with_name("zyy.urdf"))
+
 #: A humanoid clip (BVH, 40 frames, made by ``experiments/humanoid_clip.py`` from
 #: `humanoid`'s skeleton; jaxik's own): ``jaxik.Skeleton.from_bvh(jaxik.HUMANOID_BVH)``.
 HUMANOID_BVH = str(Path(__file__).with_name("humanoid.bvh"))
