@@ -154,7 +154,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--problems",
         type=_csv,
         default=None,
-        help="HHH,mixed,panda-position,panda-pose (default); also humanoid-position,humanoid-pose",
+        help="HHH,mixed,panda-position,panda-pose,zyy (default); "
+        "also humanoid-position,humanoid-pose",
     )
     be.add_argument("--peers", type=_csv, default=None, help="ikpy,rtb,mink or none")
     be.add_argument(

@@ -33,7 +33,7 @@ import sys
 from dataclasses import asdict, dataclass
 
 from .._registry import SOLVERS
-from ..robots import PANDA_URDF
+from ..robots import PANDA_URDF, ZYY_URDF
 
 SIZES = (1, 100, 10_000, 1_000_000)
 QUICK_SIZES = (100, 10_000)
@@ -45,6 +45,7 @@ BASELINE = "optimistix"
 URDF_PROBLEMS = {
     "panda-position": (PANDA_URDF, "panda_hand", False),
     "panda-pose": (PANDA_URDF, "panda_hand", True),
+    "zyy": (ZYY_URDF, "tip", False),
 }
 #: With ``--urdf FILE --tip LINK``: the user's chain, positions and tip poses.
 USER_PROBLEMS = ("urdf-position", "urdf-pose")

@@ -298,7 +298,8 @@ class UrdfChain:
 def peer_solve(name: str, chain: UrdfChain, urdf: str, goals: np.ndarray, q0):
     """A peer on a URDF chain, one target at a time from ``q0``, after a warm-up:
     position goals (B, 3) or tip poses (B, 4, 4). Returns the joint vectors (B, n), each
-    query's seconds (B,) and the peer's name, version and settings."""
+    query's seconds (B,), the CPU seconds of the queries (loading the file and the
+    warm-up not counted) and the peer's name, version and settings."""
     pose = goals.ndim == 3
     n = len(chain.lower)
     if name == "ikpy":
@@ -347,22 +348,21 @@ def peer_solve(name: str, chain: UrdfChain, urdf: str, goals: np.ndarray, q0):
         )
         version = __import__("roboticstoolbox").__version__
     solve(goals[0])
-    qs, times = [], []
+    qs, times, c0 = [], [], cpu_seconds()
     for g in goals:
         t0 = time.perf_counter()
         qs.append(np.asarray(solve(g), np.float64)[:n])
         times.append(time.perf_counter() - t0)
-    return np.stack(qs), np.asarray(times), dict(peer=name, version=version, settings=settings)
+    about = dict(peer=name, version=version, settings=settings)
+    return np.stack(qs), np.asarray(times), cpu_seconds() - c0, about
 
 
 def urdf_peer(name: str, chain: UrdfChain, urdf: str, goals: np.ndarray, q0) -> dict:
     """A peer on a URDF problem (the HHH arm's URDF too), one target at a time from
     ``q0`` (jaxik's start pose), after a warm-up (`peer_solve`), scored by the
     independent URDF FK (`UrdfChain`)."""
-    c0, t0 = cpu_seconds(), time.perf_counter()
-    qs, _, about = peer_solve(name, chain, urdf, goals, q0)
-    wall = time.perf_counter() - t0
-    cpu = cpu_seconds() - c0
+    qs, times, cpu, about = peer_solve(name, chain, urdf, goals, q0)
+    wall = float(np.sum(times))
     pos, ang = chain.errors(qs, goals)
     err = np.maximum(pos, ang)
     return about | dict(

@@ -220,7 +220,7 @@ def peer_rows(protocol: Protocol, peers, seed: int, count: int, folder: str) -> 
         )
         for name in peers:
             try:
-                q, times, about = peer_solve(name, chain, pruned, goals, q0)
+                q, times, _, about = peer_solve(name, chain, pruned, goals, q0)
             except ImportError as exc:
                 why = f"not installed ({exc.name}); pip install -e '.[bench]'"
                 rows.append(dict(protocol=protocol.name, arm=label, peer=name, skipped=why))
