@@ -107,9 +107,11 @@ def test_posture_errors_are_clear():
     assert float(held.posture_pull[body.joint_names.index("tail")]) == 0.5
     named = body.with_posture(pull={"tail": 1.0})
     assert np.asarray(named.posture_pull).tolist() == [0, 0, 0, 0, 0, 1, 0]
-    for solver in ("ccd", "fabrik", "optx-lm"):
+    posed, goal = _planar().with_posture(), np.array([0.5, 0.5, 0.0])
+    assert bool(jk.solve(posed, goal).converged)  # lm and this model pass (and `solve` keeps that)
+    for solver in ("ccd", "fabrik", "optx-lm"):  # the same model is checked for each solver
         with pytest.raises(ValueError, match="does not apply a posture term"):
-            jk.solve(_planar().with_posture(), np.array([0.5, 0.5, 0.0]), solver=solver)
+            jk.solve(posed, goal, solver=solver)
     with pytest.raises(ValueError, match="with a posture term or none"):
         jk.stack_arms([_planar(), _planar().with_posture()])
     with pytest.raises(ValueError, match="come together"):

@@ -3,6 +3,7 @@ float arrays of the arm's dtype and the right shape (a bad row named), pose goal
 for the driver (`_goal`). Concrete values are checked at the call; a traced one (under
 jit) is taken as it is."""
 
+import math
 from typing import Any
 
 import jax
@@ -46,7 +47,7 @@ def float_input(name: str, x, dtype, shape_text: str, ndim: int) -> Array:
         raise ValueError(f"{name} dtype {arr.dtype} does not match the arm's {jnp.dtype(dtype)}")
     if isinstance(arr, jax.core.Tracer):  # a value under jit: a non-finite one is
         return arr.astype(dtype)  # the driver's NONFINITE result, with a NaN error
-    if not np.isfinite(arr).all():
+    if not _finite(arr):
         rows = arr.reshape(len(arr), int(np.prod(arr.shape[1:]))) if ndim > 1 else arr[None]
         bad = ~np.isfinite(rows).all(axis=-1)
         if ndim > 1:
@@ -57,18 +58,36 @@ def float_input(name: str, x, dtype, shape_text: str, ndim: int) -> Array:
     return arr.astype(dtype, copy=False)  # NumPy: the compiled call moves it (faster)
 
 
-def goal_input(name: str, x, solver: AbstractSolver, weight, model, lead=()) -> Array:
-    """Checked goals in the driver's form: positions (*lead, 3) as they are, pose goals
-    (*lead, 4, 4) packed with the orientation ``weight`` (*lead, 13) (`_goal`). ``lead``
-    names the leading axes: () for one goal, ("batch",) for a batch, ("T",) for a path.
-    A model with named effectors (a `Skeleton`) takes one goal per effector
-    (`skeleton_goals`). Refuses a solver that cannot solve ``model`` (`check_model`)."""
+def _finite(arr: np.ndarray) -> bool:
+    """Whether every entry is finite. A goal's few entries by `math.isfinite`: a NumPy
+    ufunc right after a compiled call costs several times more (docs/performance.md,
+    "one goal at a time")."""
+    if arr.size <= 16:
+        return all(map(math.isfinite, arr.ravel().tolist()))
+    return bool(np.isfinite(arr).all())
+
+
+def model_input(solver: AbstractSolver, model) -> None:
+    """Refuses a solver that cannot solve ``model`` (`check_model`, the posture term)."""
     type(solver).check_model(solver, model)  # through the class: see `check_model`
     if model.posture is not None and not solver.posture_term:
         raise ValueError(
             f"{type(solver).__name__} does not apply a posture term; solve this model with "
             "a Jacobian solver (lm, dls, pinv, sdls, jt, jt-buss) or without its posture"
         )
+
+
+def goal_input(
+    name: str, x, solver: AbstractSolver, weight, model, lead=(), model_checked=False
+) -> Array:
+    """Checked goals in the driver's form: positions (*lead, 3) as they are, pose goals
+    (*lead, 4, 4) packed with the orientation ``weight`` (*lead, 13) (`_goal`). ``lead``
+    names the leading axes: () for one goal, ("batch",) for a batch, ("T",) for a path.
+    A model with named effectors (a `Skeleton`) takes one goal per effector
+    (`skeleton_goals`). Refuses a solver that cannot solve ``model`` (`model_input`),
+    unless the caller has (``model_checked``)."""
+    if not model_checked:
+        model_input(solver, model)
     if getattr(model, "effector_names", None) is not None:
         return skeleton_goals(name, x, solver, weight, model, lead)
     dtype = model.dtype

@@ -9,6 +9,7 @@ one `Options` object, checked once, whatever the entry point.
 import dataclasses
 import functools
 import os
+import weakref
 from collections.abc import Sequence
 
 import equinox as eqx
@@ -22,7 +23,7 @@ from ._arm import AbstractModel, Arm, checked, compiled_default_pose, default_po
 from ._batching import TRACES, bucket, first_rows, padded
 from ._driver import Policy, map_arms, solve_lanes
 from ._implicit import arm_tangents, implicit_solution
-from ._inputs import float_input, goal_input
+from ._inputs import float_input, goal_input, model_input
 from ._kinematics import chain, lanes
 from ._registry import get_solver
 from ._solution import Result, Solution
@@ -129,15 +130,33 @@ def make_options(options: "Options | None" = None, **kwargs) -> Options:
 
 
 def _prepare(arm: AbstractModel, goal, q0, solver: AbstractSolver, opts: Options):
-    checked(arm)
-    if arm.joint_types.ndim != 1:
-        raise ValueError("solve takes one arm; use solve_batch for a stacked arm batch")
-    goal = goal_input("goal", goal, solver, opts.orientation_weight, arm)
+    _checked_model(arm, solver)
+    goal = goal_input("goal", goal, solver, opts.orientation_weight, arm, model_checked=True)
     flat = arm.code is not None  # q answers in the arm's layout, whatever q0's
     if q0 is None:  # the default pose is made inside the compiled call
         return goal, None, flat
     q0 = float_input("q0", q0, arm.dtype, "(n_dof,) or (n, 3)", jnp.ndim(q0))
     return goal, arm._padded(q0), flat  # NumPy stays NumPy: the compiled call moves it
+
+
+#: (id(model), id(solver)) → (the model, weakly; the solver): pairs `_checked_model` passed
+_PAIRS: dict[tuple[int, int], tuple["weakref.ref[AbstractModel]", AbstractSolver]] = {}
+
+
+def _checked_model(arm: AbstractModel, solver: AbstractSolver) -> None:
+    """`solve`'s checks of the model and of the solver for it (`checked`, one model,
+    `model_input`), once per (model object, solver object): both are immutable, and the
+    checks cost more than a warm compiled call (docs/performance.md)."""
+    hit = _PAIRS.get((id(arm), id(solver)))
+    if hit is not None and hit[0]() is arm and hit[1] is solver:
+        return
+    checked(arm)
+    if arm.joint_types.ndim != 1:
+        raise ValueError("solve takes one arm; use solve_batch for a stacked arm batch")
+    model_input(solver, arm)
+    if len(_PAIRS) > 4096:
+        _PAIRS.clear()
+    _PAIRS[(id(arm), id(solver))] = (weakref.ref(arm), solver)
 
 
 def _empty(arms: Arm, opts: Options, solver: AbstractSolver) -> Solution:
