@@ -189,22 +189,30 @@ class AbstractModel(eqx.Module):
         """A joint vector in padded (n, 3) form; flat (n_dof,) vectors are scattered."""
         return jnp.asarray(self._padded(jnp.asarray(q)))
 
+    def _check_layout(self, shape: tuple[int, ...]) -> None:
+        """A ``ValueError`` unless ``shape`` is a joint vector's: padded (n, 3), or flat
+        (n_dof,) for a model with a code."""
+        n = self.n_joints
+        if shape == (n, 3):
+            return
+        if self.code is None:
+            raise ValueError(
+                f"this stacked arm takes padded joint vectors of shape ({n}, 3), got {shape}"
+            )
+        if shape != (self.n_dof,):
+            raise ValueError(
+                f"{type(self).__name__.lower()} {self.code!r} takes q of shape ({self.n_dof},) "
+                f"(or padded ({n}, 3)), "
+                f"got {shape}"
+            )
+
     def _padded(self, q):
         """`to_padded` in q's own kind: a NumPy array stays on the host (no dispatch),
         a JAX one is gathered in JAX."""
         n = self.n_joints
         if q.shape == (n, 3):
             return q
-        if self.code is None:
-            raise ValueError(
-                f"this stacked arm takes padded joint vectors of shape ({n}, 3), got {q.shape}"
-            )
-        if q.shape != (self.n_dof,):
-            raise ValueError(
-                f"{type(self).__name__.lower()} {self.code!r} takes q of shape ({self.n_dof},) "
-                f"(or padded ({n}, 3)), "
-                f"got {q.shape}"
-            )
+        self._check_layout(q.shape)
         xp = np if isinstance(q, np.ndarray) else jnp
         if not xp.issubdtype(q.dtype, xp.floating):
             q = q.astype(self.dtype)

@@ -136,7 +136,8 @@ def _prepare(arm: AbstractModel, goal, q0, solver: AbstractSolver, opts: Options
     if q0 is None:  # the default pose is made inside the compiled call
         return goal, None, flat
     q0 = float_input("q0", q0, arm.dtype, "(n_dof,) or (n, 3)", jnp.ndim(q0))
-    return goal, arm._padded(q0), flat  # NumPy stays NumPy: the compiled call moves it
+    arm._check_layout(q0.shape)
+    return goal, q0, flat  # flat or padded, as given: the compiled call pads it
 
 
 #: (id(model), id(solver)) → (the model, weakly; the solver): pairs `_checked_model` passed
@@ -334,7 +335,7 @@ def _solve_batch_jit(solver, arms, goals, q0, tol, policy, chunk, devices) -> So
 
 def _solve_one(solver, arm, goal, q0, tol, policy, device, flat) -> Solution:
     TRACES["solve"] = TRACES.get("solve", 0) + 1
-    q0 = arm.default_pose() if q0 is None else q0
+    q0 = arm.default_pose() if q0 is None else arm._padded(q0)
     sol = _solutions(solver, arm, goal[None], q0[None], tol, policy, 1, (device,))
     sol = jax.tree_util.tree_map(lambda x: x[0], sol)
     return eqx.tree_at(lambda s: s.q, sol, arm.to_flat(sol.q)) if flat else sol
