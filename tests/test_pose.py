@@ -193,3 +193,38 @@ def test_end_pose_is_the_numpy_fk_with_base_and_tip():
         np.asarray(jk.end_pose(arm, q)), numpy_tip_pose(arm, arm.to_padded(q)), atol=1e-12
     )
     np.testing.assert_allclose(np.asarray(jk.end_pose(arm, q)), _pinocchio_hand(q), atol=1e-9)
+
+
+def test_one_pose_goal_is_judged_as_in_a_batch():
+    """`check_pose` judges one goal in Python floats and a batch in NumPy: on random near
+    rotations (off by up to ~1e-4, some reflected, some with a wrong last row) one goal
+    raises exactly where the same goal as row 1 of a batch does, with the same kind of
+    message."""
+    from jaxik._goal import check_pose
+
+    rng = np.random.default_rng(21)
+    good = np.eye(4)
+    verdicts = []
+    for _ in range(400):
+        Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        Q *= np.sign(np.linalg.det(Q))  # a rotation
+        if rng.random() < 0.2:
+            Q[:, 0] *= -1.0  # a reflection
+        g = np.eye(4)
+        g[:3, :3] = Q + rng.normal(size=(3, 3)) * 10.0 ** rng.uniform(-8, -4)
+        g[:3, 3] = rng.normal(size=3)
+        if rng.random() < 0.2:
+            g[3, rng.integers(4)] += 10.0 ** rng.uniform(-7, -5)
+
+        def verdict(goals, row):
+            try:
+                check_pose("goal", goals, np.float64)
+            except ValueError as err:
+                assert f"row(s) [{row}]" in str(err)
+                return "rotation" if "rotation matrix" in str(err) else "last row"
+            return None
+
+        one, batch = verdict(g, 0), verdict(np.stack([good, g]), 1)
+        assert one == batch, (one, batch, g)
+        verdicts.append(one)
+    assert {None, "rotation", "last row"} <= set(verdicts)  # every outcome was met

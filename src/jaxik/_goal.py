@@ -102,10 +102,16 @@ def pack(pose: Float[Array, "... 4 4"], w) -> Float[Array, "... 13"]:
     """Pose goals (…, 4, 4) in the packed form (…, 13), batch first (in NumPy for a
     NumPy input: no eager JAX ops per call)."""
     concrete = isinstance(pose, np.ndarray) and not isinstance(w, jax.core.Tracer)
-    xp = np if concrete else jnp
-    lead = pose.shape[:-2]
-    wcol = xp.broadcast_to(xp.asarray(w, pose.dtype), lead + (1,))
-    return xp.concatenate([pose[..., :3, 3], pose[..., :3, :3].reshape(lead + (9,)), wcol], -1)
+    packed = pose.reshape(pose.shape[:-2] + (16,))[..., _PACKED]  # the weight's slot next
+    if concrete:
+        packed[..., 12] = w
+        return packed
+    return packed.at[..., 12].set(jnp.asarray(w, pose.dtype))
+
+
+#: Where `pack`'s entries come from in a row-major 4×4: the position, the rotation's rows,
+#: then a slot the weight overwrites.
+_PACKED = np.asarray([3, 7, 11, 0, 1, 2, 4, 5, 6, 8, 9, 10, 15])
 
 
 def unpack(goals: Float[Array, "... 13"]) -> Float[Array, "... 4 4"]:
@@ -141,18 +147,39 @@ def check_pose(name: str, goals, dtype) -> None:
     if isinstance(goals, jax.core.Tracer):
         return
     g = np.asarray(goals, np.float64).reshape(-1, 4, 4)
-    R = g[:, :3, :3]
-    err = np.abs(np.einsum("bij,bkj->bik", R, R) - np.eye(3)).max(axis=(1, 2))
-    bad = np.nonzero((err > 1e-5) | (np.linalg.det(R) < 0))[0]
-    if len(bad):
+    if len(g) == 1:  # one goal in Python floats: NumPy's calls are dear after a compiled one
+        rotation, row = _one_pose_faults(g[0].tolist())
+        bad_rotation, bad_row = [0] * rotation, [0] * row
+    else:
+        R = g[:, :3, :3]
+        err = np.abs(np.einsum("bij,bkj->bik", R, R) - np.eye(3)).max(axis=(1, 2))
+        bad_rotation = np.nonzero((err > 1e-5) | (np.linalg.det(R) < 0))[0].tolist()
+        bottom = np.abs(g[:, 3] - np.array([0, 0, 0, 1])).max(axis=1)
+        bad_row = np.nonzero(bottom > 1e-6)[0].tolist()
+    if bad_rotation:
         raise ValueError(
             f"{name}: a pose goal's upper-left 3×3 block must be a rotation matrix "
-            f"(orthonormal, det +1); row(s) {bad[:5].tolist()} are not"
+            f"(orthonormal, det +1); row(s) {bad_rotation[:5]} are not"
         )
-    bottom = np.abs(g[:, 3] - np.array([0, 0, 0, 1])).max(axis=1)
-    bad = np.nonzero(bottom > 1e-6)[0]
-    if len(bad):
+    if bad_row:
         raise ValueError(
-            f"{name}: a pose goal's last row must be (0, 0, 0, 1); row(s) {bad[:5].tolist()} "
-            "are not"
+            f"{name}: a pose goal's last row must be (0, 0, 0, 1); row(s) {bad_row[:5]} are not"
         )
+
+
+def _one_pose_faults(m: list[list[float]]) -> tuple[bool, bool]:
+    """`check_pose`'s two tests of one 4×4 (nested lists), by the same thresholds:
+    whether the rotation block is not a rotation, whether the last row is not (0, 0, 0, 1)."""
+    r = [row[:3] for row in m[:3]]
+    err = max(
+        abs(sum(a * b for a, b in zip(r[i], r[k], strict=True)) - (i == k))
+        for i in range(3)
+        for k in range(3)
+    )
+    det = (
+        r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1])
+        - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
+        + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0])
+    )
+    bottom = max(abs(a - b) for a, b in zip(m[3], (0.0, 0.0, 0.0, 1.0), strict=True))
+    return (err > 1e-5) or (det < 0), bottom > 1e-6
