@@ -606,3 +606,15 @@ def test_float32_goals_at_the_z_y_y_arms_fold_converge():
     sol = jk.solve_batch(arm, jnp.asarray(goals, jnp.float32))
     err = np.linalg.norm(numpy_effector(arm64, np.asarray(sol.q)) - goals, axis=1)
     assert np.all(err <= 1e-6), np.sort(err)[-5:]
+
+
+def test_a_float32_step_of_a_few_ulps_is_not_a_stall():
+    """The stall test (`unmoved`): a float32 lane whose largest joint (~2 rad) still
+    moved by 3 ulps is moving — 4 eps of its size had called steps up to ~1.4e-6 rad,
+    the size of the last steps to a 1e-6 tol, a stall; a lane that did not move is."""
+    from jaxik._solver._base import unmoved
+
+    y = jnp.zeros((3, 3, 2), jnp.float32).at[0, 0].set(2.0)
+    ulp = float(np.spacing(np.float32(2.0)))
+    stalled = unmoved(jnp.asarray([3 * ulp, 0.0], jnp.float32), y)
+    assert stalled.tolist() == [False, True]

@@ -128,9 +128,11 @@ class AbstractSolver(eqx.Module):
 
 def unmoved(change: Float[Array, " B"], y: Float[Array, "n 3 B"]) -> Bool[Array, " B"]:
     """True where a step's largest joint change no longer moves q in floating point
-    (within 4 eps of its size): the stall test of the solvers whose state is that change."""
+    (within eps of its size, ~an ulp): the stall test of the solvers whose state is that
+    change. Not 4 eps: in float32 that is ~1.4e-6 rad on joints of ~2 rad, the size of
+    the last steps to a 1e-6 tol, and it stopped them short (docs/performance.md)."""
     eps = jnp.finfo(y.dtype).eps
-    return change <= 4 * eps * (1.0 + max_leading(jnp.abs(y)))
+    return change <= eps * (1.0 + max_leading(jnp.abs(y)))
 
 
 def _check_jacobian(method: str) -> None:
