@@ -52,7 +52,7 @@ def row(dtype, pose: bool, qs) -> dict:
     ok = []
     for q, f in zip(np.asarray(sol.q, np.float64), frames, strict=True):
         pos, rot = numpy_tree(sk, q)
-        good = np.abs(pos - f[0]).max() <= TOL
+        good = np.linalg.norm(pos - f[0], axis=-1).max() <= TOL  # each effector's distance
         if pose:
             good = good and angle(np.swapaxes(rot, -1, -2) @ f[1]).max() <= TOL
         ok.append(good)

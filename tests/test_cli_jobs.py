@@ -273,6 +273,8 @@ def test_the_bench_scores_a_humanoid_pose_by_its_worst_position_or_angle():
     moved = goals.copy()  # effector 4's goal 2 mm along x: the position error counts
     moved[0, 4, 0, 3] += 0.002
     assert tree_errors(sk, q[None], moved)[0] == pytest.approx(0.002, abs=1e-12)
+    moved[0, 4, 1, 3] += 0.002  # and 2 mm along y: the distance, √2 · 2 mm
+    assert tree_errors(sk, q[None], moved)[0] == pytest.approx(0.002 * np.sqrt(2), abs=1e-12)
     assert tree_errors(sk, q[None], goals[..., :3, 3])[0] < 1e-12  # position goals
 
 

@@ -121,16 +121,17 @@ def humanoid_goals(seed: int, count: int, pose: bool) -> np.ndarray:
 
 
 def tree_errors(skeleton, q: np.ndarray, goals: np.ndarray) -> np.ndarray:
-    """Each solved pose's largest effector error by `numpy_tree`: position (m) for goals
-    (B, k, 3), the larger of position and angle (rad) for poses (B, k, 4, 4)."""
+    """Each solved pose's largest effector error by `numpy_tree`: the distance (m) for
+    goals (B, k, 3), the larger of distance and angle (rad) for poses (B, k, 4, 4) — an
+    arm's measures (`UrdfChain.errors`), per effector."""
     out = []
     for x, g in zip(np.asarray(q, np.float64), np.asarray(goals, np.float64), strict=True):
         pos, rot = numpy_tree(skeleton, x)
         if g.ndim == 2:
-            out.append(np.abs(pos - g).max())
+            out.append(np.linalg.norm(pos - g, axis=-1).max())
             continue
         rel = np.swapaxes(rot, -1, -2) @ g[:, :3, :3]
-        out.append(max(np.abs(pos - g[:, :3, 3]).max(), rotation_angle(rel).max()))
+        out.append(max(np.linalg.norm(pos - g[:, :3, 3], axis=-1).max(), rotation_angle(rel).max()))
     return np.asarray(out)
 
 
@@ -139,7 +140,7 @@ def mink_peer(goals: np.ndarray) -> dict:
     target at a time as it is used: the humanoid written as MJCF (`Skeleton.to_mjcf`,
     without the limits MJCF cannot say), one position `FrameTask` per effector site,
     `ConfigurationLimit`, daqp, dt 1, iterated from the rest pose until every effector is
-    within 1e-6 m by MuJoCo's FK or 200 iterations."""
+    within 1e-6 m (each effector's distance) by MuJoCo's FK or 200 iterations."""
     import mink
     import mujoco
 
@@ -159,12 +160,16 @@ def mink_peer(goals: np.ndarray) -> dict:
         config.update(model.qpos0)
         for task, p in zip(tasks, target, strict=True):
             task.set_target(mink.SE3.from_translation(p))
+
+        def error() -> float:  # each effector's distance, as `tree_errors` scores jaxik's
+            return float(np.linalg.norm(config.data.site_xpos[sites] - target, axis=1).max())
+
         taken = 0
-        while np.abs(config.data.site_xpos[sites] - target).max() > 1e-6 and taken < 200:
+        while error() > 1e-6 and taken < 200:
             vel = mink.solve_ik(config, tasks, 1.0, "daqp", limits=limits)
             config.integrate_inplace(vel, 1.0)
             taken += 1
-        return float(np.abs(config.data.site_xpos[sites] - target).max()), taken
+        return error(), taken
 
     solve(goals[0])
     c0, t0 = cpu_seconds(), time.perf_counter()
