@@ -228,3 +228,16 @@ def test_one_pose_goal_is_judged_as_in_a_batch():
         assert one == batch, (one, batch, g)
         verdicts.append(one)
     assert {None, "rotation", "last row"} <= set(verdicts)  # every outcome was met
+
+
+def test_pack_is_the_goals_position_rotation_and_weight_for_numpy_jax_and_traced_weights():
+    """`_goal.pack` against the layout written out here, for NumPy goals, JAX goals and a
+    NumPy goal with a weight traced under jit."""
+    from jaxik._goal import pack
+
+    g = np.random.default_rng(22).normal(size=(2, 4, 4))
+    ref = np.concatenate([g[:, :3, 3], g[:, :3, :3].reshape(2, 9), np.full((2, 1), 0.7)], -1)
+    np.testing.assert_array_equal(pack(g, 0.7), ref)
+    np.testing.assert_array_equal(np.asarray(pack(jnp.asarray(g), 0.7)), ref)
+    traced = jax.jit(lambda w: pack(g, w))(jnp.asarray(0.7))
+    np.testing.assert_array_equal(np.asarray(traced), ref)

@@ -106,7 +106,7 @@ def pack(pose: Float[Array, "... 4 4"], w) -> Float[Array, "... 13"]:
     if concrete:
         packed[..., 12] = w
         return packed
-    return packed.at[..., 12].set(jnp.asarray(w, pose.dtype))
+    return jnp.asarray(packed).at[..., 12].set(jnp.asarray(w, pose.dtype))  # w may be traced
 
 
 #: Where `pack`'s entries come from in a row-major 4×4: the position, the rotation's rows,
