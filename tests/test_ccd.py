@@ -117,7 +117,8 @@ def test_on_a_tree_a_sweep_never_raises_the_weighted_error_and_the_root_ends_at_
 
 def test_ccd_solves_a_tree_within_its_limits():
     body = fork(root_limit=1.5)
-    goals = np.stack([numpy_tree(body, q)[0] for q in _tree_poses(body, 48, 4)])
+    # ~98.7% converge (960 goals, 3 seeds); the first 48 hold two that miss on most seeds
+    goals = np.stack([numpy_tree(body, q)[0] for q in _tree_poses(body, 96, 4)])
     sol = jk.solve_batch(body, goals, solver="ccd")
     assert float(np.mean(sol.converged)) >= 0.95
     assert numpy_all_within(body, sol.q)

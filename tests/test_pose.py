@@ -106,7 +106,9 @@ def _pinocchio_hand(q7: np.ndarray) -> np.ndarray:
 def test_panda_pose_goals_are_reached_in_pinocchios_fk():
     arm = jk.Arm.from_urdf(jk.PANDA_URDF, tip="panda_hand")
     goals = _panda_goals(arm, 24, seed=31)
-    sol = jk.solve_batch(arm, goals, solver="lm")
+    # goal 10 lies by joint 1's limit: from ~0.6% of uniform starts, so the default 46
+    # random restarts miss it on a quarter of seeds; 32 rounds reached it on all 12 tried
+    sol = jk.solve_batch(arm, goals, solver="lm", max_restarts=32)
     assert bool(np.all(sol.converged))
     for q, G in zip(np.asarray(sol.q), goals, strict=True):
         T = _pinocchio_hand(np.asarray(arm.to_flat(q)))

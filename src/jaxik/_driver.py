@@ -22,8 +22,8 @@ keep the loop running. Its state is the explicit `_Loop` module.
 ``max_restarts`` rounds after it takes the lanes still above their target (`_target`: a lane
 that stalled between it and tol is restarted too) in copies, round r in min(``copies``,
 2^r) (`round_copies`: 2, 4, 8, …): copy 0 continues from the lane's best pose, the
-others start from random in-limit poses (a fixed sequence per seed, round and copy, the
-same for every lane), and the best copy is kept. A round's (lane, copy) items stream
+others start from random in-limit poses (drawn per seed, round, copy and the lane's
+goal: `_sample.counter_draws`), and the best copy is kept. A round's (lane, copy) items stream
 through `_SLOTS` slots stepped together: a slot whose attempt stops hands its result in,
 and free slots take the next items, so a batch costs the steps its lanes take (lanes
 that need no restart pay nothing for them, and a slow lane does not hold up the rest). A
@@ -46,7 +46,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from ._kinematics import Lanes, lanes, tree
 from ._limits import project
-from ._sample import draws, pose_from_draws
+from ._sample import counter_draws, pose_from_draws
 from ._solution import Result
 from ._solver import AbstractSolver
 from ._solver._base import max_leading
@@ -247,15 +247,11 @@ def round_copies(r: Int[Array, ""], copies: int) -> Int[Array, ""]:
     return jnp.minimum(jnp.left_shift(1, jnp.minimum(r, 30)), copies).astype(jnp.int32)
 
 
-def _fresh(arm: Lanes, key, copy: Int[Array, " W"]) -> Float[Array, "n 3 W"]:
-    """Random in-limit poses, one per slot from its copy's key (``key`` is the round's):
-    the same for every lane with that copy."""
-
-    def one(c):
-        return draws(jax.random.fold_in(key, c), arm.joint_types.shape[0], arm.axes.dtype)
-
-    u, d, rr = (jnp.moveaxis(x, 0, -1) for x in jax.vmap(one)(copy))
-    return pose_from_draws(arm, u, d, rr)
+def _fresh(arm: Lanes, seed: int, r, copy: Int[Array, " W"], goal) -> Float[Array, "n 3 W"]:
+    """Random in-limit poses, one per slot, drawn from (seed, round r, its copy, its
+    lane's goal): a lane's starts depend on nothing else."""
+    draws = counter_draws(seed, r, copy, goal, arm.joint_types.shape[0], arm.axes.dtype)
+    return pose_from_draws(arm, *draws)
 
 
 class _Lanes(eqx.Module):
@@ -322,9 +318,10 @@ def solve_lanes(
         copy = item % copies
         arm_s, goal_s = _take(arm, safe), jnp.take(goal, safe, axis=-1)
         begun = jnp.take(lanes.q, safe, axis=-1)
-        key = jax.random.fold_in(jax.random.key(policy.seed), r)
         start = jax.lax.cond(  # attempt 0 has copy 0 only
-            r == 0, lambda: begun, lambda: jnp.where(copy == 0, begun, _fresh(arm_s, key, copy))
+            r == 0,
+            lambda: begun,
+            lambda: jnp.where(copy == 0, begun, _fresh(arm_s, policy.seed, r, copy, goal_s)),
         )
         budget = jnp.where(new, policy.max_steps, -1).astype(jnp.int32)
         fresh, _ = _start(solver, arm_s, goal_s, start, budget, tol, H is not None)

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, PRNGKeyArray
+from jaxtyping import Array, Float, Int, PRNGKeyArray
 
 from ._arm import BALL, HINGE, AbstractModel, Arm, concat_arms, stack_arms
 from ._kinematics import Lanes, end_effector
@@ -73,6 +73,45 @@ def draws(key: PRNGKeyArray, n: int, dtype, lanes: tuple[int, ...] = ()):
         jax.random.normal(k_dir, (n, 3) + lanes, dtype),
         jax.random.uniform(k_rad, (n,) + lanes, dtype),
     )
+
+
+def _mix(x: Array) -> Array:
+    """lowbias32 (C. Wellons' hash prospector): a bijection of uint32 whose every output
+    bit flips with probability ~1/2 for any flipped input bit."""
+    x = x ^ (x >> 16)
+    x = x * jnp.uint32(0x7FEB352D)
+    x = x ^ (x >> 15)
+    x = x * jnp.uint32(0x846CA68B)
+    return x ^ (x >> 16)
+
+
+def counter_draws(
+    seed: int, r: Int[Array, ""], copy: Int[Array, " W"], salt: Float[Array, "m W"], n: int, dtype
+):
+    """`draws` for the driver's restart poses, lanes last (W): the same distributions,
+    from a counter-based hash of (seed, round ``r``, the lane's ``copy``, the bits of its
+    ``salt`` — the driver passes the lane's goal, so that each lane gets draws of its
+    own that depend on nothing else — and the entry). Not `jax.random`: its threefry
+    rounds and the normal's inverse erf cost ~1 s of every compile (docs/performance.md),
+    this ~10 integer ops an entry in one fusion. The uniforms are 24-bit (float32) or
+    32-bit (float64) grids in [0, 1); the normals are Box–Muller's."""
+    word = _mix(jnp.uint32((seed ^ (seed >> 32)) & 0xFFFFFFFF) ^ jnp.uint32(0x9E3779B9))
+    prefix = _mix(_mix(word ^ jnp.asarray(r).astype(jnp.uint32)) ^ copy.astype(jnp.uint32))
+    words = jax.lax.bitcast_convert_type(salt, jnp.uint32)  # float64: (m, W, 2)
+    words = jnp.moveaxis(words, -1, 0) if words.ndim > salt.ndim else words
+    for w in words.reshape((-1,) + salt.shape[-1:]):
+        prefix = _mix(prefix ^ w)
+    entry = jnp.arange(n * 8, dtype=jnp.uint32).reshape(n, 8, 1)
+    bits = _mix(prefix ^ (entry * jnp.uint32(0x85EBCA6B)))  # (n, 8, W)
+    if jnp.dtype(dtype) == jnp.float32:
+        u = (bits >> 8).astype(dtype) * (1.0 / (1 << 24))
+    else:
+        u = bits.astype(dtype) * (1.0 / (1 << 32))
+    # Box–Muller on two pairs of uniforms: four normals, of which three are used
+    radius = jnp.sqrt(-2.0 * jnp.log1p(-u[:, 3:5]))
+    angle = (2 * jnp.pi) * u[:, 5:7]
+    d = jnp.concatenate([radius * jnp.cos(angle), radius[:, :1] * jnp.sin(angle[:, :1])], 1)
+    return u[:, :3], d, u[:, 7]
 
 
 def random_pose(key: PRNGKeyArray, arm: AbstractModel) -> Float[Array, "n 3"]:
