@@ -247,7 +247,9 @@ def round_copies(r: Int[Array, ""], copies: int) -> Int[Array, ""]:
     return jnp.minimum(jnp.left_shift(1, jnp.minimum(r, 30)), copies).astype(jnp.int32)
 
 
-def _fresh(arm: Lanes, seed: int, r, copy: Int[Array, " W"], goal) -> Float[Array, "n 3 W"]:
+def _fresh(
+    arm: Lanes, seed: int, r: Int[Array, ""], copy: Int[Array, " W"], goal: Float[Array, "m W"]
+) -> Float[Array, "n 3 W"]:
     """Random in-limit poses, one per slot, drawn from (seed, round r, its copy, its
     lane's goal): a lane's starts depend on nothing else."""
     draws = counter_draws(seed, r, copy, goal, arm.joint_types.shape[0], arm.axes.dtype)
