@@ -487,12 +487,9 @@ def map_lanes(fn, lane_args, shared, batch: int, chunk: int, devices: tuple):
         x = deal(x.reshape((n_chunks, size) + x.shape[1:]), True)
         return jnp.moveaxis(x, 1, -1)
 
-    def rows(x):  # (chunks, size, …) → (B, …)
-        x = deal(x, False)
-        return x.reshape((n_chunks * size,) + x.shape[2:])[:batch]
-
     def batch_first(x):  # (chunks, …, size) → (B, …)
-        return rows(jnp.moveaxis(x, -1, 1))
+        x = deal(jnp.moveaxis(x, -1, 1), False)
+        return x.reshape((n_chunks * size,) + x.shape[2:])[:batch]
 
     chunks = jax.tree_util.tree_map(lanes_last, lane_args)
     if ndev == 1:  # no mesh needed (and lineax, inside optimistix, fails under one)
@@ -504,16 +501,14 @@ def map_lanes(fn, lane_args, shared, batch: int, chunk: int, devices: tuple):
         jax.tree_util.tree_map(lambda x: lane_spec(x[0]), chunks),
         jax.tree_util.tree_map(lambda x: P(), shared),
     )
-
-    def lanes_first(c, shared):  # so that one spec, P("b"), fits every output unseen
-        return jax.tree_util.tree_map(lambda x: jnp.moveaxis(x, -1, 0), fn(c, shared))
-
+    out_struct = jax.eval_shape(fn, jax.tree_util.tree_map(lambda x: x[0], chunks), shared)
+    out_specs = jax.tree_util.tree_map(lane_spec, out_struct)
     # check_vma=False: loop carries start from constants (zeros, budgets) that do not
     # vary along the mesh, while their updates do; every lane is independent anyway
-    sharded = jax.shard_map(
-        lanes_first, mesh=mesh, in_specs=in_specs, out_specs=P("b"), check_vma=False
-    )
+    sharded = jax.shard_map(fn, mesh=mesh, in_specs=in_specs, out_specs=out_specs, check_vma=False)
     out = jax.lax.map(lambda c: sharded(c, shared), chunks)
     # every process gets the whole result (in one process this is XLA's own choice)
     whole = NamedSharding(mesh, P())
-    return jax.tree_util.tree_map(lambda x: jax.lax.with_sharding_constraint(rows(x), whole), out)
+    return jax.tree_util.tree_map(
+        lambda x: jax.lax.with_sharding_constraint(batch_first(x), whole), out
+    )
