@@ -91,23 +91,11 @@ def residual(arm, goal: Float[Array, "k ..."], ps: list, Rs: list) -> Float[Arra
 
 
 def norm(e: Float[Array, "k ..."]) -> Float[Array, "..."]:
-    """‖e‖ over the rows, as a sum of squares (fused); where that overflows (|e| ≳ 1e19
-    in float32, 1e154 in float64), by an exact power-of-two scaling — so a far goal's
-    error is its distance, inf only where the distance itself overflows. Finite
-    derivatives on both branches and at 0."""
-    sq = _sum_squares(e)
-    finite = jnp.isfinite(sq)
-    near = jnp.where(sq > 0, jnp.sqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)
-    s = 2.0 ** -(3 * jnp.finfo(e.dtype).maxexp // 4)
-    far = jnp.sqrt(_sum_squares(jnp.where(finite, 1.0 / s, e) * s)) / s
-    return jnp.where(finite, near, far)
-
-
-def _sum_squares(e):
+    """‖e‖ over the rows, as a sum of squares (fused)."""
     sq = e[0] * e[0]
     for i in range(1, e.shape[0]):
         sq = sq + e[i] * e[i]
-    return sq
+    return jnp.sqrt(sq)
 
 
 def pack(pose: Float[Array, "... 4 4"], w) -> Float[Array, "... 13"]:

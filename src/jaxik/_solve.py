@@ -258,12 +258,6 @@ def _solutions(solver, arms, goals, q0, tol, policy, chunk, devices) -> Solution
     arm_axis = 0 if batched else None
     q = jax.vmap(implicit_solution, in_axes=(0, arm_axis, 0, None))(q, arms, goals, rcond)
     err = _scored(err, q, arms, goals)
-    # a lane never evaluated finite (inf) whose goal or model holds a NaN: its error is NaN
-    undefined = jnp.any(jnp.isnan(goals.reshape(goals.shape[0], -1)), axis=-1)
-    for leaf in jax.tree_util.tree_leaves(eqx.filter(arms, eqx.is_inexact_array)):
-        flat = leaf.reshape((leaf.shape[0], -1)) if batched else leaf.reshape(1, -1)
-        undefined = undefined | jnp.any(jnp.isnan(flat), axis=-1)
-    err = jnp.where(jnp.isposinf(err) & undefined, jnp.nan, err)
     return Solution(
         q=q,
         error=err,
@@ -278,9 +272,17 @@ def _solutions(solver, arms, goals, q0, tol, policy, chunk, devices) -> Solution
 
 def _distance(q: Float[Array, "B n 3"], arms: Arm, goals: Float[Array, "B k"]):
     """‖r(q; arm, G)‖ per lane by the lanes-last FK (a vmapped FK of (3,) rows left a
-    core idle), overflow-safe (`_goal.norm`)."""
+    core idle); where ‖r‖² overflows (|r| ≳ 1e154 in float64), by an exact power-of-two
+    scaling (or inf) — finite derivatives on both branches."""
     L = lanes(arms)
-    return _goal.norm(_goal.residual(L, goals.T, *chain(L, jnp.moveaxis(q, 0, -1))))
+    r = _goal.residual(L, goals.T, *chain(L, jnp.moveaxis(q, 0, -1))).T
+    sq = jnp.sum(r * r, axis=-1)
+    e = jnp.where(sq > 0, jnp.sqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)  # finite at 0
+    finite = jnp.isfinite(sq)
+    s = 2.0 ** -(3 * jnp.finfo(r.dtype).maxexp // 4)
+    r_far = jnp.where(finite[:, None], 1.0 / s, r)
+    far = jnp.sqrt(jnp.sum((r_far * s) ** 2, axis=-1)) / s
+    return jnp.where(finite, e, far)
 
 
 def _effector_errors(err: Float[Array, " B"], q: Float[Array, "B n 3"], arms, goals):
@@ -301,10 +303,14 @@ def _effector_errors(err: Float[Array, " B"], q: Float[Array, "B n 3"], arms, go
 
 @eqx.filter_custom_jvp
 def _scored(err: Float[Array, " B"], q: Float[Array, "B n 3"], arms: Arm, goals):
-    """The solution's error: the driver's value — its FK already scored the pose with the
-    same overflow-safe norm, so the forward pass runs none; its derivative is
+    """The solution's error: the driver's value — its FK already scored the pose, so the
+    forward pass runs none — or, where it overflowed, `_distance`; its derivative is
     `_distance`'s, through q (the implicit solution), the arm and the goal."""
-    return err
+    return jax.lax.cond(
+        jnp.all(jnp.isfinite(err)),
+        lambda: err,
+        lambda: jnp.where(jnp.isfinite(err), err, _distance(q, arms, goals)),
+    )
 
 
 @_scored.def_jvp
@@ -318,8 +324,7 @@ def _scored_jvp(primals, tangents):
         (q, diff, goals),
         (zeros(q, t_q), t_diff, zeros(goals, t_goals)),
     )
-    del value  # the driver's err, from the same FK and norm
-    return err, d
+    return jnp.where(jnp.isfinite(err), err, value), d
 
 
 @eqx.filter_jit
