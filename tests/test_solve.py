@@ -140,6 +140,28 @@ def test_single_solve_is_a_lane_of_the_batch_and_works_under_jit_and_vmap():
     assert int(dls.steps) != int(padded.steps) or not np.array_equal(arm.to_padded(dls.q), padded.q)
 
 
+def test_a_call_with_keywords_is_cached_yet_checked():
+    """`solve` keeps the checked settings of a call with keywords (or an `Options`) for
+    the next call with the same ones: the same answer, and a keyword of the wrong type
+    is still refused after a call with an equal value of the right type."""
+    arm = jk.Arm.from_code("BPH")
+    goal = jk.reachable_goals(key(17), arm, 1)[0][0]
+    kw = dict(max_steps=2, max_restarts=0)
+    first = jk.solve(arm, goal, **kw)
+    again = jk.solve(arm, goal, **kw)
+    obj = jk.solve(arm, goal, options=jk.Options(**kw))
+    listed = jk.solve(arm, goal, devices=[jax.devices()[0]], **kw)  # unhashable: uncached
+    for other in (again, obj, listed):
+        np.testing.assert_array_equal(other.q, first.q)
+        assert int(other.steps) == int(first.steps) <= 2
+    full = jk.solve(arm, goal)  # the defaults take more steps than 2 here
+    assert int(full.steps) > 2 and float(full.error) < float(first.error)
+    with pytest.raises(TypeError, match="max_steps"):
+        jk.solve(arm, goal, max_steps=True, max_restarts=0)
+    with pytest.raises(TypeError, match="max_steps"):
+        jk.solve(arm, goal, max_steps=2.0, max_restarts=0)
+
+
 def test_lm_reaches_1e6_on_99_percent_for_every_code():
     arms, goals, labels = jk.mixed_batch(key(11), CODES, 40)
     sol = jk.solve_batch(arms, goals)  # the default: jaxik's LM

@@ -365,7 +365,20 @@ def _solve_keyed(key: _Static, arm, goal, q0, tol) -> Solution:
 
 _solve_jit = eqx.filter_jit(_solve_one)
 _solve_static = jax.jit(_solve_keyed, static_argnums=0)
-_KEYS: dict[str, tuple] = {}  # solver name → (solver, options, {flat: key}): defaults
+#: (solver, options, keywords) of a call → (solver, options, {flat: key}, policy): all but the
+#: input checks of a call whose settings were seen before (hashable ones only)
+_KEYS: dict[tuple, tuple] = {}
+
+
+def _known(solver, options, kwargs: dict) -> tuple:
+    """The cached settings of a call like this one (or None) and its cache key (None
+    when a setting is unhashable: an array, a traced ``tol``, a list of devices). A
+    keyword's type is part of the key: ``max_steps=True`` is refused even after 1."""
+    key = (solver, options, tuple(sorted((k, type(v), v) for k, v in kwargs.items())))
+    try:
+        return _KEYS.get(key), key
+    except TypeError:
+        return None, None
 
 
 def solve(
@@ -401,9 +414,7 @@ def solve(
     at the solution (`_implicit`: the minimum-norm derivative for redundant arms, zero
     along a clamped limit direction).
     """
-    name = solver if isinstance(solver, str) and not kwargs and options is None else None
-    known = _KEYS.get(name) if name is not None else None
-    # a named solver with default options: all but the input checks cached
+    known, key = _known(solver, options, kwargs)
     if known is None:
         chosen, opts = get_solver(solver), make_options(options, **kwargs)
     else:
@@ -411,6 +422,7 @@ def solve(
     goal, qp0, flat = _prepare(arm, goal, q0, chosen, opts)
     tol = jnp.asarray(opts.tol, arm.dtype) if _traced(opts.tol) else np.asarray(opts.tol, arm.dtype)
     if known is not None:
+        check_history(known[3], 1, arm.dtype)  # the memory it needs depends on the dtype
         return _solve_static(known[2][flat], arm, goal, qp0, tol)
     # (through the class: an equinox Module's bound method is a Module built per access)
     device = jax.local_devices()[0] if opts.devices is None else opts.devices[0]
@@ -421,8 +433,10 @@ def solve(
     except TypeError:
         return _solve_jit(chosen, arm, goal, qp0, tol, policy, device, flat)
     keys = {f: _Static(chosen, policy, device, f) for f in (False, True)}
-    if name is not None:
-        _KEYS[name] = (chosen, opts, keys)
+    if key is not None:
+        if len(_KEYS) > 4096:
+            _KEYS.clear()
+        _KEYS[key] = (chosen, opts, keys, policy)
     return _solve_static(keys[flat], arm, goal, qp0, tol)
 
 
