@@ -1,8 +1,8 @@
 """The position-goal methods without a Jacobian on the humanoid: `fabrik` (sub-bases)
 and `ccd` with their defaults, on the limited humanoid (`jaxik.humanoid()`: box, |ω| and
-swing–twist limits) and without its limits, float64, goals from FK of random poses of
-the model solved. Success at 1e-6 m for every effector by the tests' NumPy FK
-(tests/helpers.numpy_tree), limits by their NumPy check.
+swing–twist limits) and without its limits, pinned and on a free root, float64, goals
+from FK of random poses of the model solved. Success at 1e-6 m for every effector by
+the tests' NumPy FK (tests/helpers.numpy_tree), limits by their NumPy check.
 Run: python experiments/humanoid_solvers.py [goals]"""
 
 import json
@@ -50,13 +50,15 @@ def main() -> None:
         date=time.strftime("%Y-%m-%d"), machine=platform.processor() or platform.machine(),
         devices=len(jax.devices()), jax=jax.__version__, goals=N, seed=3, tol=TOL,
     )))  # fmt: skip
-    for limits in (True, False):
-        sk = jk.humanoid(limits=limits)
-        keys = jax.random.split(jax.random.key(3), N)
-        qs = np.asarray(jax.vmap(jk.random_pose, in_axes=(0, None))(keys, sk))
-        goals = np.stack([numpy_tree(sk, q)[0] for q in qs])
-        for solver in ("fabrik", "ccd"):
-            print(json.dumps(dict(limits=limits) | row(sk, solver, goals)), flush=True)
+    for root in ("pinned", "free"):
+        for limits in (True, False):
+            sk = jk.humanoid(limits=limits, root=root)
+            keys = jax.random.split(jax.random.key(3), N)
+            qs = np.asarray(jax.vmap(jk.random_pose, in_axes=(0, None))(keys, sk))
+            goals = np.stack([numpy_tree(sk, q)[0] for q in qs])
+            for solver in ("fabrik", "ccd"):
+                info = dict(root=root, limits=limits)
+                print(json.dumps(info | row(sk, solver, goals)), flush=True)
 
 
 if __name__ == "__main__":

@@ -150,7 +150,7 @@ def test_fabrik_solves_most_of_a_trees_goals_within_its_limits():
     np.testing.assert_array_equal(met, np.asarray(sol.converged))
 
 
-def test_fabrik_refuses_a_tree_with_slides_or_a_free_root():
+def test_fabrik_refuses_a_tree_with_slides_but_its_free_root():
 
     joints = [
         dict(name="root", parent=None, type="B"),
@@ -158,6 +158,25 @@ def test_fabrik_refuses_a_tree_with_slides_or_a_free_root():
         dict(name="b", parent="root", type="H", offset=(-0.3, 0, 0), axis=(0, 0, 1)),
     ]
     body = jk.Skeleton.build(joints, {"l": ("a", (0.2, 0, 0)), "r": ("b", (-0.2, 0, 0))})
-    for model in (body, fork(root="free")):
-        with pytest.raises(ValueError, match="pinned trees of hinges and balls"):
-            jk.solve(model, np.zeros((2, 3)), solver="fabrik")
+    with pytest.raises(ValueError, match="trees of hinges and balls, pinned or on a free root"):
+        jk.solve(body, np.zeros((2, 3)), solver="fabrik")
+
+
+def test_fabrik_moves_a_free_root_to_a_body_far_away():
+    # the free root's slides and ball take the whole body's best rigid move onto the
+    # goals each step: bodies up to 2 m away, turned any way, posed within their limits
+    # (goals by the NumPy FK, which scores them too; limits by the NumPy check)
+    body = fork(root_limit=1.5, root="free")
+    rng = np.random.default_rng(7)
+    keys = jax.random.split(key(9), 32)
+    poses = np.array(jax.vmap(jk.random_pose, in_axes=(0, None))(keys, body))
+    poses[:, :3, 0] = rng.uniform(-2, 2, (32, 3))
+    poses[:, 3] = rng.normal(size=(32, 3))
+    goals = np.stack([numpy_tree(body, q)[0] for q in poses])
+    sol = jk.solve_batch(body, goals, solver="fabrik")
+    assert numpy_all_within(body, sol.q)
+    qs = np.asarray(sol.q)
+    pairs = zip(qs, goals, strict=True)
+    worst = np.array([np.abs(numpy_tree(body, q)[0] - g).max() for q, g in pairs])
+    assert np.all(worst <= 1e-6), worst.max()
+    assert np.mean(np.asarray(sol.steps)) < 100  # the old centroid rule: none in 100 steps

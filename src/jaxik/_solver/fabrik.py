@@ -17,7 +17,7 @@ import numpy as np
 from .. import _goal, _so3
 from .._goal import layout, split
 from .._joints import BALL, HINGE, PRISMATIC
-from .._kinematics import chain, joint_motion, local_motion
+from .._kinematics import chain, joint_motion, local_motion, tree
 from .._limits import project
 from ._aim import _hinge_angle, _rotate, aim, norm
 from ._base import AbstractSolver, max_leading, unmoved
@@ -145,8 +145,8 @@ class ForwardAndBackwardReaching(AbstractSolver):
       segment lies on its axis (it cannot move its pivot, only turn the next plane).
       Without this a chain of balls and hinges would never set its twist.
 
-    On a tree (a skeleton, pinned, of hinges and balls) the passes run over its
-    branches with sub-bases (`_tree_step`).
+    On a tree (a skeleton of hinges and balls, pinned or on a free root) the passes run
+    over its branches with sub-bases (`_tree_step`).
 
     On a chain of free ball joints a step is Aristidou & Lasenby's iteration exactly;
     with hinges and limits the constraints enter the forward pass, so a step can be
@@ -160,14 +160,14 @@ class ForwardAndBackwardReaching(AbstractSolver):
     def check_model(self, arm):
         if arm.is_chain:
             return
-        if (np.asarray(arm.joint_types) == PRISMATIC).any():
-            # a free root is three slides: the centroid rule moves it only part of the
-            # way each step (none of 16 bodies posed right but misplaced reached its
-            # goals in 100 steps), so it is refused rather than left to stall
+        view = tree(arm)
+        trunk = free_root(view)
+        slides = np.flatnonzero(np.asarray(view.joint_types) == PRISMATIC)
+        if any(int(j) not in trunk for j in slides):
             raise ValueError(
-                "jaxik's FABRIK solves chains and pinned trees of hinges and balls; for a "
-                "skeleton with slides or a free root use a Jacobian solver (lm, dls, "
-                "pinv, sdls, jt, jt-buss) or ccd"
+                "jaxik's FABRIK solves chains and trees of hinges and balls, pinned or on "
+                "a free root (`Skeleton`'s root='free'); for a tree with other slides use a "
+                "Jacobian solver (lm, dls, pinv, sdls, jt, jt-buss) or ccd"
             )
 
     def init(self, arm, goal, y):
@@ -278,8 +278,11 @@ def _tree_step(arm, goal, y):
     takes its closed-form best move (`_aim.aim`, several points at once) bringing its
     branches' pivots to their targets; a ball whose one branch is a hinge then turns
     about that segment until the hinge's plane holds the hinge's own next target
-    (`_twist_onto_plane`), as in the chain. The root stays where it is pinned; joints
-    with no effector below are left."""
+    (`_twist_onto_plane`), as in the chain. A pinned root stays where it is; a free
+    root's slides and ball (`free_root`) move the whole body rigidly, so each takes its
+    best move bringing the effectors themselves to their goals (exact for a rigid body:
+    the weighted mean offset, then the weighted best rotation). Joints with no effector
+    below are left."""
     n, k = y.shape[0], len(arm.effector_joints)
     parts = split(arm, goal)
     weighted = layout(arm, goal)[2]
@@ -312,7 +315,11 @@ def _tree_step(arm, goal, y):
             dist = norm(u)
             acc = acc + weight[c] * (target[c] + u * (size / jnp.where(dist > 0, dist, 1.0)))
         target[j] = jnp.where(total > 0, acc / jnp.where(total > 0, total, 1.0), ps[j])
-    # forward: every joint's pivot and frames from its (already moved) parent
+    # forward: every joint's pivot and frames from its (already moved) parent; a free
+    # root's joints move the whole body rigidly, so each takes its best move bringing
+    # the effectors themselves to their goals (the body below follows, `ends`)
+    trunk = free_root(arm)
+    ends = [ps[n + i] for i in range(k)]
     rows = [y[j] for j in range(n)]
     q = jnp.stack(rows)
     p_new: list = [None] * n
@@ -321,12 +328,19 @@ def _tree_step(arm, goal, y):
     for j in range(n):
         par = arm.parents[j]
         R_par = R_new[par + 1]
-        p_new[j] = (
-            jnp.broadcast_to(arm.offsets[j], ps[j].shape).astype(y.dtype)
-            if par < 0
-            else p_new[par] + _so3.mv(R_par, arm.offsets[j])
-        )
-        if kids[j]:
+        if par < 0:
+            p_new[j] = jnp.broadcast_to(arm.offsets[j], ps[j].shape).astype(y.dtype)
+        else:
+            slid = joint_motion(arm, q, par)[1]
+            offset = arm.offsets[j] if slid is None else arm.offsets[j] + slid
+            p_new[j] = p_new[par] + _so3.mv(R_par, offset)
+        if j in trunk:
+            vs = [e - p_new[j] for e in ends]
+            ws = [g[:3] - p_new[j] for g in parts]
+            rows[j], moved = aim(arm, j, rows, R_par, vs, ws, cs)
+            ends = [p_new[j] + m for m in moved]
+            q = jnp.stack(rows)
+        elif kids[j]:
             R_now = _so3.mm(R_par, _so3.exp(joint_motion(arm, q, j)[0]))
             vs = [_so3.mv(R_now, _node_offset(arm, c, n)) for c in kids[j]]
             ws = [target[c] - p_new[j] for c in kids[j]]
@@ -335,9 +349,31 @@ def _tree_step(arm, goal, y):
                 h = kids[j][0]
                 rows[j] = _tree_twist(arm, j, h, kids, rows, R_par, moved[0], p_new[j], target)
             q = jnp.stack(rows)
-        R_new[j + 1] = _so3.mm(R_par, _so3.exp(joint_motion(arm, q, j)[0]))
+        rot = joint_motion(arm, q, j)[0]
+        R_new[j + 1] = R_par if rot is None else _so3.mm(R_par, _so3.exp(rot))
     y_new = project(arm, q)
     return err, y_new, max_leading(jnp.abs(y_new - y))
+
+
+def free_root(arm) -> tuple[int, ...]:
+    """A tree's free root (`Skeleton`'s floating base; static, read from the model's
+    code): the slides from the root down, each the one parent of the next, and the ball
+    under the last; () for a tree whose root is not a slide (pinned), or without a code.
+    Every effector is below each of these joints, so each moves the body rigidly."""
+    code, parents = arm.code, arm.parents
+    roots = [j for j, p in enumerate(parents) if p < 0]
+    if not code or arm.is_chain or len(roots) != 1:
+        return ()
+    out, j = [], roots[0]
+    while code[j] == "P":
+        out.append(j)
+        below = [c for c, p in enumerate(parents) if p == j]
+        if len(below) != 1:
+            return tuple(out)
+        j = below[0]
+    if out and code[j] == "B":
+        out.append(j)
+    return tuple(out)
 
 
 def _node_offset(arm, c: int, n: int):

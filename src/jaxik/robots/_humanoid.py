@@ -6,11 +6,12 @@ from .._skeleton import Skeleton
 _CONE, _TWIST = 1.6, (-0.8, 0.8)
 
 
-def humanoid(dtype=None, limits: bool = True) -> Skeleton:
+def humanoid(dtype=None, limits: bool = True, root: str = "pinned") -> Skeleton:
     """A 20-joint humanoid with 5 effectors (head, hands, feet): ball joints at the
-    pelvis (the root, pinned), spine (three), neck, head, clavicles, shoulders, wrists,
-    hips and ankles; hinges at the knees (about x) and elbows (about y); 52 DoF, 1.7 m
-    tall standing at rest (+y up, facing +z). With ``limits``: boxes on the hinges,
+    pelvis (the root: pinned, or with ``root="free"`` on a floating base, `free_root`),
+    spine (three), neck, head, clavicles, shoulders, wrists, hips and ankles; hinges at
+    the knees (about x) and elbows (about y); 52 DoF (58 on a free root), 1.7 m tall
+    standing at rest (+y up, facing +z). With ``limits``: boxes on the hinges,
     |ω| limits on the spine, neck, head, clavicles, wrists and ankles, swing–twist on the
     shoulders and hips (every kind jaxik has)."""
 
@@ -49,4 +50,4 @@ def humanoid(dtype=None, limits: bool = True) -> Skeleton:
         "l_foot": ("l_ankle", (0, -0.06, 0.12)),
         "r_foot": ("r_ankle", (0, -0.06, 0.12)),
     }
-    return Skeleton.build(joints, effectors, dtype=dtype)
+    return Skeleton.build(joints, effectors, root=root, dtype=dtype)
