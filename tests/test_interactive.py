@@ -362,10 +362,17 @@ def test_a_skeletons_bad_targets_are_named_and_change_nothing(goal, fragment):
 
 
 def test_the_solvers_offered_are_those_that_solve_the_model():
-    s = Session(model=fork(root="free"), solver="lm")
+    joints = [  # a slide on a branch: FABRIK's trees have slides only in a free root
+        dict(name="root", parent=None, type="B"),
+        dict(name="a", parent="root", type="P", offset=(0.3, 0, 0), axis=(1, 0, 0)),
+        dict(name="b", parent="root", type="H", offset=(-0.3, 0, 0), axis=(0, 0, 1)),
+    ]
+    body = jk.Skeleton.build(joints, {"l": ("a", (0.2, 0, 0)), "r": ("b", (-0.2, 0, 0))})
+    s = Session(model=body, solver="lm")
     with pytest.raises(ValueError, match="fabrik cannot solve this model"):
-        s.set_solver("fabrik")  # FABRIK's trees are pinned
+        s.set_solver("fabrik")
     s.set_solver("ccd")
+    Session(model=fork(root="free"), solver="lm").set_solver("fabrik")  # a free root
     with pytest.raises(ValueError, match="an arm has one effector"):
         Session("HHH").move_target({"tip": [0.0, 0.0, 0.0]})
     with pytest.raises(ValueError, match="not a stacked batch"):
