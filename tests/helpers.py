@@ -296,3 +296,14 @@ def fork(root_limit=None, root="pinned"):
     ]  # fmt: skip
     ends = {"left": ("l_ball", (0.25, 0, 0)), "right": ("r_ball", (-0.25, 0, 0.05))}
     return jk.Skeleton.build(joints, ends, root=root)
+
+
+def slide_branch():
+    """A ball root with a slide on one branch and a hinge on the other: a tree whose
+    slide is not a free root's (FABRIK refuses it)."""
+    joints = [
+        dict(name="root", parent=None, type="B"),
+        dict(name="a", parent="root", type="P", offset=(0.3, 0, 0), axis=(1, 0, 0)),
+        dict(name="b", parent="root", type="H", offset=(-0.3, 0, 0), axis=(0, 0, 1)),
+    ]
+    return jk.Skeleton.build(joints, {"l": ("a", (0.2, 0, 0)), "r": ("b", (-0.2, 0, 0))})

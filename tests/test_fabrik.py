@@ -13,7 +13,15 @@ import numpy as np
 import pytest
 
 import jaxik as jk
-from helpers import fork, key, numpy_all_within, numpy_effector, numpy_frames, numpy_tree
+from helpers import (
+    fork,
+    key,
+    numpy_all_within,
+    numpy_effector,
+    numpy_frames,
+    numpy_tree,
+    slide_branch,
+)
 from jaxik._kinematics import lanes
 
 pytestmark = pytest.mark.xdist_group("fabrik")
@@ -151,15 +159,8 @@ def test_fabrik_solves_most_of_a_trees_goals_within_its_limits():
 
 
 def test_fabrik_refuses_a_tree_with_slides_but_its_free_root():
-
-    joints = [
-        dict(name="root", parent=None, type="B"),
-        dict(name="a", parent="root", type="P", offset=(0.3, 0, 0), axis=(1, 0, 0)),
-        dict(name="b", parent="root", type="H", offset=(-0.3, 0, 0), axis=(0, 0, 1)),
-    ]
-    body = jk.Skeleton.build(joints, {"l": ("a", (0.2, 0, 0)), "r": ("b", (-0.2, 0, 0))})
     with pytest.raises(ValueError, match="trees of hinges and balls, pinned or on a free root"):
-        jk.solve(body, np.zeros((2, 3)), solver="fabrik")
+        jk.solve(slide_branch(), np.zeros((2, 3)), solver="fabrik")
 
 
 def test_fabrik_moves_a_free_root_to_a_body_far_away():

@@ -10,7 +10,15 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import jaxik as jk
-from helpers import URDF_SAMPLE, fork, key, numpy_effector, numpy_tip_pose, numpy_tree
+from helpers import (
+    URDF_SAMPLE,
+    fork,
+    key,
+    numpy_effector,
+    numpy_tip_pose,
+    numpy_tree,
+    slide_branch,
+)
 from jaxik._batching import compile_count
 from jaxik._viewer.session import JointSpec, Session, arm_from_specs
 
@@ -362,13 +370,7 @@ def test_a_skeletons_bad_targets_are_named_and_change_nothing(goal, fragment):
 
 
 def test_the_solvers_offered_are_those_that_solve_the_model():
-    joints = [  # a slide on a branch: FABRIK's trees have slides only in a free root
-        dict(name="root", parent=None, type="B"),
-        dict(name="a", parent="root", type="P", offset=(0.3, 0, 0), axis=(1, 0, 0)),
-        dict(name="b", parent="root", type="H", offset=(-0.3, 0, 0), axis=(0, 0, 1)),
-    ]
-    body = jk.Skeleton.build(joints, {"l": ("a", (0.2, 0, 0)), "r": ("b", (-0.2, 0, 0))})
-    s = Session(model=body, solver="lm")
+    s = Session(model=slide_branch(), solver="lm")  # FABRIK's slides: a free root's only
     with pytest.raises(ValueError, match="fabrik cannot solve this model"):
         s.set_solver("fabrik")
     s.set_solver("ccd")
