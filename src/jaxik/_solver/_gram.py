@@ -114,21 +114,25 @@ def spd_solve(A, b: Float[Array, "k ..."]):
         sol = _lanes_first(_cholesky_solve, max(k**3 // 3, k * k), A, b)
         good = jnp.all(jnp.isfinite(sol), axis=-1)
         return jnp.moveaxis(jnp.where(good[..., None], sol, 0.0), -1, 0)
+    # each pivot's reciprocal once (r[j] = 1/L[j][j]), then products: the only
+    # expensive ops are the k square roots' reciprocals, fewer fusion boundaries than a
+    # division per entry (`_so3`'s rule: an expensive op read by many is not recomputed)
     L: list[list] = [[None] * k for _ in range(k)]
+    r: list = [None] * k
     for j in range(k):
         d = A[j][j] - sum((L[j][p] * L[j][p] for p in range(j)), jnp.zeros_like(A[j][j]))
         ok = ok & (d > 0)
-        L[j][j] = jnp.sqrt(jnp.where(d > 0, d, 1.0))
+        r[j] = jax.lax.rsqrt(jnp.where(d > 0, d, 1.0))
         for i in range(j + 1, k):
             off = A[i][j] - sum((L[i][p] * L[j][p] for p in range(j)), jnp.zeros_like(A[i][j]))
-            L[i][j] = off / L[j][j]
+            L[i][j] = off * r[j]
     y: list = []
     for i in range(k):  # L y = b
-        y.append((b[i] - sum((L[i][p] * y[p] for p in range(i)), jnp.zeros_like(b[i]))) / L[i][i])
+        y.append((b[i] - sum((L[i][p] * y[p] for p in range(i)), jnp.zeros_like(b[i]))) * r[i])
     x: list = [None] * k
     for i in reversed(range(k)):  # Lᵀ x = y
         rest = sum((L[p][i] * x[p] for p in range(i + 1, k)), jnp.zeros_like(b[i]))
-        x[i] = (y[i] - rest) / L[i][i]
+        x[i] = (y[i] - rest) * r[i]
     return jnp.where(ok, jnp.stack(x), 0.0)
 
 
