@@ -256,3 +256,19 @@ def test_arms_without_swing_twist_limits_trace_none():
     jaxpr = str(jax.make_jaxpr(jk.project)(plain, plain.default_pose()))
     assert "atan2" not in jaxpr
     assert "atan2" in str(jax.make_jaxpr(jk.project)(cone, cone.default_pose()))
+
+
+def test_one_joints_projection_is_its_row_of_the_whole_poses():
+    """`project_joint` (CCD's and FABRIK's per-move projection, on a one-joint view)
+    gives joint j's row of `project` exactly, on a skeleton with every kind of limit."""
+    from jaxik._kinematics import tree
+
+    sk = jk.humanoid(limits=True)
+    view = tree(sk)
+    q = jnp.asarray(np.random.default_rng(5).normal(size=(sk.n_joints, 3)) * 2.0)
+    whole = jax.jit(_limits.project)(view, q)
+    rows = jax.jit(
+        lambda v, q: jnp.stack([_limits.project_joint(v, j, q[j]) for j in range(len(q))])
+    )
+    np.testing.assert_array_equal(np.asarray(rows(view, q)), np.asarray(whole))
+    assert not np.allclose(np.asarray(whole), np.asarray(q))  # the limits moved joints

@@ -8,9 +8,9 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .. import _so3
-from .._joints import BALL, HINGE, PRISMATIC
+from .._joints import BALL, HINGE, PRISMATIC, joint_type, pick
 from .._lapack import blocked
-from .._limits import project
+from .._limits import project_joint
 
 
 def norm(v):
@@ -103,37 +103,43 @@ def aim(arm, j: int, rows: list, R, vs: list, ws: list, cs: list | None = None):
       move never takes the points further from their targets.
     """
     cs = [jnp.ones((), vs[0].dtype)] * len(vs) if cs is None else cs
-    t, row = arm.joint_types[j], rows[j]
+    t, row = joint_type(arm, j), rows[j]
+    # Python bools where the model's code fixes the type: only its own move is traced
+    hinge, slide, ball = t == HINGE, t == PRISMATIC, t == BALL
     k = _so3.mv(R, arm.axes[j])
     lo, hi = arm.lower[j, 0], arm.upper[j, 0]
-    across = along = total = 0.0
-    for v, w, c in zip(vs, ws, cs, strict=True):
-        vp, wp = v - k * _so3.dot(k, v), w - k * _so3.dot(k, w)
-        across = across + c * _so3.dot(k, _so3.cross(vp, wp))
-        along = along + c * _so3.dot(vp, wp)
-        total = total + c
-    phi = jnp.arctan2(across, along)
-    theta = _hinge_angle(row[0], phi, lo, hi)
-    shift = sum(c * _so3.dot(k, w - v) for v, w, c in zip(vs, ws, cs, strict=True))
-    d = jnp.clip(row[0] + shift / jnp.where(total > 0, total, 1.0), lo, hi)
-    turn_world = _arc(vs[0], ws[0]) if len(vs) == 1 else _so3.log(_kabsch(vs, ws, cs))
-    omega = _so3.compose_rotvec(_so3.mtv(R, turn_world), row)
-    omega = project(arm, jnp.stack(rows[:j] + [omega] + rows[j + 1 :]))[j]
-    turn = _so3.mm(_so3.exp(omega), _so3.exp(-row))  # local: new · old⁻¹
-    new = jnp.where(
-        t == HINGE,
-        jnp.stack([theta, row[1], row[2]]),
-        jnp.where(t == PRISMATIC, jnp.stack([d, row[1], row[2]]), omega),
+    theta = d = omega = turn = None
+    if hinge is not False:
+        across = along = 0.0
+        for v, w, c in zip(vs, ws, cs, strict=True):
+            vp, wp = v - k * _so3.dot(k, v), w - k * _so3.dot(k, w)
+            across = across + c * _so3.dot(k, _so3.cross(vp, wp))
+            along = along + c * _so3.dot(vp, wp)
+        theta = _hinge_angle(row[0], jnp.arctan2(across, along), lo, hi)
+    if slide is not False:
+        total = sum(cs)
+        shift = sum(c * _so3.dot(k, w - v) for v, w, c in zip(vs, ws, cs, strict=True))
+        d = jnp.clip(row[0] + shift / jnp.where(total > 0, total, 1.0), lo, hi)
+    if ball is not False:
+        turn_world = _arc(vs[0], ws[0]) if len(vs) == 1 else _so3.log(_kabsch(vs, ws, cs))
+        omega = _so3.compose_rotvec(_so3.mtv(R, turn_world), row)
+        omega = project_joint(arm, j, omega)
+        turn = _so3.mm(_so3.exp(omega), _so3.exp(-row))  # local: new · old⁻¹
+    new = pick(
+        hinge,
+        None if theta is None else jnp.stack([theta, row[1], row[2]]),
+        pick(slide, None if d is None else jnp.stack([d, row[1], row[2]]), omega),
     )
     moved, before, after = [], 0.0, 0.0
     for v, w, c in zip(vs, ws, cs, strict=True):
-        v_hinge = _rotate(k, theta - row[0], v)
-        v_slide = v + k * (d - row[0])
-        v_ball = _so3.mv(R, _so3.mv(turn, _so3.mtv(R, v)))
-        v_new = jnp.where(t == HINGE, v_hinge, jnp.where(t == PRISMATIC, v_slide, v_ball))
+        v_hinge = None if theta is None else _rotate(k, theta - row[0], v)
+        v_slide = None if d is None else v + k * (d - row[0])
+        v_ball = None if turn is None else _so3.mv(R, _so3.mv(turn, _so3.mtv(R, v)))
+        v_new = pick(hinge, v_hinge, pick(slide, v_slide, v_ball))
         moved.append(v_new)
-        before = before + c * _so3.dot(w - v, w - v)
-        after = after + c * _so3.dot(w - v_new, w - v_new)
-    worse = (t == BALL) & (after > before)
-    kept = [jnp.where(worse, v, m) for v, m in zip(vs, moved, strict=True)]
-    return jnp.where(worse, row, new), kept
+        if ball is not False:
+            before = before + c * _so3.dot(w - v, w - v)
+            after = after + c * _so3.dot(w - v_new, w - v_new)
+    worse = False if ball is False else ball & (after > before)
+    kept = [pick(worse, v, m) for v, m in zip(vs, moved, strict=True)]
+    return pick(worse, row, new), kept

@@ -16,9 +16,9 @@ import numpy as np
 
 from .. import _goal, _so3
 from .._goal import layout, split
-from .._joints import BALL, HINGE, PRISMATIC
+from .._joints import BALL, HINGE, PRISMATIC, joint_type
 from .._kinematics import chain, joint_motion, local_motion, tree
-from .._limits import project
+from .._limits import project, project_joint
 from ._aim import _hinge_angle, _rotate, aim, norm
 from ._base import AbstractSolver, max_leading, unmoved
 
@@ -256,10 +256,7 @@ class ForwardAndBackwardReaching(AbstractSolver):
         u = jnp.where(ball, seg / jnp.where(seg_size > 0, seg_size, 1.0), k_j)
         psi = _twist_onto_plane(u, _so3.mv(child, axis_h), ahead_h - pivot, c_h)
         row = rows[j]
-        omega = project(
-            arm,
-            jnp.stack(rows[:j] + [_so3.compose_rotvec(_so3.mtv(R, u * psi), row)] + rows[j + 1 :]),
-        )[j]
+        omega = project_joint(arm, j, _so3.compose_rotvec(_so3.mtv(R, u * psi), row))
         theta = _hinge_angle(row[0], psi, arm.lower[j, 0], arm.upper[j, 0])
         hinge = jnp.stack([theta, row[1], row[2]])
         turned = jnp.where(ball, omega, jnp.where((t[j] == HINGE) & on_axis, hinge, row))
@@ -388,9 +385,9 @@ def _tree_twist(arm, j, h, kids, rows, R_par, seg, pivot, target):
     h's first branch: of the two such turns, the one nearer zero unless only the other
     lets the hinge swing onto its target within its limits (a knee bends one way); other
     joint types, or an h that is not a hinge, keep their value."""
-    t, row = arm.joint_types, rows[j]
-    n = len(rows)
-    if not kids[h]:
+    row, n = rows[j], len(rows)
+    ball, hinge = joint_type(arm, j) == BALL, joint_type(arm, h) == HINGE
+    if not kids[h] or ball is False or hinge is False:  # static types: nothing to turn
         return row
     c = kids[h][0]
     point = _node_offset(arm, c, n)
@@ -415,5 +412,5 @@ def _tree_twist(arm, j, h, kids, rows, R_par, seg, pivot, target):
     psi = jnp.where(reachable(nearer) | ~reachable(other), nearer, other)
     psi = jnp.where(ok, psi, 0.0)
     turned = _so3.compose_rotvec(_so3.mtv(R_par, u * psi), row)
-    omega = project(arm, jnp.stack(rows[:j] + [turned] + rows[j + 1 :]))[j]
-    return jnp.where((t[j] == BALL) & (t[h] == HINGE) & (size > 0), omega, row)
+    omega = project_joint(arm, j, turned)
+    return jnp.where(ball & hinge & (size > 0), omega, row)
