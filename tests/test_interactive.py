@@ -226,8 +226,10 @@ def test_a_swing_twist_ball_joint_is_the_arm_the_spec_says_and_shares_the_frame(
     from jaxik import _batching
 
     s = Session("HBH", solver="dls", max_steps=5)
+    s.move_target([1.4, 1.1, 0.7])  # a frame to run (a session at rest runs none)
     s.step()
     traces = dict(_batching.TRACES)
+    assert traces.get("live_frame", 0) >= 1  # compiled before the limit changes
     s.set_joint(1, ball_kind="swing-twist", swing_limit=30.0, twist_lower=-10.0, twist_upper=45.0)
     np.testing.assert_allclose(s.model.swing_limit[1], np.radians(30.0))
     twist = [s.model.twist_lower[1], s.model.twist_upper[1]]

@@ -106,12 +106,16 @@ def test_projection_lands_inside_in_its_own_dtype_and_stays(swing, lo, width, se
     p = project_all(arm, q)
     assert p.dtype == dtype and bool(jnp.all(jnp.isfinite(p)))
     # swing near π (with a cone wider than ~174°) leaves the twist to rounding; elsewhere
-    # the projection is inside exactly, and projecting again changes it by rounding only
+    # the projection is inside exactly, and projecting again changes it by rounding only —
+    # the twist's rounding, which grows as 1/cos(σ/2) (as the projection's hair does)
     s, _ = jax.vmap(_limits.swing_twist, in_axes=(None, 0))(arm, p)
-    clear = np.linalg.norm(np.asarray(s, np.float64), axis=-1).max(axis=1) < 3.04
+    sigma = np.linalg.norm(np.asarray(s, np.float64), axis=-1).max(axis=1)
+    clear = sigma < 3.04
     assert np.asarray(inside_all(arm, p))[clear].all()
     again = np.asarray(project_all(arm, p))
-    np.testing.assert_allclose(again[clear], np.asarray(p)[clear], atol=30 * np.finfo(dtype).eps)
+    atol = 30 * np.finfo(dtype).eps / np.maximum(np.cos(sigma / 2), 0.05)
+    gap = np.abs(again - np.asarray(p)).max(axis=(1, 2))
+    assert (gap[clear] <= atol[clear]).all(), (gap[clear].max(), atol[clear].min())
 
 
 def test_sampled_poses_are_uniform_on_the_cap_and_the_range():
