@@ -1,7 +1,8 @@
 """One joint's closed-form move that brings a point of the arm towards a target — CCD's
 per-joint step (the point: the end effector; the target: the goal), kept apart from the
-order of the sweep so that any method made of such moves uses the same one. Lanes-last,
-all three joint types evaluated and selected by type.
+order of the sweep so that any method made of such moves uses the same one. Lanes-last;
+where the model's code fixes the joint's type only that type's move is traced, else all
+three are, selected by type (`_joints.pick`).
 """
 
 import jax.numpy as jnp
