@@ -526,6 +526,23 @@ def test_a_far_goal_reports_its_true_distance():
     assert not np.any(sol.converged)
 
 
+def test_a_skeletons_far_goal_reports_its_true_distance_and_each_effectors():
+    """A tree's error past overflow comes from the same FK as its per-effector errors:
+    both the distances by an independent FK, the near effector's finite and small."""
+    from helpers import fork, numpy_tree
+
+    sk = fork()
+    goals = np.array([[[1e155, 1.0, 0.0], [-0.4, 0.5, 0.1]]])
+    sol = jk.solve_batch(sk, goals)
+    ends = numpy_tree(sk, np.asarray(sol.q[0]))[0]
+    scale = 1e155
+    far = scale * np.linalg.norm((goals[0, 0] - ends[0]) / scale)
+    near = np.linalg.norm(goals[0, 1] - ends[1])
+    np.testing.assert_allclose(np.asarray(sol.effector_errors[0]), [far, near], rtol=1e-12)
+    assert float(sol.error[0]) == pytest.approx(np.hypot(far, near), rel=1e-12)
+    assert near < 1.0 and not bool(sol.converged[0])
+
+
 def test_a_ball_on_its_limit_steps_along_the_limit_sphere():
     """`tangent_at_rim`: where a ball joint sits on |ω| = θmax and the step pushes it
     outward, every step from the new columns leaves |ω| unchanged to first order —

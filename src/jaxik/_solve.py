@@ -257,11 +257,14 @@ def _solutions(solver, arms, goals, q0, tol, policy, chunk, devices) -> Solution
     rcond = float(np.sqrt(np.finfo(q.dtype).eps))
     arm_axis = 0 if batched else None
     q = jax.vmap(implicit_solution, in_axes=(0, arm_axis, 0, None))(q, arms, goals, rcond)
-    err = _scored(err, q, arms, goals)
+    # a model with several (or weighted) effectors: one more FK, read by both the
+    # per-effector errors and, where the driver's error overflowed, the distance
+    r = _residual(q, arms, goals) if _goal.layout(arms, goals, goals.shape[-1])[2] else None
+    err = _scored(err, q, arms, goals, r)
     return Solution(
         q=q,
         error=err,
-        effector_errors=_effector_errors(err, q, arms, goals),
+        effector_errors=err[:, None] if r is None else _effector_errors(r, arms, goals),
         steps=steps,
         result=result,
         converged=result == Result.CONVERGED,
@@ -270,42 +273,47 @@ def _solutions(solver, arms, goals, q0, tol, policy, chunk, devices) -> Solution
     )
 
 
-def _distance(q: Float[Array, "B n 3"], arms: Arm, goals: Float[Array, "B k"]):
-    """‖r(q; arm, G)‖ per lane by the lanes-last FK (a vmapped FK of (3,) rows left a
-    core idle); where ‖r‖² overflows (|r| ≳ 1e154 in float64), by an exact power-of-two
-    scaling (or inf) — finite derivatives on both branches."""
+def _residual(q: Float[Array, "B n 3"], arms: Arm, goals: Float[Array, "B k"]):
+    """r(q; arm, G) per lane, lanes-last (rows, B), by the lanes-last FK (a vmapped FK
+    of (3,) rows left a core idle)."""
     L = lanes(arms)
-    r = _goal.residual(L, goals.T, *chain(L, jnp.moveaxis(q, 0, -1))).T
-    sq = jnp.sum(r * r, axis=-1)
+    return _goal.residual(L, goals.T, *chain(L, jnp.moveaxis(q, 0, -1)))
+
+
+def _distance(q: Float[Array, "B n 3"], arms: Arm, goals: Float[Array, "B k"]):
+    """‖r(q; arm, G)‖ per lane (`_norm`)."""
+    return _norm(_residual(q, arms, goals))
+
+
+def _norm(r: Float[Array, "rows B"]) -> Float[Array, " B"]:
+    """‖r‖ per lane; where ‖r‖² overflows (|r| ≳ 1e154 in float64), by an exact
+    power-of-two scaling (or inf) — finite derivatives on both branches."""
+    sq = jnp.sum(r * r, axis=0)
     e = jnp.where(sq > 0, jnp.sqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)  # finite at 0
     finite = jnp.isfinite(sq)
     s = 2.0 ** -(3 * jnp.finfo(r.dtype).maxexp // 4)
-    r_far = jnp.where(finite[:, None], 1.0 / s, r)
-    far = jnp.sqrt(jnp.sum((r_far * s) ** 2, axis=-1)) / s
+    r_far = jnp.where(finite, 1.0 / s, r)
+    far = jnp.sqrt(jnp.sum((r_far * s) ** 2, axis=0)) / s
     return jnp.where(finite, e, far)
 
 
-def _effector_errors(err: Float[Array, " B"], q: Float[Array, "B n 3"], arms, goals):
-    """Each effector's unweighted error (B, k): the solution's error where the goal is
-    one effector's unweighted residual (an arm's), else from one more FK per lane."""
-    per, _, weighted = _goal.layout(arms, goals, goals.shape[-1])
-    if not weighted:
-        return err[:, None]
-    L = lanes(arms)
-    g = goals.T
-    r = _goal.residual(L, g, *chain(L, jnp.moveaxis(q, 0, -1)))  # (rows, B), √c_k r_k
-    c = jnp.stack([part[-1] for part in _goal.split(L, g)])  # (k, B)
-    blocks = r.reshape((c.shape[0], -1) + r.shape[1:])
-    sq = jnp.sum(blocks * blocks, axis=1) / jnp.where(c > 0, c, 1.0)
-    out = jnp.where((c > 0) & (sq > 0), jnp.sqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)
-    return out.T
+def _effector_errors(r: Float[Array, "rows B"], arms, goals) -> Float[Array, "B k"]:
+    """Each effector's unweighted error (B, k) from the weighted residual (√c_k r_k),
+    past overflow too (`_norm`)."""
+    c = jnp.stack([part[-1] for part in _goal.split(lanes(arms), goals.T)])  # (k, B)
+    blocks = r.reshape((c.shape[0], -1) + r.shape[1:])  # (k, rows of one, B)
+    size = _norm(jnp.moveaxis(blocks, 1, 0))
+    return jnp.where(c > 0, size / jnp.sqrt(jnp.where(c > 0, c, 1.0)), 0.0).T
 
 
 @eqx.filter_custom_jvp
-def _scored(err: Float[Array, " B"], q: Float[Array, "B n 3"], arms: Arm, goals):
+def _scored(err: Float[Array, " B"], q: Float[Array, "B n 3"], arms: Arm, goals, r):
     """The solution's error: the driver's value — its FK already scored the pose, so the
-    forward pass runs none — or, where it overflowed, `_distance`; its derivative is
+    forward pass runs none — or, where it overflowed, the distance (from ``r``, the
+    residual at q where the caller has it, else `_distance`); its derivative is
     `_distance`'s, through q (the implicit solution), the arm and the goal."""
+    if r is not None:
+        return jnp.where(jnp.isfinite(err), err, _norm(r))
     return jax.lax.cond(
         jnp.all(jnp.isfinite(err)),
         lambda: err,
@@ -315,8 +323,8 @@ def _scored(err: Float[Array, " B"], q: Float[Array, "B n 3"], arms: Arm, goals)
 
 @_scored.def_jvp
 def _scored_jvp(primals, tangents):
-    err, q, arms, goals = primals
-    _, t_q, t_arms, t_goals = tangents
+    err, q, arms, goals, _ = primals
+    _, t_q, t_arms, t_goals, _ = tangents
     diff, static, t_diff = arm_tangents(arms, t_arms)
     zeros = lambda x, t: jnp.zeros_like(x) if t is None else t  # noqa: E731 (None: a 0)
     value, d = jax.jvp(
