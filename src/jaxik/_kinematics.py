@@ -27,6 +27,7 @@ joints is a Python loop: n is a static shape and small, so unrolling lets XLA fu
 whole tree.
 """
 
+import dataclasses
 from typing import TYPE_CHECKING
 
 import equinox as eqx
@@ -83,6 +84,19 @@ class Lanes(eqx.Module):
         no ball-only work for a model without: `columns`, `retract`, `project`,
         `_solver._base.tangent_at_rim` and `move`)."""
         return may_have_balls(self.code)
+
+    def joint(self, j: int) -> "Lanes":
+        """Joint j alone, as a one-joint model (its per-joint fields sliced to j: j + 1,
+        the root of no effectors): what a function of one joint's own row and limits
+        traces on (`_limits.project_joint`)."""
+        per_joint = ("joint_types", "axes", "offsets", "links", "lower", "upper",
+                     "ball_limit", "swing_limit", "twist_lower", "twist_upper", "posture",
+                     "posture_pull")  # fmt: skip
+        fields: dict = {
+            f: None if getattr(self, f) is None else getattr(self, f)[j : j + 1] for f in per_joint
+        }
+        code = None if self.code is None else self.code[j]
+        return dataclasses.replace(self, **fields, code=code, parents=(-1,), effector_joints=())
 
     @property
     def is_chain(self) -> bool:

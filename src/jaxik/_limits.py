@@ -22,7 +22,6 @@ bound constraints for least squares, so its solvers run on unconstrained variabl
 all smooth bijections onto the open limit set; a final projection removes rounding.
 """
 
-import dataclasses
 from typing import TYPE_CHECKING
 
 import jax
@@ -197,23 +196,11 @@ def project(arm: "AbstractModel | Lanes", q: Float[Array, "n 3 ..."]) -> Float[A
     return _project_swing_twist(arm, q) if arm.has_swing_twist else q
 
 
-#: The `Lanes` fields with a joint axis first (a one-joint view slices them).
-_PER_JOINT = (
-    "joint_types", "axes", "offsets", "links", "lower", "upper", "ball_limit",
-    "swing_limit", "twist_lower", "twist_upper", "posture", "posture_pull",
-)  # fmt: skip
-
-
 def project_joint(arm: "Lanes", j: int, row: Float[Array, "3 ..."]) -> Float[Array, "3 ..."]:
     """Row j of `project` — a joint's projection reads only its own row and limits —
-    traced on a one-joint view of the model: a method that moves one joint at a time
-    (CCD, FABRIK) pays for that joint's projection, not the whole pose's, per move."""
-    fields: dict = {
-        f: None if getattr(arm, f) is None else getattr(arm, f)[j : j + 1] for f in _PER_JOINT
-    }
-    code = None if arm.code is None else arm.code[j]
-    one = dataclasses.replace(arm, **fields, code=code, parents=(-1,), effector_joints=())
-    return project(one, row[None])[0]
+    traced on the model's one-joint view (`Lanes.joint`): a method that moves one joint
+    at a time (CCD, FABRIK) pays for that joint's projection, not the whole pose's."""
+    return project(arm.joint(j), row[None])[0]
 
 
 def within_limits(
