@@ -1,8 +1,13 @@
 """Single-call latency of `jaxik.solve`: one arm, one goal, warm (after the first call).
 
 Run: python experiments/latency.py [--solvers lm,dls,jt-buss,optx-lm] [--goals 50] [--sync]
-[--keywords]
-Prints the first call (compilation) and the median and p90 of warm calls, float64.
+[--keywords] [--passes 1]
+Prints the first call (compilation) and the median and p90 of warm calls with
+`jax.block_until_ready` on the answer, float64; with ``--sync`` also the median of the
+call alone (inline dispatch computes the answer before the call returns; blocking on
+the `Solution`'s seven arrays then costs ~11 µs more in Python). ``--passes P`` times
+the goals P times, the solvers in turn, and reports the pass with the least median (a
+shared machine's quiet spell).
 ``--keywords`` passes the default settings as keywords (``max_steps``, ``max_restarts``,
 ``tol``), as a caller who sets any of them does.
 ``--sync`` runs CPU computations in the calling thread
@@ -31,27 +36,43 @@ def main() -> None:
     parser.add_argument("--goals", type=int, default=50)
     parser.add_argument("--sync", action="store_true", help="inline CPU dispatch")
     parser.add_argument("--keywords", action="store_true", help="settings as keywords")
+    parser.add_argument("--passes", type=int, default=1, help="report the least median")
     args = parser.parse_args()
     arm = jk.Arm.from_code("BHH")
     goals, _ = jk.reachable_goals(jax.random.key(0), arm, args.goals)
     mode = "inline (--sync)" if args.sync else "asynchronous (default)"
     mode += ", settings as keywords" if args.keywords else ""
     print(f"BHH, {args.goals} reachable goals, float64, {jax.devices()[0].device_kind}, {mode}")
-    for name in args.solvers.split(","):
+    names, first, runs = args.solvers.split(","), {}, {}
+    settings = {}
+    for name in names:
         kw = {}
         if args.keywords:
             solver = jk.get_solver(name)
             kw = dict(max_steps=solver.default_max_steps, max_restarts=8, tol=jk.DEFAULT_TOL)
+        settings[name] = kw
         t0 = time.perf_counter()
         jax.block_until_ready(jk.solve(arm, goals[0], solver=name, **kw))
-        first = time.perf_counter() - t0
-        times = []
-        for g in goals:
-            t0 = time.perf_counter()
-            jax.block_until_ready(jk.solve(arm, g, solver=name, **kw))
-            times.append(time.perf_counter() - t0)
-        med, p90 = np.median(times) * 1e6, np.percentile(times, 90) * 1e6
-        print(f"{name:>8}: first call {first:5.1f} s, warm median {med:6.0f} µs, p90 {p90:6.0f} µs")
+        first[name] = time.perf_counter() - t0
+    for _ in range(args.passes):
+        for name in names:
+            kw, times, calls = settings[name], [], []
+            for g in goals:
+                t0 = time.perf_counter()
+                sol = jk.solve(arm, g, solver=name, **kw)
+                t1 = time.perf_counter()
+                jax.block_until_ready(sol)
+                times.append(time.perf_counter() - t0)
+                calls.append(t1 - t0)
+            runs.setdefault(name, []).append((np.median(times), times, calls))
+    for name in names:
+        med, times, calls = min(runs[name], key=lambda run: run[0])
+        p90 = np.percentile(times, 90) * 1e6
+        line = f"{name:>8}: first call {first[name]:5.1f} s, warm median {med * 1e6:6.0f} µs"
+        line += f", p90 {p90:6.0f} µs"
+        if args.sync:  # inline: the answer is computed when the call returns
+            line += f" (the call alone: median {np.median(calls) * 1e6:.0f} µs)"
+        print(line)
 
 
 if __name__ == "__main__":

@@ -162,6 +162,25 @@ def test_a_call_with_keywords_is_cached_yet_checked():
         jk.solve(arm, goal, max_steps=2.0, max_restarts=0)
 
 
+def test_the_leaves_solve_keeps_are_each_models_own():
+    """`solve` keeps a checked model's leaves per model object: a copy edited with
+    `eqx.tree_at`, and arms made after others were dropped (whose ids may be reused),
+    are solved as themselves — each answer scored by the NumPy FK on that arm."""
+    arm = jk.Arm.from_code("BPH")
+    goal = jnp.array([0.9, -0.6, 1.1])
+    jk.solve(arm, goal)
+    for scale in (1.5, 0.8, 1.2, 0.9):  # each arm dropped before the next is made
+        edited = eqx.tree_at(lambda a: a.links, arm, arm.links * scale)
+        sol = jk.solve(edited, goal)
+        err = np.linalg.norm(numpy_effector(edited, edited.to_padded(sol.q)) - np.asarray(goal))
+        assert abs(float(sol.error) - err) < 1e-12 and bool(sol.converged), scale
+        del edited, sol
+    # a goal only the longer arm reaches: the shorter one answers with its own distance
+    far = jnp.array([0.0, 0.0, 4.0])  # BPH reaches 3.5 (3 links and a slide of 0.5)
+    longer = eqx.tree_at(lambda a: a.links, arm, arm.links * 1.5)
+    assert bool(jk.solve(longer, far).converged) and not bool(jk.solve(arm, far).converged)
+
+
 def test_lm_reaches_1e6_on_99_percent_for_every_code():
     arms, goals, labels = jk.mixed_batch(key(11), CODES, 40)
     sol = jk.solve_batch(arms, goals)  # the default: jaxik's LM

@@ -78,19 +78,20 @@ def model_input(solver: AbstractSolver, model) -> None:
 
 
 def goal_input(
-    name: str, x, solver: AbstractSolver, weight, model, lead=(), model_checked=False
+    name: str, x, solver: AbstractSolver, weight, model, lead=(), model_checked=False, dtype=None
 ) -> Array:
     """Checked goals in the driver's form: positions (*lead, 3) as they are, pose goals
     (*lead, 4, 4) packed with the orientation ``weight`` (*lead, 13) (`_goal`). ``lead``
     names the leading axes: () for one goal, ("batch",) for a batch, ("T",) for a path.
     A model with named effectors (a `Skeleton`) takes one goal per effector
     (`skeleton_goals`). Refuses a solver that cannot solve ``model`` (`model_input`),
-    unless the caller has (``model_checked``)."""
+    unless the caller has (``model_checked``; ``dtype``: the model's, where the caller
+    has read it)."""
     if not model_checked:
         model_input(solver, model)
     if getattr(model, "effector_names", None) is not None:
         return skeleton_goals(name, x, solver, weight, model, lead)
-    dtype = model.dtype
+    dtype = model.dtype if dtype is None else dtype
     k = len(lead)
     shape = ", ".join(lead)
     shapes = f"({shape}, 3) or ({shape}, 4, 4)" if k else "(3,) (a position) or (4, 4) (a pose)"

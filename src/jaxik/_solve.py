@@ -11,6 +11,7 @@ import functools
 import os
 import weakref
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -130,34 +131,60 @@ def make_options(options: "Options | None" = None, **kwargs) -> Options:
 
 
 def _prepare(arm: AbstractModel, goal, q0, solver: AbstractSolver, opts: Options):
-    _checked_model(arm, solver)
-    goal = goal_input("goal", goal, solver, opts.orientation_weight, arm, model_checked=True)
-    flat = arm.code is not None  # q answers in the arm's layout, whatever q0's
+    model = _checked_model(arm, solver)
+    goal = goal_input(
+        "goal", goal, solver, opts.orientation_weight, arm, model_checked=True, dtype=model.dtype
+    )
     if q0 is None:  # the default pose is made inside the compiled call
-        return goal, None, flat
-    q0 = float_input("q0", q0, arm.dtype, "(n_dof,) or (n, 3)", jnp.ndim(q0))
+        return goal, None, model
+    q0 = float_input("q0", q0, model.dtype, "(n_dof,) or (n, 3)", jnp.ndim(q0))
     arm._check_layout(q0.shape)
-    return goal, q0, flat  # flat or padded, as given: the compiled call pads it
+    return goal, q0, model  # flat or padded, as given: the compiled call pads it
 
 
-#: (id(model), id(solver)) → (the model, weakly; the solver): pairs `_checked_model` passed
-_PAIRS: dict[tuple[int, int], tuple["weakref.ref[AbstractModel]", AbstractSolver]] = {}
+class _Checked(NamedTuple):
+    """A model `_checked_model` passed with a solver, and what a call reads of it: its
+    dtype, whether q answers flat, and its leaves (a concrete model's: flattening an
+    equinox Module in Python costs more than a tuple's flattening in the compiled call's
+    dispatch; a traced one's are not kept)."""
+
+    ref: "weakref.ref[AbstractModel]"
+    solver: AbstractSolver
+    dtype: np.dtype
+    flat: bool  # q answers in the arm's layout, whatever q0's
+    leaves: tuple | None
+    treedef: jax.tree_util.PyTreeDef
 
 
-def _checked_model(arm: AbstractModel, solver: AbstractSolver) -> None:
+#: (id(model), id(solver)) → `_Checked`: the pairs `_checked_model` passed
+_PAIRS: dict[tuple[int, int], _Checked] = {}
+
+
+def _checked_model(arm: AbstractModel, solver: AbstractSolver) -> _Checked:
     """`solve`'s checks of the model and of the solver for it (`checked`, one model,
     `model_input`), once per (model object, solver object): both are immutable, and the
     checks cost more than a warm compiled call (docs/performance.md)."""
     hit = _PAIRS.get((id(arm), id(solver)))
-    if hit is not None and hit[0]() is arm and hit[1] is solver:
-        return
+    if hit is not None and hit.ref() is arm and hit.solver is solver:
+        return hit
     checked(arm)
     if arm.joint_types.ndim != 1:
         raise ValueError("solve takes one arm; use solve_batch for a stacked arm batch")
     model_input(solver, arm)
+    leaves, treedef = jax.tree_util.tree_flatten(arm)
+    concrete = not any(isinstance(x, jax.core.Tracer) for x in leaves)
+    record = _Checked(
+        weakref.ref(arm),
+        solver,
+        np.dtype(arm.dtype),
+        arm.code is not None,
+        tuple(leaves) if concrete else None,
+        treedef,
+    )
     if len(_PAIRS) > 4096:
         _PAIRS.clear()
-    _PAIRS[(id(arm), id(solver))] = (weakref.ref(arm), solver)
+    _PAIRS[(id(arm), id(solver))] = record
+    return record
 
 
 def _empty(arms: Arm, opts: Options, solver: AbstractSolver) -> Solution:
@@ -367,12 +394,27 @@ class _Static:
         return self is other or (isinstance(other, _Static) and self.args == other.args)
 
 
-def _solve_keyed(key: _Static, arm, goal, q0, tol) -> Solution:
+def _solve_keyed(key: _Static, treedef, leaves: tuple, goal, q0, tol) -> Solution:
+    arm = jax.tree_util.tree_unflatten(treedef, leaves)
     return _solve_one(key.args[0], arm, goal, q0, tol, *key.args[1:])
 
 
+def _solve_checked(key: _Static, model: _Checked, arm, goal, q0, tol) -> Solution:
+    """The compiled call on a checked model's kept leaves (a traced model's its own)."""
+    leaves = model.leaves if model.leaves is not None else tuple(jax.tree_util.tree_leaves(arm))
+    return _solve_static(key, model.treedef, leaves, goal, q0, tol)
+
+
+@functools.lru_cache(maxsize=256)
+def _tol(tol, dtype: np.dtype) -> np.ndarray:
+    """A hashable ``tol`` as the compiled call's argument, made once per dtype."""
+    out = np.asarray(tol, dtype)
+    out.flags.writeable = False
+    return out
+
+
 _solve_jit = eqx.filter_jit(_solve_one)
-_solve_static = jax.jit(_solve_keyed, static_argnums=0)
+_solve_static = jax.jit(_solve_keyed, static_argnums=(0, 1))
 #: (solver, options, keywords) of a call → (solver, options, {flat: key}, policy): all but the
 #: input checks of a call whose settings were seen before (hashable ones only)
 _KEYS: dict[tuple, tuple] = {}
@@ -427,25 +469,27 @@ def solve(
         chosen, opts = get_solver(solver), make_options(options, **kwargs)
     else:
         chosen, opts = known[:2]
-    goal, qp0, flat = _prepare(arm, goal, q0, chosen, opts)
-    tol = jnp.asarray(opts.tol, arm.dtype) if _traced(opts.tol) else np.asarray(opts.tol, arm.dtype)
-    if known is not None:
-        check_history(known[3], 1, arm.dtype)  # the memory it needs depends on the dtype
-        return _solve_static(known[2][flat], arm, goal, qp0, tol)
+    goal, qp0, model = _prepare(arm, goal, q0, chosen, opts)
+    if known is not None:  # its tol is hashable (else the settings were not kept)
+        check_history(known[3], 1, model.dtype)  # the memory it needs depends on the dtype
+        tol = _tol(opts.tol, model.dtype)
+        return _solve_checked(known[2][model.flat], model, arm, goal, qp0, tol)
+    dtype = model.dtype
+    tol = jnp.asarray(opts.tol, dtype) if _traced(opts.tol) else np.asarray(opts.tol, dtype)
     # (through the class: an equinox Module's bound method is a Module built per access)
     device = jax.local_devices()[0] if opts.devices is None else opts.devices[0]
     policy = Options.policy(opts, chosen)
-    check_history(policy, 1, arm.dtype)
+    check_history(policy, 1, model.dtype)
     try:  # a hashable solver (no array fields) is static for plain jax.jit: less overhead
         hash(chosen)
     except TypeError:
-        return _solve_jit(chosen, arm, goal, qp0, tol, policy, device, flat)
+        return _solve_jit(chosen, arm, goal, qp0, tol, policy, device, model.flat)
     keys = {f: _Static(chosen, policy, device, f) for f in (False, True)}
     if key is not None:
         if len(_KEYS) > 4096:
             _KEYS.clear()
         _KEYS[key] = (chosen, opts, keys, policy)
-    return _solve_static(keys[flat], arm, goal, qp0, tol)
+    return _solve_checked(keys[model.flat], model, arm, goal, qp0, tol)
 
 
 def solve_batch(
