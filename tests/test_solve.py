@@ -543,6 +543,16 @@ def test_a_far_goal_reports_its_true_distance():
         )
     assert np.isposinf(sol.error[2])
     assert not np.any(sol.converged)
+    np.testing.assert_array_equal(sol.effector_errors[:, 0], sol.error)
+    # an eager call fills the distance in after its program, a traced one inside it:
+    # one goal, the batch under jit and the single solve under jit all agree
+    one = jk.solve(arm, goals[0])
+    assert float(one.error) == pytest.approx(float(sol.error[0]), rel=1e-12)
+    assert float(one.effector_errors[0]) == float(one.error)
+    traced = jax.jit(lambda g: jk.solve_batch(arm, g).error)(goals)
+    np.testing.assert_allclose(traced, sol.error, rtol=1e-12)
+    traced_one = jax.jit(lambda g: jk.solve(arm, g).error)(goals[1])
+    assert float(traced_one) == pytest.approx(float(sol.error[1]), rel=1e-12)
 
 
 def test_a_skeletons_far_goal_reports_its_true_distance_and_each_effectors():

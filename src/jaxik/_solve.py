@@ -8,6 +8,7 @@ one `Options` object, checked once, whatever the entry point.
 
 import dataclasses
 import functools
+import math
 import os
 import weakref
 from collections.abc import Sequence
@@ -269,8 +270,10 @@ def check_history(policy: Policy, lanes: int, dtype) -> None:
         )
 
 
-def _solutions(solver, arms, goals, q0, tol, policy, chunk, devices) -> Solution:
-    """The driver over a batch (batch first), then the implicit derivative per lane."""
+def _solutions(solver, arms, goals, q0, tol, policy, chunk, devices, fallback=True) -> Solution:
+    """The driver over a batch (batch first), then the implicit derivative per lane.
+    ``fallback``: an arm's error where the driver's overflowed is the distance, here
+    (`_scored`); else the caller fills it in (`_finite_errors`, an eager call)."""
     batched = arms.joint_types.ndim == 2
     sg = jax.lax.stop_gradient
 
@@ -287,7 +290,8 @@ def _solutions(solver, arms, goals, q0, tol, policy, chunk, devices) -> Solution
     # a model with several (or weighted) effectors: one more FK, read by both the
     # per-effector errors and, where the driver's error overflowed, the distance
     r = _residual(q, arms, goals) if _goal.layout(arms, goals, goals.shape[-1])[2] else None
-    err = _scored(err, q, arms, goals, r)
+    if r is not None or fallback:
+        err = _scored(err, q, arms, goals, r)
     return Solution(
         q=q,
         error=err,
@@ -363,21 +367,23 @@ def _scored_jvp(primals, tangents):
 
 
 @eqx.filter_jit
-def _solve_batch_jit(solver, arms, goals, q0, tol, policy, chunk, devices) -> Solution:
+def _solve_batch_jit(
+    solver, arms, goals, q0, tol, policy, chunk, devices, fallback=True
+) -> Solution:
     TRACES["solve_batch"] = TRACES.get("solve_batch", 0) + 1
-    return _solutions(solver, arms, goals, q0, tol, policy, chunk, devices)
+    return _solutions(solver, arms, goals, q0, tol, policy, chunk, devices, fallback)
 
 
-def _solve_one(solver, arm, goal, q0, tol, policy, device, flat) -> Solution:
+def _solve_one(solver, arm, goal, q0, tol, policy, device, flat, fallback) -> Solution:
     TRACES["solve"] = TRACES.get("solve", 0) + 1
     q0 = arm.default_pose() if q0 is None else arm._padded(q0)
-    sol = _solutions(solver, arm, goal[None], q0[None], tol, policy, 1, (device,))
+    sol = _solutions(solver, arm, goal[None], q0[None], tol, policy, 1, (device,), fallback)
     sol = jax.tree_util.tree_map(lambda x: x[0], sol)
     return eqx.tree_at(lambda s: s.q, sol, arm.to_flat(sol.q)) if flat else sol
 
 
 class _Static:
-    """`solve`'s static arguments (solver, policy, device, flat) hashed once: `jax.jit`
+    """`solve`'s static arguments (solver, policy, device, flat, fallback) hashed once: `jax.jit`
     hashes its static arguments on every call, and an equinox Module's hash walks its
     fields in Python."""
 
@@ -457,7 +463,8 @@ def solve(
 
     The driver (`_driver`) runs attempt 0 from q0 and, while the error is above tol,
     up to ``max_restarts`` rounds of restarts; the returned q is the best iterate seen and
-    always within the limits. Works under jit and vmap.
+    always within the limits. Works under jit and vmap; called outside a trace it
+    returns once the answer is computed (it reads the error).
 
     Differentiable: ``q`` and ``error`` carry derivatives with respect to the goal and
     the arm's float parameters (links, axes, limits), by the implicit function theorem
@@ -470,11 +477,15 @@ def solve(
     else:
         chosen, opts = known[:2]
     goal, qp0, model = _prepare(arm, goal, q0, chosen, opts)
+    # an eager call (nothing traced) fills in an overflowed error after the call
+    eager = model.leaves is not None and not _traced(goal) and not _traced(qp0)
     if known is not None:  # its tol is hashable (else the settings were not kept)
         check_history(known[3], 1, model.dtype)  # the memory it needs depends on the dtype
-        tol = _tol(opts.tol, model.dtype)
-        return _solve_checked(known[2][model.flat], model, arm, goal, qp0, tol)
+        kept = _tol(opts.tol, model.dtype)
+        sol = _solve_checked(known[2][model.flat, eager], model, arm, goal, qp0, kept)
+        return _finite_errors(sol, arm, goal) if eager else sol
     dtype = model.dtype
+    eager = eager and not _traced(opts.tol)
     tol = jnp.asarray(opts.tol, dtype) if _traced(opts.tol) else np.asarray(opts.tol, dtype)
     # (through the class: an equinox Module's bound method is a Module built per access)
     device = jax.local_devices()[0] if opts.devices is None else opts.devices[0]
@@ -483,13 +494,15 @@ def solve(
     try:  # a hashable solver (no array fields) is static for plain jax.jit: less overhead
         hash(chosen)
     except TypeError:
-        return _solve_jit(chosen, arm, goal, qp0, tol, policy, device, model.flat)
-    keys = {f: _Static(chosen, policy, device, f) for f in (False, True)}
+        sol = _solve_jit(chosen, arm, goal, qp0, tol, policy, device, model.flat, not eager)
+        return _finite_errors(sol, arm, goal) if eager else sol
+    keys = {(f, e): _Static(chosen, policy, device, f, not e) for f in (0, 1) for e in (0, 1)}
     if key is not None:
         if len(_KEYS) > 4096:
             _KEYS.clear()
         _KEYS[key] = (chosen, opts, keys, policy)
-    return _solve_checked(keys[model.flat], model, arm, goal, qp0, tol)
+    sol = _solve_checked(keys[model.flat, eager], model, arm, goal, qp0, tol)
+    return _finite_errors(sol, arm, goal) if eager else sol
 
 
 def solve_batch(
@@ -506,18 +519,46 @@ def solve_batch(
     tip poses (batch, 4, 4), as in `solve`. ``q0`` (batch, n, 3), or flat
     (batch, n_dof) for one arm with a code. Keywords: ``solver`` and the `Options`, as
     in `solve`. Returns a batched `Solution` (q padded). Compiles once per (solver,
-    options, `bucket` of the batch size); arm codes and ``tol`` never recompile."""
+    options, `bucket` of the batch size); arm codes and ``tol`` never recompile. Called
+    outside a trace it returns once the answer is computed (it reads the errors, as
+    `solve` does: `_finite_errors`)."""
     args = prepare_batch(arms, goals, q0, solver=solver, options=options, **kwargs)
     if len(args) == 1:
         return args[0]
     batch = args[2].shape[0]
     size = bucket(batch, args[6])
-    sol = _solve_batch_jit(*padded(args, size))
-    return sol if size == batch else first_rows(sol, batch)
+    eager = not any(map(_traced, jax.tree_util.tree_leaves(args[1:5])))
+    sol = _solve_batch_jit(*padded(args, size), not eager)  # type: ignore[call-arg]
+    sol = sol if size == batch else first_rows(sol, batch)
+    return _finite_errors(sol, args[1], args[2]) if eager else sol
 
 
 def compile_batch(arms: Arm, goals: Float[Array, "batch 3"], q0=None, **kwargs):
     """Compile `solve_batch` ahead of time for this batch's shapes and options; call
     the result on `prepare_batch`'s output: ``compiled(*prepare_batch(...))``."""
-    lowered = _solve_batch_jit.lower(*prepare_batch(arms, goals, q0, **kwargs))  # type: ignore[attr-defined]
-    return lowered.compile()
+    args = prepare_batch(arms, goals, q0, **kwargs)
+    compiled = _solve_batch_jit.lower(*args, False).compile()  # type: ignore[attr-defined]
+    return lambda *args: _finite_errors(compiled(*args, False), args[1], args[2])
+
+
+@eqx.filter_jit
+def _distances(q: Float[Array, "B n 3"], arms, goals: Float[Array, "B k"]) -> Float[Array, " B"]:
+    return _distance(q, arms, goals)
+
+
+def _finite_errors(sol: Solution, arms, goals) -> Solution:
+    """An eager call's answer with the error where the driver's overflowed (inf: ‖r‖²
+    past the dtype's range, a goal ~1e154 away in float64) replaced by the distance
+    (`_distance`), in a program of its own compiled only when that happens — so the
+    solve's own program carries no second FK (a cold compile's seconds:
+    docs/performance.md). A traced call does this inside (`_scored`)."""
+    err = np.asarray(sol.error)
+    if math.isfinite(float(err)) if err.ndim == 0 else np.isfinite(err).all():
+        return sol
+    if err.ndim == 0:  # one goal; a coded arm's q is flat
+        q = sol.q if sol.q.ndim == 2 else arms.to_padded(sol.q)
+        far = _distances(q[None], arms, goals[None])[0]
+    else:
+        far = _distances(sol.q, arms, goals)
+    fixed = jnp.where(jnp.isfinite(sol.error), sol.error, far)
+    return eqx.tree_at(lambda s: (s.error, s.effector_errors), sol, (fixed, fixed[..., None]))
