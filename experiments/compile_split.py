@@ -2,10 +2,12 @@
 timed apart for one problem and solver at 10,000 goals (float32), with the optimised
 program's fusion and while-loop counts (the program an eager call compiles). With
 ``--first-call``: instead a first `solve_batch` call less the best of five warm ones, as
-`jaxik bench`'s compile column reads it, with the answer's steps and success.
+`jaxik bench`'s compile column reads it, with the answer's steps and success. With
+``--new-sizes``: a first call on 9,990 goals, then calls on 10,000, 9,980 and 9,970 (the
+same bucket: what a batch size new to a compiled bucket costs).
 
 Run: python experiments/compile_split.py [--problem HHH|mixed|zyy|panda-position|...]
-[--solver lm] [--first-call]
+[--solver lm] [--first-call | --new-sizes]
 (Set XLA_FLAGS=--xla_force_host_platform_device_count=2 for the bench's two devices.)
 """
 
@@ -28,8 +30,17 @@ def main() -> None:
     parser.add_argument("--problem", default="HHH")
     parser.add_argument("--solver", default="lm")
     parser.add_argument("--first-call", action="store_true", help="time a first call")
+    parser.add_argument("--new-sizes", action="store_true", help="time new batch sizes")
     args = parser.parse_args()
     arm, goals = _problem(BenchConfig(), args.problem, 10_000, jnp.float32)
+    if args.new_sizes:
+        times = []
+        for n in (9_990, 10_000, 9_980, 9_970):
+            t0 = time.perf_counter()
+            jax.block_until_ready(jk.solve_batch(arm, goals[:n], solver=args.solver))
+            times.append(f"{time.perf_counter() - t0:.2f}")
+        print(f"{args.problem} {args.solver}: 9,990 / 10,000 / 9,980 / 9,970 goals:", times, "s")
+        return
     if args.first_call:
         t0 = time.perf_counter()
         sol = jax.block_until_ready(jk.solve_batch(arm, goals, solver=args.solver))

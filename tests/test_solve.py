@@ -387,7 +387,8 @@ def test_one_compilation_per_solver_for_any_code_mix_and_tol():
 
 def test_batch_sizes_in_one_bucket_share_a_compilation():
     """solve_batch compiles per bucket of batch sizes: 100 and 99 goals run one program
-    (the padding lanes start converged and change no real lane), 113 compiles again."""
+    (the padding lanes start converged and change no real lane), 113 compiles again; the
+    padding lanes' FK compiles once for every size (at most one trace for these arms)."""
     from jaxik._batching import bucket, compile_count
 
     sizes = (1, 2, 3, 9, 16, 17, 99, 100, 112, 113, 1000, 1025, 2500)
@@ -395,7 +396,7 @@ def test_batch_sizes_in_one_bucket_share_a_compilation():
     assert [bucket(b, 1024) for b in sizes] == expected
     arms, goals, _ = jk.mixed_batch(key(19), CODES, 5)  # 135 goals
     # max_steps=37: options no other test compiles with, so the counts are this test's
-    before = compile_count()
+    before, lane = compile_count(), compile_count("padding lane")
     big = jk.solve_batch(_rows(arms, 100), goals[:100], solver="sdls", max_steps=37)
     small = jk.solve_batch(_rows(arms, 99), goals[:99], solver="sdls", max_steps=37)
     assert compile_count() == before + 1
@@ -404,6 +405,7 @@ def test_batch_sizes_in_one_bucket_share_a_compilation():
     np.testing.assert_array_equal(np.asarray(small.steps), np.asarray(big.steps[:99]))
     jk.solve_batch(_rows(arms, 113), goals[:113], solver="sdls", max_steps=37)
     assert compile_count() == before + 2
+    assert compile_count("padding lane") <= lane + 1  # 99 and 113 padded, one FK program
 
 
 def _rows(arms, count):

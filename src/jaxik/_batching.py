@@ -17,7 +17,8 @@ TRACES: dict[str, int] = {}
 
 
 def compile_count(name: str = "solve_batch") -> int:
-    """How often the batch driver has been traced (compiled) in this process."""
+    """How often an entry point (default: the batch driver) has been traced (compiled)
+    in this process."""
     return TRACES.get(name, 0)
 
 
@@ -49,20 +50,43 @@ def padded(args: tuple, size: int) -> tuple:
     return (solver, *grow(arms, goals, q0, size), *rest)
 
 
-@functools.partial(jax.jit, static_argnums=3)
 def grow(arms: Arm, goals, q0, size: int):
     """Copies of the last arm, each at the last start pose with that pose's own end
     effector (or tip pose) as its goal, so that a padding lane converges at its first
-    evaluation and costs no steps (one small compiled call, not dozens of eager ops)."""
+    evaluation and costs no steps. The FK runs in a program of one lane
+    (`_padding_lane`), compiled once per model whatever the batch size; what depends on
+    the sizes (`_last_rows`, `_append`) is slicing and copying only."""
     extra = size - goals.shape[0]
     batched = arms.joint_types.ndim == 2
-    last = jax.tree_util.tree_map(lambda x: x[-1], arms) if batched else arms
-    q_last = project(last, q0[-1])
-    ps, Rs = chain(last, q_last)
-    g_last = _goal.of_pose(last, ps, Rs, goals[-1])
     if batched:
-        arms = jax.tree_util.tree_map(lambda x: append_copies(x, x[-1], extra), arms)
-    return arms, append_copies(goals, g_last, extra), append_copies(q0, q_last, extra)
+        last, q_last, g_last = _last_rows((arms, q0, goals))
+    else:
+        last, (q_last, g_last) = arms, _last_rows((q0, goals))
+    q_last, g_last = _padding_lane(last, q_last, g_last)
+    if batched:
+        arms = _append(arms, last, extra)
+    goals, q0 = _append((goals, q0), (g_last, q_last), extra)
+    return arms, goals, q0
+
+
+@jax.jit
+def _last_rows(tree):
+    return jax.tree_util.tree_map(lambda x: x[-1], tree)
+
+
+@jax.jit
+def _padding_lane(arm: Arm, q, goal):
+    """A padding lane's start (q projected onto the limits) and its goal: where q puts
+    the effector (or tip pose)."""
+    TRACES["padding lane"] = TRACES.get("padding lane", 0) + 1
+    q = project(arm, q)
+    ps, Rs = chain(arm, q)
+    return q, _goal.of_pose(arm, ps, Rs, goal)
+
+
+@functools.partial(jax.jit, static_argnums=2)
+def _append(tree, rows, extra: int):
+    return jax.tree_util.tree_map(lambda x, r: append_copies(x, r, extra), tree, rows)
 
 
 def append_copies(x, row, extra: int):
