@@ -572,6 +572,10 @@ def test_a_skeletons_far_goal_reports_its_true_distance_and_each_effectors():
     np.testing.assert_allclose(np.asarray(sol.effector_errors[0]), [far, near], rtol=1e-12)
     assert float(sol.error[0]) == pytest.approx(np.hypot(far, near), rel=1e-12)
     assert near < 1.0 and not bool(sol.converged[0])
+    # a distance past the dtype's range is inf, each effector's error still its own
+    past = jk.solve_batch(sk, np.array([[[1.7e308, 1.7e308, 0.0], [-0.4, 0.5, 0.1]]]))
+    assert np.isposinf(past.error[0]) and past.effector_errors.shape == (1, 2)
+    assert np.isposinf(past.effector_errors[0, 0]) and past.effector_errors[0, 1] < 1.0
 
 
 def test_a_ball_on_its_limit_steps_along_the_limit_sphere():

@@ -538,7 +538,7 @@ def compile_batch(arms: Arm, goals: Float[Array, "batch 3"], q0=None, **kwargs):
     the result on `prepare_batch`'s output: ``compiled(*prepare_batch(...))``."""
     args = prepare_batch(arms, goals, q0, **kwargs)
     compiled = _solve_batch_jit.lower(*args, False).compile()  # type: ignore[attr-defined]
-    return lambda *args: _finite_errors(compiled(*args, False), args[1], args[2])
+    return lambda *given: _finite_errors(compiled(*given, False), given[1], given[2])
 
 
 @eqx.filter_jit
@@ -555,6 +555,8 @@ def _finite_errors(sol: Solution, arms, goals) -> Solution:
     err = np.asarray(sol.error)
     if math.isfinite(float(err)) if err.ndim == 0 else np.isfinite(err).all():
         return sol
+    if _goal.layout(arms, goals, goals.shape[-1])[2]:  # weighted effectors: filled in
+        return sol  # by the program from its shared FK (`_solutions`); an inf is the distance's
     if err.ndim == 0:  # one goal; a coded arm's q is flat
         q = sol.q if sol.q.ndim == 2 else arms.to_padded(sol.q)
         far = _distances(q[None], arms, goals[None])[0]
