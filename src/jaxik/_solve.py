@@ -421,8 +421,8 @@ def _tol(tol, dtype: np.dtype) -> np.ndarray:
 
 _solve_jit = eqx.filter_jit(_solve_one)
 _solve_static = jax.jit(_solve_keyed, static_argnums=(0, 1))
-#: (solver, options, keywords) of a call → (solver, options, {flat: key}, policy): all but the
-#: input checks of a call whose settings were seen before (hashable ones only)
+#: (solver, options, keywords) of a call → (solver, options, {(flat, eager): key}, policy): all
+#: but the input checks of a call whose settings were seen before (hashable ones only)
 _KEYS: dict[tuple, tuple] = {}
 
 
