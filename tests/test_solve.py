@@ -163,9 +163,10 @@ def test_a_call_with_keywords_is_cached_yet_checked():
 
 
 def test_the_leaves_solve_keeps_are_each_models_own():
-    """`solve` keeps a checked model's leaves per model object: a copy edited with
-    `eqx.tree_at`, and arms made after others were dropped (whose ids may be reused),
-    are solved as themselves — each answer scored by the NumPy FK on that arm."""
+    """`solve` keeps a checked model's leaves per model object: copies edited with
+    `eqx.tree_at` (each dropped before the next is made) are solved as themselves — each
+    answer scored by the NumPy FK on that arm. (A reused id is guarded by the record's
+    weak reference; this test does not force one.)"""
     arm = jk.Arm.from_code("BPH")
     goal = jnp.array([0.9, -0.6, 1.1])
     jk.solve(arm, goal)
