@@ -123,3 +123,18 @@ def test_a_lane_that_stops_between_its_target_and_tol_is_restarted():
     assert 5e-7 < float(once.error[0]) <= 1e-6 and bool(once.converged[0])
     sol = jk.solve_batch(arm, g, max_restarts=1, **kw)
     assert int(sol.restarts[0]) == 1 and float(sol.error[0]) <= 5e-7
+
+
+def test_a_lane_still_halving_its_error_continues_with_fewer_copies():
+    """Error ×0.4 a step from 0.5: within tol (1e-6) after 15 steps, 2 an attempt. Each
+    attempt ends on its budget having just halved the error, so each round takes the
+    last round's copies (`round_copies` of r − 1): 1, 2, then 3 — copy 0 continues, the
+    others start at random and spend their 2 steps far away. Attempt 0 and rounds 1–6
+    take 14 steps of copy 0; round 7's copy 0 converges in its first."""
+    sol = jk.solve_batch(
+        ARM, goals(0.5), solver=Scripted(0.4), max_steps=2, max_restarts=8, copies=3
+    )
+    assert bool(sol.converged[0]) and int(sol.restarts[0]) == 7
+    copies = [1, 1, 2, 3, 3, 3, 3]  # attempt 0, then rounds 1–6 (each 2 steps a copy)
+    assert int(sol.steps[0]) == 2 * sum(copies) + 1 + 2 * 2  # round 7: 1 + 2 others × 2
+    np.testing.assert_allclose(sol.error[0], 0.5 * 0.4**15, rtol=1e-9)

@@ -19,15 +19,17 @@ A stopped lane no longer moves, so its result never depends on how long the othe
 keep the loop running. Its state is the explicit `_Loop` module.
 
 **Rounds and slots** (`solve_lanes`): attempt 0 runs every lane from q0; each of
-``max_restarts`` rounds after it takes the lanes still above their target (`_target`: a lane
-that stalled between it and tol is restarted too) in copies, round r in min(``copies``,
-2^r) (`round_copies`: 2, 4, 8, …): copy 0 continues from the lane's best pose, the
-others start from random in-limit poses (drawn per seed, round, copy and the lane's
-goal: `_sample.counter_draws`), and the best copy is kept. A round's (lane, copy) items stream
-through `_SLOTS` slots stepped together: a slot whose attempt stops hands its result in,
-and free slots take the next items, so a batch costs the steps its lanes take (lanes
-that need no restart pay nothing for them, and a slow lane does not hold up the rest). A
-lane's result depends on its own goal, arm and q0 only.
+``max_restarts`` rounds after it takes the lanes still above their target (`_target`: a
+lane that stalled between it and tol is restarted too) in copies, round r in
+min(``copies``, 2^r) (`round_copies`: 2, 4, 8, …; a lane still going — its best copy ran
+out of steps having just halved its error, `_GOING` — in the last round's, 1, 2, 4, …):
+copy 0 continues from the lane's best pose, the others start from random in-limit poses
+(drawn per seed, round, copy and the lane's goal: `_sample.counter_draws`), and the best
+copy is kept. A round's (lane, copy) items stream through `_SLOTS` slots stepped
+together: a slot whose attempt stops hands its result in, and free slots take the next
+items, so a batch costs the steps its lanes take (lanes that need no restart pay nothing
+for them, and a slow lane does not hold up the rest). A lane's result depends on its own
+goal, arm and q0 only.
 
 **Chunks and devices** (`map_lanes`): a batch runs in chunks of ``chunk`` lanes
 (`lax.map`), each chunk split over the devices with `shard_map` along its lanes when
@@ -52,6 +54,9 @@ from ._solver import AbstractSolver
 from ._solver._base import max_leading
 
 _PROGRESS = 0.5  # an attempt must halve its error every `patience` steps
+#: a lane whose best copy ran out of steps having halved its error within this many
+#: evaluations is still going: its next round starts fewer copies (`solve_lanes`)
+_GOING = 2
 _SLOTS = 128  # lanes stepped together (fewer for a smaller batch): docs/performance.md
 
 
@@ -269,6 +274,37 @@ class _Lanes(eqx.Module):
     history: Float[Array, "H B"] | None
     rows: Int[Array, " B"] | None
     copy: Int[Array, " B"]  # the copy that gave this round's best (−1: an earlier round)
+    going: Bool[Array, " B"]  # this round's best copy ran out of steps while still halving
+
+
+class _Queue(eqx.Module):
+    """A round's items, (lane, copy) pairs: first the lanes still going (`_GOING`), each
+    in the last round's number of copies, then the others in this round's
+    (`round_copies`); a lane's copies in order."""
+
+    going: Int[Array, " B"]  # the pending lanes still going, then B (none)
+    others: Int[Array, " B"]  # the other pending lanes, then B
+    split: Int[Array, ""]  # the going lanes' items
+    copies: tuple[Int[Array, ""], Int[Array, ""]]  # a going lane's, another's
+    total: Int[Array, ""]
+
+    @classmethod
+    def of(cls, pending: Bool[Array, " B"], going: Bool[Array, " B"], r, copies: int):
+        B = pending.shape[0]
+        mine = (round_copies(jnp.maximum(r - 1, 0), copies), round_copies(r, copies))
+        going = pending & going
+        split = jnp.sum(going, dtype=jnp.int32) * mine[0]
+        total = split + jnp.sum(pending & ~going, dtype=jnp.int32) * mine[1]
+        where = lambda mask: jnp.nonzero(mask, size=B, fill_value=B)[0].astype(jnp.int32)  # noqa: E731
+        return cls(where(going), where(pending & ~going), split, mine, total)
+
+    def at(self, item: Int[Array, " W"]) -> tuple[Int[Array, " W"], Int[Array, " W"]]:
+        """The (lane, copy) of each queue item (< total)."""
+        first = item < self.split
+        j = jnp.where(first, item, item - self.split)
+        n = jnp.where(first, *self.copies)
+        pos = jnp.minimum(j // n, self.going.shape[0] - 1)
+        return jnp.where(first, self.going[pos], self.others[pos]), j % n
 
 
 class _Slots(eqx.Module):
@@ -294,8 +330,9 @@ def solve_lanes(
     pose, its error, the steps spent on each lane (all attempts and copies), the result
     code, the restart rounds each lane took part in, and attempt 0's history (or None).
 
-    A round's work is a queue: its pending lanes × their copies (`round_copies`: 1 in
-    attempt 0, then 2, 4, … up to ``copies``), in that order. W slots step together (one
+    A round's work is a queue (`_Queue`): its pending lanes × their copies
+    (`round_copies`: 1 in attempt 0, then 2, 4, … up to ``copies``; a lane still going,
+    the last round's number), in that order. W slots step together (one
     compiled step for every attempt); a slot whose attempt stops hands its result to its
     lane, and when at most half of the slots are busy the free ones take the next items
     of the queue. So a batch costs the steps its lanes take, not W × its slowest lane's.
@@ -309,15 +346,14 @@ def solve_lanes(
     H = policy.max_steps if policy.history else None
     patience = policy.patience
 
-    def load(r, idx, total, lanes: _Lanes, s: _Slots, static) -> _Slots:
-        """The free slots take the next items of the queue."""
-        copies = round_copies(r, S)
+    def load(r, queue: _Queue, lanes: _Lanes, s: _Slots, static) -> _Slots:
+        """The free slots take the next items of the round's queue."""
         free = ~s.loop.active
         item = s.head + jnp.cumsum(free, dtype=jnp.int32) - 1
-        new = free & (item < total)
-        lane = jnp.where(new, jnp.take(idx, jnp.minimum(item // copies, B - 1)), B)
+        new = free & (item < queue.total)
+        lane, copy = queue.at(item)
+        lane = jnp.where(new, lane, B)
         safe = jnp.minimum(lane, B - 1)
-        copy = item % copies
         arm_s, goal_s = _take(arm, safe), jnp.take(goal, safe, axis=-1)
         begun = jnp.take(lanes.q, safe, axis=-1)
         start = jax.lax.cond(  # attempt 0 has copy 0 only
@@ -368,14 +404,17 @@ def solve_lanes(
             history=lanes.history,
             rows=rows,
             copy=lanes.copy.at[into].set(s.copy, mode="drop"),
+            going=lanes.going.at[into].set(
+                (s.loop.result == Result.MAX_STEPS) & (s.loop.since <= _GOING), mode="drop"
+            ),
         )
 
     def one_round(c):
         r, lanes = c
         pending = (lanes.err > aim) | (r == 0)
-        total = jnp.sum(pending, dtype=jnp.int32) * round_copies(r, S)
-        idx = jnp.nonzero(pending, size=B, fill_value=B)[0].astype(jnp.int32)
-        lanes = eqx.tree_at(lambda x: x.copy, lanes, jnp.full((B,), -1, jnp.int32))
+        queue = _Queue.of(pending, lanes.going, r, S)
+        fresh = (jnp.full((B,), -1, jnp.int32), jnp.zeros_like(pending))
+        lanes = eqx.tree_at(lambda x: (x.copy, x.going), lanes, fresh)
         none = jnp.full((W,), -1, jnp.int32)
         # idle slots: a zero `_Loop` of the right structure (its start is never run)
         idle, static = eqx.filter_eval_shape(
@@ -402,8 +441,8 @@ def solve_lanes(
             lanes, s = c
             busy = jnp.sum(s.loop.active, dtype=jnp.int32)
             s = jax.lax.cond(
-                (s.head < total) & (2 * busy <= W),
-                lambda s: load(r, idx, total, lanes, s, static),
+                (s.head < queue.total) & (2 * busy <= W),
+                lambda s: load(r, queue, lanes, s, static),
                 lambda s: s,
                 s,
             )
@@ -417,7 +456,7 @@ def solve_lanes(
             return hand_in(r, lanes, s, was & ~loop.active), s
 
         lanes, _ = jax.lax.while_loop(
-            lambda c: jnp.any(c[1].loop.active) | (c[1].head < total), tick, (lanes, slots)
+            lambda c: jnp.any(c[1].loop.active) | (c[1].head < queue.total), tick, (lanes, slots)
         )
         return r + 1, lanes
 
@@ -431,6 +470,7 @@ def solve_lanes(
         history=None if H is None else jnp.zeros((H + 1, B), q0.dtype),
         rows=None if H is None else zeros,
         copy=zeros,
+        going=zeros > 0,
     )
 
     def more(c):  # rounds stop as soon as every lane is at its target

@@ -45,9 +45,10 @@ class Options(eqx.Module):
     - ``tol``: converged means error ≤ tol (data: changing it does not recompile);
     - ``max_restarts``: rounds of restarts for the lanes still above tol (less an FK's
       rounding, see `_driver`) after attempt 0;
-      round r runs min(``copies``, 2^r) copies of such a lane (2, 4, 8, 8, …) — one
-      continues from its best pose, the others start from random in-limit poses — and
-      keeps the best;
+      round r runs min(``copies``, 2^r) copies of such a lane (2, 4, 8, 8, …; a lane
+      whose last attempt ran out of steps still halving its error, the last round's:
+      1, 2, 4, …) — one continues from its best pose, the others start from random
+      in-limit poses — and keeps the best;
     - ``patience``: an attempt whose error has not halved in this many steps stops as
       stalled (default: the solver's own);
     - ``history``: record attempt 0's error after every step (`Solution.history`);
