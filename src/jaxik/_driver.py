@@ -282,9 +282,8 @@ class _Queue(eqx.Module):
     in the last round's number of copies, then the others in this round's
     (`round_copies`); a lane's copies in order."""
 
-    going: Int[Array, " B"]  # the pending lanes still going, then B (none)
-    others: Int[Array, " B"]  # the other pending lanes, then B
-    split: Int[Array, ""]  # the going lanes' items
+    lanes: Int[Array, " B"]  # the pending lanes, those still going first, then B (none)
+    going: Int[Array, ""]  # how many are still going
     copies: tuple[Int[Array, ""], Int[Array, ""]]  # a going lane's, another's
     total: Int[Array, ""]
 
@@ -293,18 +292,21 @@ class _Queue(eqx.Module):
         B = pending.shape[0]
         mine = (round_copies(jnp.maximum(r - 1, 0), copies), round_copies(r, copies))
         going = pending & going
-        split = jnp.sum(going, dtype=jnp.int32) * mine[0]
-        total = split + jnp.sum(pending & ~going, dtype=jnp.int32) * mine[1]
-        where = lambda mask: jnp.nonzero(mask, size=B, fill_value=B)[0].astype(jnp.int32)  # noqa: E731
-        return cls(where(going), where(pending & ~going), split, mine, total)
+        n = jnp.sum(going, dtype=jnp.int32)
+        total = n * mine[0] + (jnp.sum(pending, dtype=jnp.int32) - n) * mine[1]
+        # one pass over both masks: index i < B is going lane i, B + i the other lane i
+        both = jnp.concatenate([going, pending & ~going])
+        at = jnp.nonzero(both, size=B, fill_value=2 * B)[0].astype(jnp.int32)
+        return cls(jnp.where(at < 2 * B, at % B, B), n, mine, total)
 
     def at(self, item: Int[Array, " W"]) -> tuple[Int[Array, " W"], Int[Array, " W"]]:
         """The (lane, copy) of each queue item (< total)."""
-        first = item < self.split
-        j = jnp.where(first, item, item - self.split)
+        split = self.going * self.copies[0]
+        first = item < split
+        j = jnp.where(first, item, item - split)
         n = jnp.where(first, *self.copies)
-        pos = jnp.minimum(j // n, self.going.shape[0] - 1)
-        return jnp.where(first, self.going[pos], self.others[pos]), j % n
+        pos = jnp.where(first, 0, self.going) + j // n
+        return self.lanes[jnp.minimum(pos, self.lanes.shape[0] - 1)], j % n
 
 
 class _Slots(eqx.Module):
