@@ -32,7 +32,7 @@ class Solution(eqx.Module):
       attempt stopped (``CONVERGED`` exactly when ``converged``).
     - ``steps``: the solver steps spent, summed over every attempt and copy.
     - ``restarts``: the restart rounds taken (round r with min(copies, 2^r) − 1 random
-      starts, or half as many after an attempt that was still halving its error).
+      starts; min(copies, 2^(r−1)) − 1 after an attempt still halving its error).
     - ``history``: with ``history=True``, the error after each step of attempt 0
       (length ``max_steps + 1``, entry 0 the start pose, padded after its stop);
       else None.
