@@ -22,7 +22,8 @@ keep the loop running. Its state is the explicit `_Loop` module.
 ``max_restarts`` rounds after it takes the lanes still above their target (`_target`: a
 lane that stalled between it and tol is restarted too) in copies, round r in
 min(``copies``, 2^r) (`round_copies`: 2, 4, 8, …; a lane still going — its best copy ran
-out of steps having just halved its error, `_GOING` — in the last round's, 1, 2, 4, …):
+out of steps having halved its error in its last 3 evaluations, `_GOING` — in the last
+round's, 1, 2, 4, …):
 copy 0 continues from the lane's best pose, the others start from random in-limit poses
 (drawn per seed, round, copy and the lane's goal: `_sample.counter_draws`), and the best
 copy is kept. A round's (lane, copy) items stream through `_SLOTS` slots stepped

@@ -484,26 +484,32 @@ def solve(
         check_history(known[3], 1, model.dtype)  # the memory it needs depends on the dtype
         kept = _tol(opts.tol, model.dtype)
         sol = _solve_checked(known[2][model.flat, eager], model, arm, goal, qp0, kept)
-        return _finite_errors(sol, arm, goal) if eager else sol
+    else:
+        sol, eager = _solve_new(chosen, opts, key, model, arm, goal, qp0, eager)
+    return _finite_errors(sol, arm, goal) if eager else sol
+
+
+def _solve_new(chosen, opts: Options, key, model: _Checked, arm, goal, qp0, eager: bool):
+    """`solve` with settings not seen before: their policy and static keys made (and
+    kept under ``key`` where hashable), then the compiled call. Returns the solution
+    and whether it is eager (a traced ``tol`` is not)."""
     dtype = model.dtype
     eager = eager and not _traced(opts.tol)
     tol = jnp.asarray(opts.tol, dtype) if _traced(opts.tol) else np.asarray(opts.tol, dtype)
     # (through the class: an equinox Module's bound method is a Module built per access)
     device = jax.local_devices()[0] if opts.devices is None else opts.devices[0]
     policy = Options.policy(opts, chosen)
-    check_history(policy, 1, model.dtype)
+    check_history(policy, 1, dtype)
     try:  # a hashable solver (no array fields) is static for plain jax.jit: less overhead
         hash(chosen)
     except TypeError:
-        sol = _solve_jit(chosen, arm, goal, qp0, tol, policy, device, model.flat, not eager)
-        return _finite_errors(sol, arm, goal) if eager else sol
+        return _solve_jit(chosen, arm, goal, qp0, tol, policy, device, model.flat, not eager), eager
     keys = {(f, e): _Static(chosen, policy, device, f, not e) for f in (0, 1) for e in (0, 1)}
     if key is not None:
         if len(_KEYS) > 4096:
             _KEYS.clear()
         _KEYS[key] = (chosen, opts, keys, policy)
-    sol = _solve_checked(keys[model.flat, eager], model, arm, goal, qp0, tol)
-    return _finite_errors(sol, arm, goal) if eager else sol
+    return _solve_checked(keys[model.flat, eager], model, arm, goal, qp0, tol), eager
 
 
 def solve_batch(
