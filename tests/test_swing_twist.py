@@ -276,3 +276,72 @@ def test_one_joints_projection_is_its_row_of_the_whole_poses():
     )
     np.testing.assert_array_equal(np.asarray(rows(view, q)), np.asarray(whole))
     assert not np.allclose(np.asarray(whole), np.asarray(q))  # the limits moved joints
+
+
+@pytest.mark.parametrize("manifold", [True, False])
+def test_a_ball_on_its_cone_or_twist_bound_steps_along_it(manifold):
+    """`tangent_at_rim` with swing–twist limits: where a ball sits on its cone, on a
+    twist bound or on both, and the step pushes it outward there, a step from the new
+    columns leaves that coordinate unchanged to first order — seen by central
+    differences of the NumPy decomposition (`numpy_swing_twist`) of the rotation the
+    step makes: exp(εR_{i-1}ᵀδ)·R for the manifold retraction, exp(ω + εδ) for the
+    additive one — and the columns of a joint pushed against nothing are unchanged."""
+    from jaxik._kinematics import chain, lanes
+    from jaxik._solver._base import tangent_at_rim
+
+    smax, (lo, hi) = 1.0, (-0.6, 0.9)
+    arm = jk.Arm.from_code("BHB", swing_limit=smax, twist_limits=(lo, hi))
+    B, rng = 96, np.random.default_rng(5)
+    kind = rng.integers(0, 4, size=(B, 2))  # inside, on the cone, on a twist bound, both
+    s = rng.normal(size=(B, 2, 3))
+    s[..., 1] = 0.0  # ⟂ the rest axis +y
+    s /= np.linalg.norm(s, axis=2, keepdims=True)
+    sigma = np.where((kind == 1) | (kind == 3), smax, rng.uniform(0.1, 0.8 * smax, (B, 2)))
+    bound = np.where(rng.random((B, 2)) < 0.5, lo, hi)
+    tau = np.where(kind >= 2, bound, rng.uniform(lo + 0.1, hi - 0.1, (B, 2)))
+    one = jk.Arm.from_code("B", swing_limit=smax, twist_limits=(lo, hi))
+    compose = jax.vmap(lambda s, t: _limits.from_swing_twist(one, s[None], t[None])[0])
+    q = np.zeros((B, 3, 3))
+    for j, col in ((0, 0), (2, 1)):
+        w = compose(jnp.asarray(s[:, col] * sigma[:, col, None]), jnp.asarray(tau[:, col]))
+        q[:, j] = np.asarray(w)
+    q = np.asarray(project_all(arm, jnp.asarray(q)))  # a hair inside, as a solver's iterate
+    y = jnp.asarray(np.moveaxis(q, 0, -1))
+    L = lanes(arm)
+    _, Rs = chain(L, y)
+    C = jnp.asarray(rng.normal(size=(3, 3, 3, B)))
+    dq = jnp.asarray(rng.normal(size=(3, 3, B)))
+    C2 = np.asarray(tangent_at_rim(L, y, Rs if manifold else None, dq, C))
+    step = np.einsum("nskb,kb->nsb", C2, rng.normal(size=(3, B)))
+    eps = 1e-6
+
+    def rate(j, b, v):  # d(σ, τ)/dε of the rotation a step v makes
+        R = np.asarray(Rs[j])[:, :, b]
+
+        def coords(e):
+            if manifold:
+                M = numpy_rotation(e * (R.T @ v)) @ numpy_rotation(q[b, j])
+            else:
+                M = numpy_rotation(q[b, j] + e * v)
+            _, sg, tw = numpy_swing_twist(M, REST)
+            return np.array([sg, tw])
+
+        return (coords(eps) - coords(-eps)) / (2 * eps)
+
+    seen = np.zeros((2, 2), int)  # (pushed, not pushed) × (cone, twist) checks
+    for j, col in ((0, 0), (2, 1)):
+        for b in range(B):
+            on = [kind[b, col] in (1, 3), kind[b, col] in (2, 3)]
+            out = rate(j, b, np.asarray(dq)[j, :, b]) * [1.0, np.sign(tau[b, col] - 0.15)]
+            pushed = [on[c] and out[c] > 0 for c in range(2)]
+            moved = rate(j, b, step[j, :, b])
+            for c in range(2):
+                if pushed[c]:
+                    assert abs(moved[c]) < 1e-7, (j, b, c, moved)
+                    seen[0, c] += 1
+                elif on[c]:
+                    seen[1, c] += abs(moved[c]) > 1e-3  # the check can fail
+            if not any(pushed):
+                np.testing.assert_array_equal(C2[j][..., b], np.asarray(C[j])[..., b])
+    assert (seen > 5).all(), seen
+    np.testing.assert_array_equal(C2[1], np.asarray(C[1]))  # the hinge

@@ -153,6 +153,14 @@ def twist_in_range(arm: "AbstractModel | Lanes", tau):
     return mid + twist_from_middle(arm, tau)
 
 
+def _twist_hair(sigma, smax, half, hair):
+    """How far inside a twist bound the projection puts a point: the twist is
+    ill-conditioned as the swing nears π (it is undefined at π), its rounding grows as
+    1/cos(σ/2), and so does the hair."""
+    cos_half = jnp.cos(0.5 * jnp.minimum(sigma, smax))
+    return jnp.minimum(hair / jnp.maximum(cos_half, 0.05), half / 2)
+
+
 def _project_swing_twist(arm: "AbstractModel | Lanes", q: Float[Array, "n 3 ..."]):
     s, tau = swing_twist(arm, q)
     smax, twisted, mid, half = _swing_twist_bounds(arm, q.dtype)
@@ -161,10 +169,7 @@ def _project_swing_twist(arm: "AbstractModel | Lanes", q: Float[Array, "n 3 ..."
     swung = jnp.isfinite(arm.swing_limit) & (sigma > smax - hair / 2)
     scale = (smax - hair) / jnp.where(swung, sigma, 1.0)
     s_new = jnp.where(swung[:, None], s * scale[:, None], s)
-    # the twist is ill-conditioned as the swing nears π (it is undefined at π): its
-    # rounding grows as 1/cos(σ/2), and so does the hair
-    cos_half = jnp.cos(0.5 * jnp.minimum(sigma, smax))
-    h = jnp.minimum(hair / jnp.maximum(cos_half, 0.05), half / 2)
+    h = _twist_hair(sigma, smax, half, hair)
     d = twist_from_middle(arm, tau)
     outside = twisted & (jnp.abs(d) > half - h / 2)
     tau_new = jnp.where(outside, mid + jnp.sign(d) * (half - h), tau)  # the nearer bound
@@ -194,6 +199,43 @@ def project(arm: "AbstractModel | Lanes", q: Float[Array, "n 3 ..."]) -> Float[A
     # swing–twist limits cost a decomposition per joint: not traced at all for an arm
     # or batch without them (`Arm.has_swing_twist` is static)
     return _project_swing_twist(arm, q) if arm.has_swing_twist else q
+
+
+def bound_normals(arm: "Lanes", q: Float[Array, "n 3 ..."]) -> list[Float[Array, "n 3 ..."]]:
+    """Per ball joint, the outward normal of each limit surface that q (a projected
+    pose) lies on, zero where it lies on none: the gradient of the bound's coordinate
+    with respect to a rotation δ in the parent's frame, exp([δ]×)·exp([ω]×) (it changes
+    by n·δ to first order), signed to point out of the set. Three, in this order:
+
+    - |ω| = θmax: ω̂ (J_l(ω)ᵀω̂ = ω̂);
+    - the swing σ = |s| at σmax: ŝ, the swing's own axis;
+    - the twist at a bound: ±(a + tan(σ/2)/σ · s × a), toward that bound.
+
+    Without swing–twist limits (static: `Arm.has_swing_twist`) only the first."""
+    eps = jnp.finfo(q.dtype).eps
+    sq = slot_dot(q, q)
+    lim = arm.ball_limit
+    rim = (arm.joint_types == BALL) & (lim < jnp.pi) & (sq >= (lim * (1 - 16 * eps)) ** 2)
+    radial = q * jnp.where(rim, jax.lax.rsqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)[:, None]
+    if not arm.has_swing_twist:
+        return [radial]
+    s, tau = swing_twist(arm, q)
+    smax, twisted, _, half = _swing_twist_bounds(arm, q.dtype)
+    hair = _hair(q.dtype)
+    sigma = slot_norm(s)
+    limited = swing_twist_limited(arm)
+    # the projection leaves a bound's points a hair inside it (`_project_swing_twist`)
+    swung = limited & jnp.isfinite(arm.swing_limit) & (sigma > smax - 2 * hair) & (sigma > 0)
+    swing = s * jnp.where(swung, 1.0 / jnp.where(sigma > 0, sigma, 1.0), 0.0)[:, None]
+    d = twist_from_middle(arm, tau)
+    at = limited & twisted & (jnp.abs(d) > half - 2 * _twist_hair(sigma, smax, half, hair))
+    a = rest_axis(arm)
+    sa = jnp.stack([s[:, 1] * a[:, 2] - s[:, 2] * a[:, 1], s[:, 2] * a[:, 0] - s[:, 0] * a[:, 2],
+                    s[:, 0] * a[:, 1] - s[:, 1] * a[:, 0]], axis=1)  # fmt: skip
+    bent = jnp.minimum(sigma, 3.0)  # tan(σ/2)/σ → 1/2 as σ → 0; a twist bound at σ ≈ π is moot
+    ratio = jnp.where(bent > 1e-4, jnp.tan(0.5 * bent) / jnp.where(bent > 1e-4, bent, 1.0), 0.5)
+    twist = (a + ratio[:, None] * sa) * jnp.where(at, jnp.sign(d), 0.0)[:, None]
+    return [radial, swing, twist]
 
 
 def project_joint(arm: "Lanes", j: int, row: Float[Array, "3 ..."]) -> Float[Array, "3 ..."]:

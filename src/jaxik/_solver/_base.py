@@ -27,7 +27,7 @@ from .. import _checks as checks, _goal, _so3
 from .._jacobian import columns, heuristic_axes, retract
 from .._joints import BALL
 from .._kinematics import Lanes, chain, parent_rotation
-from .._limits import project
+from .._limits import bound_normals, project
 from ._columns import Columns, parts, sparse_transpose_times, sparsity, times
 from ._gram import damped_solve, gram
 
@@ -160,32 +160,46 @@ def transpose_times(
 
 
 def tangent_at_rim(arm: Lanes, y: Float[Array, "n 3 B"], Rs, dq: Float[Array, "n 3 B"], C):
-    """The columns C with each ball joint that sits on its angle limit |ω| = θmax and
-    that the step dq pushes outward restricted to steps along the limit sphere: its
-    radial direction r removed from its three columns (C ← C − r rᵀC over the slots).
-    r is the world axis R_{i-1}ω̂ for the manifold retraction (``Rs``: a ball's radial
-    change of ω is ω̂·J_l(ω)⁻¹R_{i-1}ᵀδ = (R_{i-1}ω̂)·δ, as J_l(ω)ᵀω̂ = ω̂), ω̂ for the
-    additive step (``Rs`` None)."""
+    """The columns C with each ball joint that sits on a limit surface and that the step
+    dq pushes outward restricted to steps along that surface: the surface's normal
+    removed from the joint's three columns (C ← C − u uᵀC over the slots, the normals
+    of the surfaces it is pushed against made orthonormal first). The normals are
+    `_limits.bound_normals`' (|ω| = θmax, a swing at σmax, a twist at a bound) taken
+    to the step's space: the world rotation δ = R_{i-1}n for the manifold retraction
+    (``Rs``: a ball's change of ω is J_l(ω)⁻¹R_{i-1}ᵀδ), J_l(ω)ᵀn for the additive
+    step (``Rs`` None; ω̂ itself for the |ω| bound, as J_l(ω)ᵀω̂ = ω̂)."""
     # (reductions and a barrier, not chains of adds: XLA would inline those into each
     # use, as elsewhere in the step)
-    sq = jnp.sum(y * y, axis=1)
-    lim = arm.ball_limit
-    eps = jnp.finfo(y.dtype).eps
-    rim = (arm.joint_types == BALL) & (lim < jnp.pi) & (sq >= (lim * (1 - 16 * eps)) ** 2)
-    unit = y * jax.lax.rsqrt(jnp.where(sq > 0, sq, 1.0))[:, None]
-    if Rs is not None:
-        unit = jnp.stack([_so3.mv(parent_rotation(arm, Rs, i), unit[i]) for i in range(y.shape[0])])
-    out = rim & (jnp.sum(unit * dq, axis=1) > 0)
-    unit = _barrier(jnp.where(out[:, None], unit, 0.0))
+    units: list[Array] = []
+    for k, normal in enumerate(bound_normals(arm, y)):
+        if Rs is not None:
+            joints = range(y.shape[0])
+            normal = jnp.stack([_so3.mv(parent_rotation(arm, Rs, i), normal[i]) for i in joints])
+        elif k > 0:
+            normal = jnp.moveaxis(
+                _so3.mtv(_so3.left_jacobian(jnp.moveaxis(y, 1, 0)), jnp.moveaxis(normal, 1, 0)),
+                0,
+                1,
+            )
+        pushed = jnp.sum(normal * dq, axis=1) > 0
+        unit = jnp.where(pushed[:, None], normal, 0.0)
+        for u in units:  # orthonormal to the surfaces already taken
+            unit = unit - jnp.sum(u * unit, axis=1, keepdims=True) * u
+        if k > 0:
+            size = jnp.sum(unit * unit, axis=1, keepdims=True)
+            unit = unit * jnp.where(size > 1e-6, jax.lax.rsqrt(jnp.where(size > 0, size, 1.0)), 0.0)
+        units.append(unit)
     values, moves = parts(C)
-    if moves is None:  # a chain's few columns: one fused reduction
-        radial = jnp.sum(unit[:, :, None] * values, axis=1)
-        values = values - unit[:, :, None] * radial[:, None]
-    else:  # a tree's many: the slots added, materialised once (`_columns`)
-        radial = unit[:, 0, None] * values[:, 0]
-        for s in range(1, values.shape[1]):
-            radial = radial + unit[:, s, None] * values[:, s]
-        values = _barrier(values - unit[:, :, None] * radial[:, None])
+    for unit in units:
+        unit = _barrier(unit)
+        if moves is None:  # a chain's few columns: one fused reduction
+            radial = jnp.sum(unit[:, :, None] * values, axis=1)
+            values = values - unit[:, :, None] * radial[:, None]
+        else:  # a tree's many: the slots added, materialised once (`_columns`)
+            radial = unit[:, 0, None] * values[:, 0]
+            for s in range(1, values.shape[1]):
+                radial = radial + unit[:, s, None] * values[:, s]
+            values = _barrier(values - unit[:, :, None] * radial[:, None])
     return Columns(values, moves) if isinstance(C, Columns) else values
 
 
@@ -234,9 +248,9 @@ class AbstractDifferentialSolver(AbstractSolver):
     ``max_step`` caps the largest joint change of one step (the whole step is scaled,
     as in Buss's reference code); ``clamp`` caps ‖e‖ (Buss & Kim's target clamping).
     A joint already at a box limit that the step pushes outward is frozen for that step
-    (the step is recomputed without it), and a ball joint on its angle limit pushed
-    outward keeps only the step's part along the limit sphere
-    (one active-set pass, `tangent_at_rim`). The state is the size of the last step:
+    (the step is recomputed without it), and a ball joint on a limit surface — its
+    angle limit's sphere, its swing cone, a twist bound — pushed outward keeps only the
+    step's part along that surface (one active-set pass, `tangent_at_rim`). The state is the size of the last step:
     the solve has stalled when it no longer moves q in floating point.
     """
 
@@ -346,9 +360,10 @@ class AbstractDifferentialSolver(AbstractSolver):
         # Active set, one pass: a joint at a box limit that the step pushes outward is
         # frozen (its column removed) and the step recomputed, so the other joints take
         # up its share instead of losing it to the projection.
-        # A ball joint on its angle limit that the step pushes outward keeps only the
-        # step's part along the limit sphere (its radial direction removed from its
-        # columns), so that the others take up the rest instead of the projection.
+        # A ball joint on a limit surface (|ω| = θmax, its swing cone, a twist bound)
+        # that the step pushes outward keeps only the step's part along the surface
+        # (its normal removed from its columns), so that the others take up the rest
+        # instead of the projection.
         blocked = ((yu <= lower) & (dq < 0)) | ((yu >= upper) & (dq > 0))
         C = C.zero_where(blocked)
         manifold = self.jacobian != "autodiff"
