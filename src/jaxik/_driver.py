@@ -289,9 +289,10 @@ class _Queue(eqx.Module):
     total: Int[Array, ""]
 
     @classmethod
-    def of(cls, pending: Bool[Array, " B"], going: Bool[Array, " B"], r, copies: int):
+    def of(cls, pending: Bool[Array, " B"], going: Bool[Array, " B"], r, most: int):
+        """Round r's queue; ``most`` caps a lane's copies (`Policy.copies`)."""
         B = pending.shape[0]
-        mine = (round_copies(jnp.maximum(r - 1, 0), copies), round_copies(r, copies))
+        mine = (round_copies(jnp.maximum(r - 1, 0), most), round_copies(r, most))
         going = pending & going
         n = jnp.sum(going, dtype=jnp.int32)
         total = n * mine[0] + (jnp.sum(pending, dtype=jnp.int32) - n) * mine[1]

@@ -250,8 +250,9 @@ class AbstractDifferentialSolver(AbstractSolver):
     A joint already at a box limit that the step pushes outward is frozen for that step
     (the step is recomputed without it), and a ball joint on a limit surface — its
     angle limit's sphere, its swing cone, a twist bound — pushed outward keeps only the
-    step's part along that surface (one active-set pass, `tangent_at_rim`). The state is the size of the last step:
-    the solve has stalled when it no longer moves q in floating point.
+    step's part along that surface (one active-set pass, `tangent_at_rim`). The state
+    is the size of the last step: the solve has stalled when it no longer moves q in
+    floating point.
     """
 
     jacobian: eqx.AbstractVar[str]
