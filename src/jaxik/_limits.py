@@ -230,8 +230,7 @@ def bound_normals(arm: "Lanes", q: Float[Array, "n 3 ..."]) -> list[Float[Array,
     d = twist_from_middle(arm, tau)
     at = limited & twisted & (jnp.abs(d) > half - 2 * _twist_hair(sigma, smax, half, hair))
     a = rest_axis(arm)
-    sa = jnp.stack([s[:, 1] * a[:, 2] - s[:, 2] * a[:, 1], s[:, 2] * a[:, 0] - s[:, 0] * a[:, 2],
-                    s[:, 0] * a[:, 1] - s[:, 1] * a[:, 0]], axis=1)  # fmt: skip
+    sa = jnp.moveaxis(_so3.cross(jnp.moveaxis(s, 1, 0), jnp.moveaxis(a, 1, 0)), 0, 1)
     bent = jnp.minimum(sigma, 3.0)  # tan(σ/2)/σ → 1/2 as σ → 0; a twist bound at σ ≈ π is moot
     ratio = jnp.where(bent > 1e-4, jnp.tan(0.5 * bent) / jnp.where(bent > 1e-4, bent, 1.0), 0.5)
     twist = (a + ratio[:, None] * sa) * jnp.where(at, jnp.sign(d), 0.0)[:, None]
