@@ -195,7 +195,7 @@ def tangent_at_rim(arm: Lanes, y: Float[Array, "n 3 B"], Rs, dq: Float[Array, "n
         if moves is None:  # a chain's few columns: one fused reduction
             radial = jnp.sum(unit[:, :, None] * values, axis=1)
             values = values - unit[:, :, None] * radial[:, None]
-        else:  # a tree's many: the slots added, materialised once (`_columns`)
+        else:  # a tree's many: the slots added, materialised after each surface (`_columns`)
             radial = unit[:, 0, None] * values[:, 0]
             for s in range(1, values.shape[1]):
                 radial = radial + unit[:, s, None] * values[:, s]
