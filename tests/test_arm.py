@@ -42,19 +42,18 @@ def test_flat_padded_round_trip():
     np.testing.assert_array_equal(arm.to_flat(qp), q)
 
 
-def test_default_pose_is_inside_limits_and_not_singular():
+def test_default_pose_is_the_middle_of_each_joint_range():
+    """Worked by hand: a hinge in [−0.5, 1.5] starts at 0.5, a slide in [0.1, 0.9] at
+    0.5, an unbounded hinge at 0, a ball at ω = 0 — or, with twist limits [−0.2, 0.6],
+    turned 0.2 rad about its link (+y)."""
     for code in CODES:
-        arm = jk.Arm.from_code(code)
-        q = arm.default_pose()
-        assert bool(jk.within_limits(arm, q))
-
-        def rank(qp, arm=arm):
-            return np.linalg.matrix_rank(np.asarray(jk.jacobian(arm, qp, "analytic")), tol=1e-8)
-
-        generic = max(rank(jk.random_pose(jax.random.key(i), arm)) for i in range(10))
-        assert rank(q) == generic, code
-        # the straight zero pose is singular for most codes: the default is not it
-        assert not np.allclose(q, 0.0)
+        arm = jk.Arm.from_code(code, hinge_limits=(-0.5, 1.5), prismatic_limits=(0.1, 0.9))
+        want = [[0.5 if c in "HP" else 0.0, 0.0, 0.0] for c in code]
+        np.testing.assert_allclose(np.asarray(arm.default_pose()), want, atol=1e-7)
+        assert numpy_within_limits(arm, arm.default_pose())
+    free = jk.Arm.from_code("HBH", hinge_limits=None, swing_limit=1.0, twist_limits=(-0.2, 0.6))
+    want = [[0.0, 0.0, 0.0], [0.0, 0.2, 0.0], [0.0, 0.0, 0.0]]
+    np.testing.assert_allclose(np.asarray(free.default_pose()), want, atol=1e-7)
 
 
 @pytest.mark.parametrize(

@@ -32,8 +32,8 @@ class Scripted(jk.AbstractSolver):
 
 
 def goals(*s):
-    """Goals at start error s from the default pose (slides at +0.1: E_y = 3.3)."""
-    return jnp.asarray([[0.0, 3.3 + v, 0.0] for v in s])
+    """Goals at start error s from the default pose (unbounded slides at 0: E_y = 3)."""
+    return jnp.asarray([[0.0, 3.0 + v, 0.0] for v in s])
 
 
 def test_convergence_steps_and_history_are_exact():
@@ -75,7 +75,7 @@ def test_a_nan_step_keeps_the_best_finite_pose():
     assert int(sol.result[0]) == jk.Result.NONFINITE
     assert bool(jnp.all(jnp.isfinite(sol.q)))
     np.testing.assert_allclose(sol.error[0], 0.5 * 0.5**2, rtol=1e-9)  # the pose after 2
-    e = abs(3.3 + 0.5 - (3.0 + float(jnp.sum(sol.q[0, :, 0]))))
+    e = abs(3.0 + 0.5 - (3.0 + float(jnp.sum(sol.q[0, :, 0]))))
     np.testing.assert_allclose(sol.error[0], e, rtol=1e-9)
 
 
@@ -117,7 +117,7 @@ def test_a_lane_that_stops_between_its_target_and_tol_is_restarted():
     attempt whose budget ends at 7.2e-7 — converged by its own FK, but not by the margin
     that makes another FK agree — gets a restart round, which takes it below the target."""
     arm = jk.Arm.from_code("PPP", limits=False, dtype=jnp.float32)
-    g = jnp.asarray([[0.0, 3.8, 0.0]], jnp.float32)
+    g = jnp.asarray([[0.0, 3.5, 0.0]], jnp.float32)
     kw = dict(solver=Scripted(0.5), max_steps=19, copies=2, patience=100)
     once = jk.solve_batch(arm, g, max_restarts=0, **kw)
     assert 5e-7 < float(once.error[0]) <= 1e-6 and bool(once.converged[0])

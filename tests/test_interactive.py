@@ -83,7 +83,7 @@ def test_a_new_type_starts_from_its_default_and_keeps_the_other_joints():
     before = np.asarray(s.q).copy()
     s.set_joint(2, type="B")
     np.testing.assert_array_equal(np.asarray(s.q)[:2], before[:2])
-    np.testing.assert_allclose(s.q[2], [0.3, 0.2, 0.3])  # the ball's default start
+    np.testing.assert_allclose(s.q[2], [0.0, 0.0, 0.0])  # the ball's start: ω = 0
     assert s.specs[2] == JointSpec.default("B")
     s.set_joint(2, type="P")
     assert (s.specs[2].lower, s.specs[2].upper) == jk.DEFAULT_PRISMATIC_LIMITS

@@ -183,7 +183,7 @@ def test_optimistix_moves_on_every_frame_and_resumes_its_trust_region():
     arm = jk.Arm.from_code("HHH")
     a = jnp.linspace(0, 2 * jnp.pi, 40)
     goals = jnp.stack([0.6 * jnp.sin(a), 1.65 - 0.6 * jnp.cos(a), 0 * a], axis=1)
-    q0 = jk.solve(arm, goals[0]).q
+    q0 = jk.solve(arm, goals[0], jnp.full(3, 0.4)).q  # from a bent start: bent
     m = follow(arm, goals, q0, solver="optx-lm", max_steps=1)
     moved = np.abs(np.diff(np.asarray(m.q), axis=0)).max(axis=(1, 2)) > 0
     assert moved.mean() > 0.9, moved

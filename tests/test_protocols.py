@@ -8,7 +8,7 @@ import pytest
 
 from helpers import assert_cli_error
 from jaxik._jobs.peers import UrdfChain
-from jaxik._jobs.protocols import PANDA, PROTOCOLS, measure, score, start_pose
+from jaxik._jobs.protocols import PANDA, PROTOCOLS, measure, score
 
 
 class _Errors:
@@ -53,13 +53,16 @@ def test_the_success_rule_thresholds_budget_and_percentiles_by_hand():
     assert none["success"] == 0 and none["p99_position_error_mm"] is None
 
 
-def test_the_mid_limit_start_is_the_middle_of_the_urdf_limits():
+def test_the_start_pose_is_the_middle_of_the_urdf_limits():
+    """TRAC-IK's seed: jaxik's default start pose, against the benchmark's own reading
+    of the file's limits."""
     import jaxik as jk
 
     _, path, tip = PANDA
-    chain = UrdfChain(path, tip)  # the benchmark's own reading of the file's limits
-    q0 = start_pose(jk.Arm.from_urdf(path, tip=tip))
-    np.testing.assert_allclose(q0, (chain.lower + chain.upper) / 2, atol=1e-12)
+    chain = UrdfChain(path, tip)
+    arm = jk.Arm.from_urdf(path, tip=tip)
+    q0 = np.asarray(arm.to_flat(arm.default_pose()), np.float64)
+    np.testing.assert_allclose(q0, (chain.lower + chain.upper) / 2, atol=1e-6)
 
 
 def test_a_float32_answer_on_its_rounded_bound_is_within_the_limits():

@@ -197,7 +197,8 @@ def test_implicit_derivative_at_an_active_twist_bound_keeps_the_goal_and_the_bou
         arm, jnp.asarray([[0.5, 0.0, 0.3], [0.0] * 3]), jnp.asarray([1.2, 0.0])
     )
     goal = jnp.asarray(numpy_effector(arm, jnp.asarray([w[0], [0.7, 0.0, 0.0]])))
-    q = arm.to_padded(jk.solve(arm, goal, solver="ccd", tol=1e-12).q)
+    start = jnp.asarray([[0.3, 0.2, 0.3], [0.9, 0.0, 0.0]])  # one that ends on the bound
+    q = arm.to_padded(jk.solve(arm, goal, start, solver="ccd", tol=1e-12).q)
     assert np.asarray(_limits.ball_bounds(arm, q)[1])[0].tolist() == [False, False, True]
 
     def solution(x):

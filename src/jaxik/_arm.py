@@ -28,7 +28,7 @@ import numpy as np
 from jaxtyping import Array, Float, Int
 
 from ._joints import BALL, CODE, DOF as _DOF, HINGE, LETTERS as _LETTERS, PRISMATIC, may_have_balls
-from ._limits import project
+from ._limits import project, rest_axis
 
 #: Default limits of `Arm.from_code` (the report's joint constraints).
 DEFAULT_HINGE_LIMITS = (-5 * math.pi / 6, 5 * math.pi / 6)  # ±150°
@@ -40,11 +40,6 @@ class _Default(float):
 
 
 DEFAULT_BALL_LIMIT: float = _Default(2 * math.pi / 3)  # |ω| ≤ 120°
-
-# The default start pose of the solvers: bent, so not the singular straight pose.
-_START_HINGE = 0.4
-_START_PRISMATIC = 0.1
-_START_BALL = (0.3, 0.2, 0.3)
 
 
 def default_float():
@@ -225,23 +220,21 @@ class AbstractModel(eqx.Module):
         return q_padded.reshape(-1)[self._flat_index()]
 
     def default_pose(self) -> Float[Array, "n 3"]:
-        """The solvers' default start pose (padded): bent, within limits, non-singular.
-
-        Hinges at 0.4 rad, prismatic joints at +0.1, ball joints at ω = (0.3, 0.2, 0.3);
-        a hinge or slide whose range does not contain that value starts at its range's
-        middle (a Panda's elbow, in [−3.07, −0.07], would otherwise start straight at its
-        limit); then projected onto the limits.
+        """The solvers' default start pose (padded): every joint at the middle of its
+        range — a hinge or slide at the middle of its box (0 where unbounded), a ball
+        at ω = 0 (the middle of its |ω| ball and swing cone) twisted about its link to
+        the middle of its twist range. TRAC-IK's seed, and the mean of `random_pose`.
         """
-        t = self.joint_types[..., None]
-        slot0 = jnp.arange(3) == 0
-        ball = jnp.asarray(_START_BALL, self.dtype)
-        hinge = jnp.where(slot0, _START_HINGE, 0.0).astype(self.dtype)
-        pris = jnp.where(slot0, _START_PRISMATIC, 0.0).astype(self.dtype)
-        q = jnp.where(t == BALL, ball, jnp.where(t == HINGE, hinge, pris))
-        inside = (q >= self.lower) & (q <= self.upper)
-        finite = jnp.isfinite(self.lower) & jnp.isfinite(self.upper)
-        middle = 0.5 * (jnp.where(finite, self.lower, 0.0) + jnp.where(finite, self.upper, 0.0))
-        q = jnp.where((t != BALL) & ~inside & finite, middle, q)
+
+        def middle(lo, hi):
+            finite = jnp.isfinite(lo) & jnp.isfinite(hi)
+            return jnp.where(
+                finite, 0.5 * (jnp.where(finite, lo, 0.0) + jnp.where(finite, hi, 0.0)), 0.0
+            )
+
+        twist = middle(self.twist_lower, self.twist_upper)[..., None] * rest_axis(self)
+        ball = (self.joint_types == BALL)[..., None]
+        q = jnp.where(ball, twist, middle(self.lower, self.upper))
         return project(self, q)
 
     def _joint_mask(self, joints, what: str) -> np.ndarray:

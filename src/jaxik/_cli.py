@@ -480,8 +480,10 @@ def _bench_protocol(args, config) -> int:
         f"and angle < {p['angle_tol']:g} rad"
         + (f" within {p['budget_s'] * 1e3:g} ms a query" if p["budget_s"] else "")
     )
-    start = "the middle of the limits" if p["mid_limit_start"] else "its default pose"
-    print(f"jaxik: its defaults (tol 1e-6, restart rounds from random poses), from {start}")
+    print(
+        "jaxik: its defaults (tol 1e-6, restart rounds from random poses), "
+        "from the middle of the limits (its start pose, and the peers')"
+    )
     print(
         f"{'arm':>7} {'who':>8} {'dtype':>8} {'goals':>6} {'success':>8} {'ms':>9} "
         f"{'solves/s':>10} {pct + ' pos mm':>12} {pct + ' rad':>10}"

@@ -452,7 +452,7 @@ def solve(
     r = [G − E(q); w·log(R_G·R_Eᵀ)] (the orientation error in the world frame, radians,
     weighted by ``orientation_weight`` w; see `_goal`).
 
-    ``q0`` (flat or padded) defaults to `Arm.default_pose` (a bent, non-singular pose);
+    ``q0`` (flat or padded) defaults to `Arm.default_pose` (every joint at the middle of its range);
     a ``q0`` outside the limits is projected onto them. The returned ``q`` is in the
     arm's flat layout (n_dof,) whatever q0's (`solve_batch` answers padded).
     ``solver`` is a solver object or a short name (`SOLVERS`; default `DEFAULT_SOLVER`,

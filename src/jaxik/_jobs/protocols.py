@@ -9,14 +9,14 @@ beside them.
   errors of the successes. PyRoki's tip is ``panda_hand_tcp`` (10.34 cm past
   ``panda_hand``, a fixed offset); jaxik's Panda ends at ``panda_hand``.
 - **trac-ik**: TRAC-IK's: 10,000 FK-sampled configurations, full pose within 1e-5 (m and
-  rad), one query at a time from the mid-limit pose, 5 ms a query (a slower answer counts
-  as a miss), on the Panda and the KUKA iiwa14; reported: the success rate and the mean
-  time a query.
+  rad), one query at a time from the mid-limit pose (jaxik's start pose), 5 ms a query
+  (a slower answer counts as a miss), on the Panda and the KUKA iiwa14; reported: the
+  success rate and the mean time a query.
 
 Goals are FK of uniform in-limit joint vectors by the benchmark's own URDF FK
 (`peers.UrdfChain`), which also scores every answer. jaxik runs with its defaults
-(``tol`` 1e-6, its start pose and restart rounds), except where the protocol names the
-start (trac-ik: mid-limits).
+(``tol`` 1e-6, its start pose — every joint at the middle of its limits, TRAC-IK's seed —
+and restart rounds).
 """
 
 import json
@@ -37,7 +37,6 @@ class Protocol:
     angle_tol: float  # rad
     one_at_a_time: bool
     budget_s: float | None  # per query; a slower answer is a miss
-    mid_limit_start: bool  # start at the middle of the limits (else jaxik's start pose)
     percentile: float  # the error percentile reported, over the successes
     source: str
 
@@ -56,7 +55,6 @@ PROTOCOLS = {
         0.05,
         False,
         None,
-        False,
         98.0,
         "PyRoki benchmark/ik_benchmark.py (cuRobo's protocol)",
     ),
@@ -68,7 +66,6 @@ PROTOCOLS = {
         1e-5,
         True,
         5e-3,
-        True,
         99.0,
         "TRAC-IK's README (10,000 configurations, 1e-5, 5 ms, mid-limit seed)",
     ),
@@ -112,12 +109,6 @@ def score(protocol: Protocol, chain, q: np.ndarray, goals: np.ndarray, times=Non
         "max_position_error_mm": float(pos.max() * 1e3),
         "max_angle_error_rad": float(ang.max()),
     }
-
-
-def start_pose(arm) -> np.ndarray:
-    """The middle of each joint's limits, flat (TRAC-IK's seed)."""
-    mid = (np.asarray(arm.lower, np.float64) + np.asarray(arm.upper, np.float64)) / 2
-    return np.asarray(arm.to_flat(mid), np.float64)
 
 
 def goals_for(protocol: Protocol, chain, seed: int, count: int) -> np.ndarray:
@@ -182,7 +173,7 @@ def _batch(jk, jax, arm, goals, solver, dtype):
 def _one_at_a_time(jk, jax, arm, goals, solver, dtype):
     """`jk.solve` of each goal from the mid-limit pose, warm (one untimed call first),
     each query timed to its answer on the host."""
-    q0 = start_pose(arm).astype(np.dtype(dtype))
+    q0 = np.asarray(arm.to_flat(arm.default_pose()), np.dtype(dtype))
     goals = np.asarray(goals, np.dtype(dtype))
     jax.block_until_ready(jk.solve(arm, goals[0], q0, solver=solver))
     qs, times, steps = [], [], []
@@ -198,8 +189,8 @@ def _one_at_a_time(jk, jax, arm, goals, solver, dtype):
 
 def peer_rows(protocol: Protocol, peers, seed: int, count: int, folder: str) -> list[dict]:
     """The peers (roboticstoolbox, ikpy) on the protocol's goals, one query at a time
-    (as they are used), each query timed, from the protocol's start (mid-limits) or
-    jaxik's start pose; each reads its arm's chain alone, written into ``folder``."""
+    (as they are used), each query timed, from jaxik's start pose (the middle of the
+    limits); each reads its arm's chain alone, written into ``folder``."""
     import os
 
     import jaxik as jk
@@ -213,11 +204,7 @@ def peer_rows(protocol: Protocol, peers, seed: int, count: int, folder: str) -> 
         pruned = os.path.join(folder, f"{label}.urdf")  # ikpy follows a link's first child
         chain.write_chain(pruned)
         arm = jk.Arm.from_urdf(urdf, tip=tip)
-        q0 = (
-            start_pose(arm)
-            if protocol.mid_limit_start
-            else np.asarray(arm.to_flat(arm.default_pose()), np.float64)
-        )
+        q0 = np.asarray(arm.to_flat(arm.default_pose()), np.float64)
         for name in peers:
             try:
                 q, times, _, about = peer_solve(name, chain, pruned, goals, q0)
