@@ -139,15 +139,19 @@ def mink_peer(goals: np.ndarray) -> dict:
     """mink (MuJoCo's differential IK, a QP a step) on the humanoid's position goals, one
     target at a time as it is used: the humanoid written as MJCF (`Skeleton.to_mjcf`,
     without the limits MJCF cannot say), one position `FrameTask` per effector site,
-    `ConfigurationLimit`, daqp, dt 1, iterated from the rest pose until every effector is
-    within 1e-6 m (each effector's distance) by MuJoCo's FK or 200 iterations."""
+    `ConfigurationLimit`, daqp, dt 1, iterated from jaxik's start pose (the limited
+    humanoid's `default_pose`, as every peer starts where jaxik does) until every
+    effector is within 1e-6 m (each effector's distance) by MuJoCo's FK or 200
+    iterations."""
     import mink
     import mujoco
 
     import jaxik as jk
+    from jaxik._mjcf import qpos_from_q
 
     sk = jk.humanoid(limits=False)
     model = mujoco.MjModel.from_xml_string(sk.to_mjcf())
+    start = qpos_from_q(sk, model, np.asarray(jk.humanoid().default_pose(), np.float64))
     config = mink.Configuration(model)
     tasks = [
         mink.FrameTask(name, "site", position_cost=1.0, orientation_cost=0.0)
@@ -157,7 +161,7 @@ def mink_peer(goals: np.ndarray) -> dict:
     sites = [model.site(name).id for name in sk.effector_names]
 
     def solve(target) -> tuple[float, int]:
-        config.update(model.qpos0)
+        config.update(start)
         for task, p in zip(tasks, target, strict=True):
             task.set_target(mink.SE3.from_translation(p))
 
@@ -180,7 +184,7 @@ def mink_peer(goals: np.ndarray) -> dict:
         peer="mink",
         version=__import__("importlib.metadata").metadata.version("mink"),
         settings="solve_ik daqp, position FrameTask per effector, ConfigurationLimit, "
-        "dt 1, ≤ 200 iterations from the rest pose (no ball or swing–twist limits)",
+        "dt 1, ≤ 200 iterations from jaxik's start pose (no ball or swing–twist limits)",
         goals=len(goals),
         solves_per_s=len(goals) / wall,
         cpu_per_wall=(cpu_seconds() - c0) / wall,
