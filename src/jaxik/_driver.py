@@ -59,6 +59,8 @@ _PROGRESS = 0.5  # an attempt must halve its error every `patience` steps
 #: evaluations is still going: its next round starts fewer copies (`solve_lanes`)
 _GOING = 2
 _SLOTS = 128  # lanes stepped together (fewer for a smaller batch): docs/performance.md
+#: the free slots take the next items once at most this share of the slots is busy
+_REFILL = (3, 4)
 
 
 def _select(mask: Bool[Array, " B"], new, old):
@@ -95,11 +97,14 @@ def _target(goal: Float[Array, "3 B"], tol: Float[Array, ""]) -> Float[Array, " 
     return tol - jnp.minimum(tol / 2, 4 * eps * (1 + size))
 
 
-def _start(solver, arm, goal, q, budget, tol, history: bool = False, carried=None):
-    """A fresh attempt from ``q`` (projected) with these budgets (−1: an idle lane) —
-    resumed from what a tracking frame handed on, if ``carried`` — and returns its
-    `_Loop` (arrays) and the solver state's static part."""
-    q = project(arm, q)
+def _start(
+    solver, arm, goal, q, budget, tol, history: bool = False, carried=None, inside: bool = False
+):
+    """A fresh attempt from ``q`` (projected, unless the caller says it is ``inside``
+    the limits already) with these budgets (−1: an idle lane) — resumed from what a
+    tracking frame handed on, if ``carried`` — and returns its `_Loop` (arrays) and the
+    solver state's static part."""
+    q = q if inside else project(arm, q)
     y = solver.from_q(arm, q)
     first = solver.init(arm, goal, y) if carried is None else solver.resume(arm, goal, y, carried)
     state, static = eqx.partition(first, eqx.is_array)
@@ -338,8 +343,9 @@ def solve_lanes(
     (`round_copies`: 1 in attempt 0, then 2, 4, … up to ``copies``; a lane still going,
     the last round's number), in that order. W slots step together (one
     compiled step for every attempt); a slot whose attempt stops hands its result to its
-    lane, and when at most half of the slots are busy the free ones take the next items
-    of the queue. So a batch costs the steps its lanes take, not W × its slowest lane's.
+    lane, and when at most 3/4 of the slots are busy (`_REFILL`) the free ones take the
+    next items of the queue. So a batch costs the steps its lanes take, not W × its
+    slowest lane's.
     A lane's result never depends on the others: each copy starts from what the lane had
     when the round began (copy 0 is always taken before the lane's other copies), and
     ties between copies go to the lower copy."""
@@ -360,13 +366,17 @@ def solve_lanes(
         safe = jnp.minimum(lane, B - 1)
         arm_s, goal_s = _take(arm, safe), jnp.take(goal, safe, axis=-1)
         begun = jnp.take(lanes.q, safe, axis=-1)
-        start = jax.lax.cond(  # attempt 0 has copy 0 only
+        # attempt 0 has copy 0 only; a lane's pose is inside its limits (q0 projected
+        # once, then its best iterates), so only the random starts are projected here
+        start = jax.lax.cond(
             r == 0,
             lambda: begun,
-            lambda: jnp.where(copy == 0, begun, _fresh(arm_s, policy.seed, r, copy, goal_s)),
+            lambda: jnp.where(
+                copy == 0, begun, project(arm_s, _fresh(arm_s, policy.seed, r, copy, goal_s))
+            ),
         )
         budget = jnp.where(new, policy.max_steps, -1).astype(jnp.int32)
-        fresh, _ = _start(solver, arm_s, goal_s, start, budget, tol, H is not None)
+        fresh, _ = _start(solver, arm_s, goal_s, start, budget, tol, H is not None, inside=True)
         shared = lambda x, y: x if x.shape[-1] == 1 else jnp.where(new, x, y)  # noqa: E731
         return _Slots(
             loop=_select(new, fresh, s.loop),
@@ -445,7 +455,7 @@ def solve_lanes(
             lanes, s = c
             busy = jnp.sum(s.loop.active, dtype=jnp.int32)
             s = jax.lax.cond(
-                (s.head < queue.total) & (2 * busy <= W),
+                (s.head < queue.total) & (_REFILL[1] * busy <= _REFILL[0] * W),
                 lambda s: load(r, queue, lanes, s, static),
                 lambda s: s,
                 s,
@@ -466,7 +476,7 @@ def solve_lanes(
 
     zeros = jnp.zeros((B,), jnp.int32)
     lanes = _Lanes(
-        q=q0,
+        q=project(arm, q0),
         err=jnp.full((B,), jnp.inf, q0.dtype),
         steps=zeros,
         result=jnp.full((B,), Result.MAX_STEPS, jnp.int32),
