@@ -158,7 +158,7 @@ def _swing_twist_edit(swing, twist):
 @pytest.mark.parametrize(
     "edit, fragment",
     [
-        (_swing_twist_edit(0.4, 0.3), "has_swing_twist is False"),
+        (_swing_twist_edit(0.4, 0.3), "swing_twist_joints is (), but joint 0"),
         (dict(joint_types=jnp.asarray([0, 0, 2], jnp.int32)), "does not match joint_types"),
         (dict(joint_types=jnp.asarray([7, 0, 2], jnp.int32)), "joint_types must be 0"),
         (dict(lower=_EDITED.lower.at[1, 0].set(jnp.nan)), "must not be NaN"),

@@ -246,17 +246,23 @@ def test_swing_twist_limits_are_for_ball_joints_with_a_link():
         dataclasses.replace(base, swing_limit=jnp.asarray([1.0, 1.0]))
     with pytest.raises(ValueError, match="must not be zero"):
         dataclasses.replace(base, links=base.links.at[1].set(0.0))
-    with pytest.raises(ValueError, match="has_swing_twist is False"):
-        dataclasses.replace(base, has_swing_twist=False)
+    assert base.swing_twist_joints == (1,)
+    with pytest.raises(ValueError, match=r"swing_twist_joints is \(\), but joint 1"):
+        dataclasses.replace(base, swing_twist_joints=())
+    with pytest.raises(ValueError, match=r"joint indices in \[0, 2\), got \(2,\)"):
+        dataclasses.replace(base, swing_twist_joints=(2,))
 
 
 def test_arms_without_swing_twist_limits_trace_none():
-    """`has_swing_twist` is static: a batch without such limits runs the plain
+    """`swing_twist_joints` is static: a batch without such limits runs the plain
     projection (the speed of the common case); a batch with one member that has them
     runs the swing–twist code for all."""
     plain, cone = jk.Arm.from_code("BBB"), jk.Arm.from_code("BBB", swing_limit=1.0)
     assert not plain.has_swing_twist and cone.has_swing_twist
+    assert cone.swing_twist_joints == (0, 1, 2) and plain.swing_twist_joints == ()
+    one = jk.Arm.from_code("HB", swing_limit=1.0)
     assert jk.stack_arms([plain, cone]).has_swing_twist
+    assert jk.stack_arms([one, jk.Arm.from_code("HB")]).swing_twist_joints == (1,)
     assert not jk.stack_arms([plain, plain]).has_swing_twist
     jaxpr = str(jax.make_jaxpr(jk.project)(plain, plain.default_pose()))
     assert "atan2" not in jaxpr
@@ -277,6 +283,29 @@ def test_one_joints_projection_is_its_row_of_the_whole_poses():
     )
     np.testing.assert_array_equal(np.asarray(rows(view, q)), np.asarray(whole))
     assert not np.allclose(np.asarray(whole), np.asarray(q))  # the limits moved joints
+
+
+def test_only_the_swing_twist_joints_are_decomposed_and_the_result_is_the_same():
+    """A skeleton's projection and limit normals decompose only its
+    `swing_twist_joints` (the humanoid's shoulders and hips): on poses well outside
+    every limit, they match what decomposing every joint gives, and the joints left
+    out have no swing–twist limit (a joint there could not be projected onto one)."""
+    import dataclasses
+
+    from jaxik._kinematics import lanes
+
+    sk = jk.humanoid(limits=True)
+    names = [sk.joint_names[i] for i in sk.swing_twist_joints]
+    assert names == ["l_shoulder", "l_hip", "r_shoulder", "r_hip"]
+    limited = np.isfinite(np.asarray(sk.swing_limit)) | np.isfinite(np.asarray(sk.twist_lower))
+    np.testing.assert_array_equal(np.flatnonzero(limited), sk.swing_twist_joints)
+    every = dataclasses.replace(sk, swing_twist_joints=tuple(range(sk.n_joints)))
+    q = jnp.asarray(np.random.default_rng(7).normal(size=(sk.n_joints, 3, 64)) * 2.0)
+    for fn in (_limits.project, lambda v, q: jnp.stack(_limits.bound_normals(v, q))):
+        mine, full = (np.asarray(jax.jit(fn)(lanes(m), q)) for m in (sk, every))
+        np.testing.assert_allclose(mine, full, rtol=0, atol=1e-12)
+    moved = np.abs(np.asarray(_limits.project(lanes(sk), q)) - np.asarray(q)).max(axis=(1, 2))
+    assert (moved[list(sk.swing_twist_joints)] > 0.1).all()  # the cones and twists did work
 
 
 @pytest.mark.parametrize("manifold", [True, False])

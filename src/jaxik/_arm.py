@@ -109,7 +109,7 @@ class AbstractModel(eqx.Module):
         @property
         def code(self) -> str | None: ...
         @property
-        def has_swing_twist(self) -> bool | None: ...
+        def swing_twist_joints(self) -> tuple[int, ...] | None: ...
         @property
         def posture(self) -> Float[Array, "n 3"] | None: ...
         @property
@@ -128,19 +128,26 @@ class AbstractModel(eqx.Module):
         the static facts."""
         names = ("joint_types", "axes", "links", "lower", "upper") + _BALL_FIELDS + _POSTURE
         out = {name: getattr(self, name) for name in names}
-        return out | dict(has_swing_twist=bool(self.has_swing_twist), code=self.code)
+        return out | dict(swing_twist_joints=self.swing_twist_joints, code=self.code)
 
-    def swing_twist_flag(self) -> bool:
-        """``has_swing_twist`` from the arrays: whether a ball joint has a swing or twist
-        limit (True for traced arrays, which cannot be read)."""
+    @property
+    def has_swing_twist(self) -> bool:
+        """Whether any joint may have swing–twist limits (static: `swing_twist_joints`)."""
+        return bool(self.swing_twist_joints)
+
+    def find_swing_twist_joints(self) -> tuple[int, ...]:
+        """``swing_twist_joints`` from the arrays: the ball joints with a swing or twist
+        limit (in a stacked batch, in any member; every joint for traced arrays, which
+        cannot be read)."""
         limits = (self.joint_types, self.swing_limit, self.twist_lower)
         if not all(_is_concrete(x) for x in limits):
-            return True
+            return tuple(range(self.n_joints))
         ball = np.asarray(self.joint_types) == BALL
         limited = np.isfinite(np.asarray(self.swing_limit)) | np.isfinite(
             np.asarray(self.twist_lower)
         )
-        return bool(np.any(ball & limited))
+        st = (ball & limited).reshape(-1, self.n_joints).any(axis=0)
+        return tuple(int(i) for i in np.flatnonzero(st))
 
     @abc.abstractmethod
     def field_shapes(self) -> list[tuple[str, tuple[int, ...]]]:
@@ -335,12 +342,13 @@ class Arm(AbstractModel):
     twist_lower: Float[Array, " n"]
     twist_upper: Float[Array, " n"]
     code: str | None = eqx.field(static=True, default=None)
-    #: Whether any joint has swing–twist limits: a static property of an arm or a stacked
-    #: batch, like its code, so that arms without them trace no swing–twist code (it
-    #: would cost a batch without them a third of its speed). Derived at construction
-    #: from concrete data (`stack_arms` gives a batch the members' "any"); True when
-    #: built from traced arrays.
-    has_swing_twist: bool | None = eqx.field(static=True, default=None)
+    #: The joints that may have swing–twist limits: a static fact of an arm or a stacked
+    #: batch, like its code, so that the steps decompose those joints' rotations only
+    #: and an arm without them traces no swing–twist code (it would cost a batch
+    #: without them a third of its speed). Derived at construction from concrete data
+    #: (`stack_arms` gives a batch the members' union); every joint when built from
+    #: traced arrays.
+    swing_twist_joints: tuple[int, ...] | None = eqx.field(static=True, default=None)
     base: Float[Array, "3"] = None  # type: ignore[assignment]  # (filled in: 0)
     tip: Float[Array, "3 3"] = None  # type: ignore[assignment]  # (filled in: I)
     #: The posture term (`with_posture`): a reference pose and each joint's pull.
@@ -353,8 +361,8 @@ class Arm(AbstractModel):
             self.base = jnp.zeros(batch + (3,), self.links.dtype)
         if self.tip is None:
             self.tip = jnp.broadcast_to(jnp.eye(3, dtype=self.links.dtype), batch + (3, 3))
-        if self.has_swing_twist is None:
-            self.has_swing_twist = self.swing_twist_flag()
+        if self.swing_twist_joints is None:
+            self.swing_twist_joints = self.find_swing_twist_joints()
 
     def __check_init__(self):
         if all(_is_concrete(x) for x in arm_fields(self)):
@@ -362,7 +370,7 @@ class Arm(AbstractModel):
 
     def replace(self, **fields) -> "Arm":
         """A copy with ``fields`` replaced, checked like a new arm, its static facts
-        (``has_swing_twist``; ``code`` where ``joint_types`` change) derived again.
+        (``swing_twist_joints``; ``code`` where ``joint_types`` change) derived again.
 
         Use this, not ``eqx.tree_at``, to edit an arm: a ``tree_at`` edit changes an
         array but not the static fields derived from it, which every entry point then
@@ -373,7 +381,7 @@ class Arm(AbstractModel):
         if "joint_types" in fields and "code" not in fields and self.code is not None:
             types = np.asarray(fields["joint_types"])
             fields["code"] = "".join(CODE[t] if t in _DOF else "?" for t in types.tolist())
-        return dataclasses.replace(self, has_swing_twist=None, **fields)
+        return dataclasses.replace(self, swing_twist_joints=None, **fields)
 
     # -- construction -----------------------------------------------------------
     @classmethod
@@ -572,7 +580,7 @@ def validate(arm: "AbstractModel") -> None:
     """Every check of a concrete model (an arm, a stacked batch, a skeleton), in NumPy:
     shapes, joint types, finite geometry, limits (boxes, |ω|, swing–twist), and that the
     static facts agree with the arrays (``code`` with ``joint_types``;
-    ``has_swing_twist`` where a joint has swing–twist limits). A ``ValueError`` names
+    ``swing_twist_joints`` where a joint has swing–twist limits). A ``ValueError`` names
     the joint."""
     kind = type(arm).__name__
     t = np.asarray(arm.joint_types)
@@ -650,6 +658,11 @@ def _validate_posture(arm: "AbstractModel", lead: tuple, n: int) -> None:
 def _validate_swing_twist(
     arm: "AbstractModel", t: np.ndarray, bl: np.ndarray, links: np.ndarray
 ) -> None:
+    kind, rows, n = type(arm).__name__, arm.swing_twist_joints, t.shape[-1]
+    if not isinstance(rows, tuple) or not all(type(i) is int and 0 <= i < n for i in rows):
+        raise ValueError(
+            f"{kind}.swing_twist_joints must be a tuple of joint indices in [0, {n}), got {rows!r}"
+        )
     sw = np.asarray(arm.swing_limit)
     lo, hi = np.asarray(arm.twist_lower), np.asarray(arm.twist_upper)
     if np.isnan(sw).any() or np.isnan(lo).any() or np.isnan(hi).any():
@@ -679,11 +692,14 @@ def _validate_swing_twist(
             f"{_joint_of(st & ~(np.linalg.norm(links, axis=-1) > 0))} (B): swing–twist "
             "limits are about the following link, which must not be zero"
         )
-    if not arm.has_swing_twist:
+    listed = np.zeros(n, bool)
+    listed[list(rows)] = True
+    if (st & ~listed).any():
         raise ValueError(
-            f"Arm.has_swing_twist is False, but {_joint_of(st)} has swing–twist limits: an "
-            "edit through eqx.tree_at does not update an arm's static fields; use "
-            "Arm.replace(...) (or build the arm again)"
+            f"{kind}.swing_twist_joints is {arm.swing_twist_joints}, but "
+            f"{_joint_of(st & ~listed)} has swing–twist limits: an edit through "
+            f"eqx.tree_at does not update a model's static fields; use {kind}.replace(...) "
+            "(or build it again)"
         )
 
 
@@ -772,15 +788,19 @@ def stack_arms(arms: Sequence[_Model]) -> _Model:
                 "names and kinds of limit (their sizes, limits and weights may differ)"
             )
         return jax.tree_util.tree_map(stack, *arms)
-    flag = any(a.has_swing_twist for a in arms)
-    uncoded = [dataclasses.replace(a, code=None, has_swing_twist=flag) for a in arms]  # type: ignore[call-arg]
+    joints = _union(a.swing_twist_joints for a in arms)
+    uncoded = [dataclasses.replace(a, code=None, swing_twist_joints=joints) for a in arms]  # type: ignore[call-arg]
     return jax.tree_util.tree_map(stack, *uncoded)
+
+
+def _union(sets) -> tuple[int, ...]:
+    return tuple(sorted(set().union(*(s or () for s in sets))))
 
 
 def concat_arms(batches: Sequence[Arm]) -> Arm:
     """Stacked batches (or single arms) of one joint count and dtype, one after the
     other: a batch whose members have no swing–twist limits joins one with them (its
-    static `Arm.has_swing_twist` becomes True), which a plain ``tree_map`` of
+    static `Arm.swing_twist_joints` become the union), which a plain ``tree_map`` of
     ``concatenate`` refuses."""
     batches = [stack_arms([b]) if b.joint_types.ndim == 1 else b for b in batches]
     if not batches:
@@ -792,8 +812,8 @@ def concat_arms(batches: Sequence[Arm]) -> Arm:
         )
     if len({b.posture is None for b in batches}) != 1:
         raise ValueError("concat_arms needs all batches with a posture term or none")
-    flag = any(b.has_swing_twist for b in batches)
-    batches = [dataclasses.replace(b, has_swing_twist=flag) for b in batches]
+    joints = _union(b.swing_twist_joints for b in batches)
+    batches = [dataclasses.replace(b, swing_twist_joints=joints) for b in batches]
     return jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *batches)
 
 

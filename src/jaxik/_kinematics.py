@@ -69,7 +69,8 @@ class Lanes(eqx.Module):
     #: The error at or below which a step pulls toward the posture (the driver's
     #: per-lane target: goals first); None: every step pulls.
     pull_below: Float[Array, "..."] | None = None
-    has_swing_twist: bool = eqx.field(static=True, default=True)  # see `Arm`
+    #: The joints that may have swing–twist limits (static; see `Arm`).
+    swing_twist_joints: tuple[int, ...] = eqx.field(static=True, default=())
     #: The model's code (static; None for a stacked batch): the joint types it fixes
     #: are read as Python ints (`_joints.joint_type`), so that a coded model's step
     #: traces only its own joints' formulas.
@@ -77,6 +78,11 @@ class Lanes(eqx.Module):
     #: Each joint's parent (−1: the root); each effector's joint (static: the topology).
     parents: tuple[int, ...] = eqx.field(static=True, default=())
     effector_joints: tuple[int, ...] = eqx.field(static=True, default=())
+
+    @property
+    def has_swing_twist(self) -> bool:
+        """Whether any joint may have swing–twist limits (`Arm.has_swing_twist`)."""
+        return bool(self.swing_twist_joints)
 
     @property
     def has_balls(self) -> bool:
@@ -96,7 +102,10 @@ class Lanes(eqx.Module):
             f: None if getattr(self, f) is None else getattr(self, f)[j : j + 1] for f in per_joint
         }
         code = None if self.code is None else self.code[j]
-        return dataclasses.replace(self, **fields, code=code, parents=(-1,), effector_joints=())
+        limited = (0,) if j in self.swing_twist_joints else ()
+        return dataclasses.replace(
+            self, **fields, code=code, parents=(-1,), effector_joints=(), swing_twist_joints=limited
+        )
 
     @property
     def is_chain(self) -> bool:

@@ -22,10 +22,11 @@ bound constraints for least squares, so its solvers run on unconstrained variabl
 all smooth bijections onto the open limit set; a final projection removes rounding.
 """
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from . import _so3
@@ -161,7 +162,35 @@ def _twist_hair(sigma, smax, half, hair):
     return jnp.minimum(hair / jnp.maximum(cos_half, 0.05), half / 2)
 
 
+class _Rows(NamedTuple):
+    """Some joints' fields, those the swing–twist functions read."""
+
+    joint_types: Array
+    links: Array
+    swing_limit: Array
+    twist_lower: Array
+    twist_upper: Array
+
+
+def _limited_rows(arm: "AbstractModel | Lanes", n: int):
+    """The joints that may have swing–twist limits (``swing_twist_joints``, static), as
+    an index and their fields; (None, arm) where that is every joint. The projection
+    and the rim's normals decompose these joints' rotations only."""
+    rows = arm.swing_twist_joints
+    if rows is None or len(rows) == n:
+        return None, arm
+    idx = np.asarray(rows)
+    return idx, _Rows(*(getattr(arm, f)[idx] for f in _Rows._fields))
+
+
 def _project_swing_twist(arm: "AbstractModel | Lanes", q: Float[Array, "n 3 ..."]):
+    idx, rows = _limited_rows(arm, q.shape[0])
+    if idx is None:
+        return _project_rows(arm, q)
+    return q.at[idx].set(_project_rows(rows, q[idx]))
+
+
+def _project_rows(arm, q: Float[Array, "m 3 ..."]) -> Float[Array, "m 3 ..."]:
     s, tau = swing_twist(arm, q)
     smax, twisted, mid, half = _swing_twist_bounds(arm, q.dtype)
     hair = _hair(q.dtype)
@@ -219,6 +248,15 @@ def bound_normals(arm: "Lanes", q: Float[Array, "n 3 ..."]) -> list[Float[Array,
     radial = q * jnp.where(rim, jax.lax.rsqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)[:, None]
     if not arm.has_swing_twist:
         return [radial]
+    idx, rows = _limited_rows(arm, q.shape[0])
+    if idx is None:
+        return [radial, *_swing_twist_normals(arm, q)]
+    zero = jnp.zeros_like(q)
+    return [radial, *(zero.at[idx].set(u) for u in _swing_twist_normals(rows, q[idx]))]
+
+
+def _swing_twist_normals(arm, q: Float[Array, "m 3 ..."]) -> list[Float[Array, "m 3 ..."]]:
+    """`bound_normals`' swing and twist normals."""
     s, tau = swing_twist(arm, q)
     smax, twisted, _, half = _swing_twist_bounds(arm, q.dtype)
     hair = _hair(q.dtype)
@@ -234,7 +272,7 @@ def bound_normals(arm: "Lanes", q: Float[Array, "n 3 ..."]) -> list[Float[Array,
     bent = jnp.minimum(sigma, 3.0)  # tan(σ/2)/σ → 1/2 as σ → 0; a twist bound at σ ≈ π is moot
     ratio = jnp.where(bent > 1e-4, jnp.tan(0.5 * bent) / jnp.where(bent > 1e-4, bent, 1.0), 0.5)
     twist = (a + ratio[:, None] * sa) * jnp.where(at, jnp.sign(d), 0.0)[:, None]
-    return [radial, swing, twist]
+    return [swing, twist]
 
 
 def project_joint(arm: "Lanes", j: int, row: Float[Array, "3 ..."]) -> Float[Array, "3 ..."]:

@@ -65,14 +65,14 @@ class Skeleton(AbstractModel):
     joint_names: tuple[str, ...] = eqx.field(static=True)
     effector_names: tuple[str, ...] = eqx.field(static=True)
     code: str = eqx.field(static=True)
-    has_swing_twist: bool | None = eqx.field(static=True, default=None)
+    swing_twist_joints: tuple[int, ...] | None = eqx.field(static=True, default=None)
     #: The posture term (`with_posture`): a reference pose and each joint's pull.
     posture: Float[Array, "n 3"] | None = None
     posture_pull: Float[Array, " n"] | None = None
 
     def __post_init__(self):
-        if self.has_swing_twist is None:
-            self.has_swing_twist = self.swing_twist_flag()
+        if self.swing_twist_joints is None:
+            self.swing_twist_joints = self.find_swing_twist_joints()
 
     def __check_init__(self):
         if all(_is_concrete(x) for x in jax.tree_util.tree_leaves(self)):
@@ -242,7 +242,7 @@ class Skeleton(AbstractModel):
             key: v if v is None or isinstance(v, jax.core.Tracer) else jnp.asarray(v, self.dtype)
             for key, v in fields.items()
         }
-        return dataclasses.replace(self, has_swing_twist=None, **fields)
+        return dataclasses.replace(self, swing_twist_joints=None, **fields)
 
     # -- what the kernel and the checks read ---------------------------------------------
     #: A skeleton may branch: its topology says (`Lanes.is_chain`).

@@ -147,7 +147,8 @@ def arm_from_specs(specs: Sequence[JointSpec], dtype=None) -> Arm:
         swing_limit=jnp.asarray(swing, base.dtype),
         twist_lower=jnp.asarray(twist_lo, base.dtype),
         twist_upper=jnp.asarray(twist_hi, base.dtype),
-        has_swing_twist=True,  # one compiled frame whatever kind of limit a ball has
+        # one compiled frame whatever kind of limit a ball has
+        swing_twist_joints=tuple(range(base.n_joints)),
     )
 
 
