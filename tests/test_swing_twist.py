@@ -301,7 +301,12 @@ def test_only_the_swing_twist_joints_are_decomposed_and_the_result_is_the_same()
     np.testing.assert_array_equal(np.flatnonzero(limited), sk.swing_twist_joints)
     every = dataclasses.replace(sk, swing_twist_joints=tuple(range(sk.n_joints)))
     q = jnp.asarray(np.random.default_rng(7).normal(size=(sk.n_joints, 3, 64)) * 2.0)
-    for fn in (_limits.project, lambda v, q: jnp.stack(_limits.bound_normals(v, q))):
+
+    def normals(v, q):  # every surface's normals on every joint (0 where it has none)
+        out = _limits.bound_normals(v, q)
+        return jnp.stack([u if i is None else jnp.zeros_like(q).at[i].set(u) for i, u in out])
+
+    for fn in (_limits.project, normals):
         mine, full = (np.asarray(jax.jit(fn)(lanes(m), q)) for m in (sk, every))
         np.testing.assert_allclose(mine, full, rtol=0, atol=1e-12)
     moved = np.abs(np.asarray(_limits.project(lanes(sk), q)) - np.asarray(q)).max(axis=(1, 2))

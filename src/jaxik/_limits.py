@@ -22,7 +22,7 @@ bound constraints for least squares, so its solvers run on unconstrained variabl
 all smooth bijections onto the open limit set; a final projection removes rounding.
 """
 
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -230,7 +230,7 @@ def project(arm: "AbstractModel | Lanes", q: Float[Array, "n 3 ..."]) -> Float[A
     return _project_swing_twist(arm, q) if arm.has_swing_twist else q
 
 
-def bound_normals(arm: "Lanes", q: Float[Array, "n 3 ..."]) -> list[Float[Array, "n 3 ..."]]:
+def bound_normals(arm: "Lanes", q: Float[Array, "n 3 ..."]) -> list[tuple[Any, Array]]:
     """Per ball joint, the outward normal of each limit surface that q (a projected
     pose) lies on, zero where it lies on none: the gradient of the bound's coordinate
     with respect to a rotation δ in the parent's frame, exp([δ]×)·exp([ω]×) (it changes
@@ -240,19 +240,20 @@ def bound_normals(arm: "Lanes", q: Float[Array, "n 3 ..."]) -> list[Float[Array,
     - the swing σ = |s| at σmax: ŝ, the swing's own axis;
     - the twist at a bound: ±(a + tan(σ/2)/σ · s × a), toward that bound.
 
-    Without swing–twist limits (static: `Arm.has_swing_twist`) only the first."""
+    Each as (rows, normals): the joints it is for (a static index; None: every joint)
+    and their normals (rows, 3, …): the swing and twist normals are for the
+    `swing_twist_joints` only. Without swing–twist limits (static:
+    `Arm.has_swing_twist`) only the first."""
     eps = jnp.finfo(q.dtype).eps
     sq = slot_dot(q, q)
     lim = arm.ball_limit
     rim = (arm.joint_types == BALL) & (lim < jnp.pi) & (sq >= (lim * (1 - 16 * eps)) ** 2)
     radial = q * jnp.where(rim, jax.lax.rsqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)[:, None]
     if not arm.has_swing_twist:
-        return [radial]
+        return [(None, radial)]
     idx, rows = _limited_rows(arm, q.shape[0])
-    if idx is None:
-        return [radial, *_swing_twist_normals(arm, q)]
-    zero = jnp.zeros_like(q)
-    return [radial, *(zero.at[idx].set(u) for u in _swing_twist_normals(rows, q[idx]))]
+    at = q if idx is None else q[idx]
+    return [(None, radial), *((idx, u) for u in _swing_twist_normals(rows, at))]
 
 
 def _swing_twist_normals(arm, q: Float[Array, "m 3 ..."]) -> list[Float[Array, "m 3 ..."]]:

@@ -167,39 +167,49 @@ def tangent_at_rim(arm: Lanes, y: Float[Array, "n 3 B"], Rs, dq: Float[Array, "n
     `_limits.bound_normals`' (|ω| = θmax, a swing at σmax, a twist at a bound) taken
     to the step's space: the world rotation δ = R_{i-1}n for the manifold retraction
     (``Rs``: a ball's change of ω is J_l(ω)⁻¹R_{i-1}ᵀδ), J_l(ω)ᵀn for the additive
-    step (``Rs`` None; ω̂ itself for the |ω| bound, as J_l(ω)ᵀω̂ = ω̂)."""
+    step (``Rs`` None; ω̂ itself for the |ω| bound, as J_l(ω)ᵀω̂ = ω̂). A surface's
+    normals and columns are taken on its rows only (`bound_normals`: the swing and
+    twist surfaces are the `swing_twist_joints`')."""
     # (reductions and a barrier, not chains of adds: XLA would inline those into each
     # use, as elsewhere in the step)
-    units: list[Array] = []
-    for k, normal in enumerate(bound_normals(arm, y)):
+    n = y.shape[0]
+    on = lambda x, rows: x if rows is None else x[rows]  # noqa: E731
+    units: list[tuple[Any, Array]] = []
+    for k, (rows, normal) in enumerate(bound_normals(arm, y)):
+        joints = range(n) if rows is None else rows.tolist()
         if Rs is not None:
-            joints = range(y.shape[0])
-            normal = jnp.stack([_so3.mv(parent_rotation(arm, Rs, i), normal[i]) for i in joints])
-        elif k > 0:
-            normal = jnp.moveaxis(
-                _so3.mtv(_so3.left_jacobian(jnp.moveaxis(y, 1, 0)), jnp.moveaxis(normal, 1, 0)),
-                0,
-                1,
+            normal = jnp.stack(
+                [_so3.mv(parent_rotation(arm, Rs, i), normal[j]) for j, i in enumerate(joints)]
             )
-        pushed = jnp.sum(normal * dq, axis=1) > 0
+        elif k > 0:
+            at = jnp.moveaxis(on(y, rows), 1, 0)
+            normal = jnp.moveaxis(
+                _so3.mtv(_so3.left_jacobian(at), jnp.moveaxis(normal, 1, 0)), 0, 1
+            )
+        pushed = jnp.sum(normal * on(dq, rows), axis=1) > 0
         unit = jnp.where(pushed[:, None], normal, 0.0)
-        for u in units:  # orthonormal to the surfaces already taken
+        for taken, u in units:  # orthonormal to the surfaces already taken
+            assert taken is None or taken is rows  # every joint's, or these rows'
+            u = u if taken is rows else on(u, rows)
             unit = unit - jnp.sum(u * unit, axis=1, keepdims=True) * u
         if k > 0:
             size = jnp.sum(unit * unit, axis=1, keepdims=True)
             unit = unit * jnp.where(size > 1e-6, jax.lax.rsqrt(jnp.where(size > 0, size, 1.0)), 0.0)
-        units.append(unit)
+        units.append((rows, unit))
     values, moves = parts(C)
-    for unit in units:
+    for rows, unit in units:
         unit = _barrier(unit)
+        part = on(values, rows)
         if moves is None:  # a chain's few columns: one fused reduction
-            radial = jnp.sum(unit[:, :, None] * values, axis=1)
-            values = values - unit[:, :, None] * radial[:, None]
+            radial = jnp.sum(unit[:, :, None] * part, axis=1)
+            part = part - unit[:, :, None] * radial[:, None]
         else:  # a tree's many: the slots added, materialised after each surface (`_columns`)
-            radial = unit[:, 0, None] * values[:, 0]
-            for s in range(1, values.shape[1]):
-                radial = radial + unit[:, s, None] * values[:, s]
-            values = _barrier(values - unit[:, :, None] * radial[:, None])
+            radial = unit[:, 0, None] * part[:, 0]
+            for s in range(1, part.shape[1]):
+                radial = radial + unit[:, s, None] * part[:, s]
+            part = part - unit[:, :, None] * radial[:, None]
+        values = part if rows is None else values.at[rows].set(part)
+        values = values if moves is None else _barrier(values)
     return Columns(values, moves) if isinstance(C, Columns) else values
 
 
