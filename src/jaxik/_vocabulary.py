@@ -78,7 +78,6 @@ WORDS: dict[str, str] = {
     "twist_limits": "every ball joint's twist (lower, upper)",
     "twist_lower": "a ball joint's twist lower bound",
     "twist_upper": "a ball joint's twist upper bound",
-    "has_swing_twist": "(static) whether a joint has swing–twist limits; derived, not set",
     "swing_twist_joints": "(static) the joints that may have swing–twist limits; derived, not set",
     "base": "where the chain or tree starts: a URDF link, or the arm's base position",
     "tip": "where the chain ends: a URDF link, or the tip's fixed rotation",
