@@ -1,5 +1,6 @@
 """Figures of a sweep (made only from its results folder, no solving here) and of a bench."""
 
+import itertools
 import json
 import os
 import shutil
@@ -248,12 +249,17 @@ def plot_results(folder: str) -> list[str]:
 
 
 def plot_bench(results: dict, folder: str) -> str:
-    """Solves/s against batch size, a panel per problem and dtype (peers as lines)."""
+    """Solves/s against batch size: a panel per problem (columns) and dtype (rows), each
+    peer that ran the problem as a line."""
     rows = [r for r in results["rows"] if "solves_per_s" in r]
-    panels = sorted({(r["problem"], r["dtype"]) for r in rows})
-    fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 4), squeeze=False)
+    problems = list(dict.fromkeys(r["problem"] for r in rows))
+    dtypes = sorted({r["dtype"] for r in rows})
+    fig, axes = plt.subplots(
+        len(dtypes), len(problems), figsize=(4 * len(problems), 3.4 * len(dtypes)), squeeze=False
+    )
     solvers = list(dict.fromkeys(r["solver"] for r in rows))
-    for ax, (problem, dtype) in zip(axes[0], panels, strict=True):
+    for (i, dtype), (j, problem) in itertools.product(enumerate(dtypes), enumerate(problems)):
+        ax = axes[i][j]
         for s in solvers:
             mine = (
                 r for r in rows if (r["solver"], r["problem"], r["dtype"]) == (s, problem, dtype)
@@ -262,10 +268,12 @@ def plot_bench(results: dict, folder: str) -> str:
             if rs:
                 x, y = [r["batch"] for r in rs], [r["solves_per_s"] for r in rs]
                 ax.loglog(x, y, label=s, **{**look(s), "markevery": 1})
-        for p in results["peers"]:
-            if "solves_per_s" in p and problem == "HHH":
+        for p in results["peers"]:  # a peer's one-at-a-time rate, on its own problem
+            if "solves_per_s" in p and p.get("problem", "HHH") == problem:
                 ax.axhline(p["solves_per_s"], ls=":", color="k", lw=1)
-                ax.text(1, p["solves_per_s"] * 1.1, p["peer"], fontsize=7)
+                # at the panel's left edge (x in axes units), whatever batches it shows
+                edge = ax.get_yaxis_transform()
+                ax.text(0.02, p["solves_per_s"] * 1.1, p["peer"], fontsize=7, transform=edge)
         ax.set_title(f"{problem}, {dtype}", fontsize=10)
         ax.set_xlabel("batch size")
         ax.set_ylabel("solves / s")
