@@ -114,6 +114,34 @@ def test_a_signal_during_the_swap_waits_until_both_renames(tmp_path, monkeypatch
     assert (out / "a.json").read_text() == "second"
 
 
+def test_a_signal_while_the_folder_is_made_leaves_nothing(tmp_path, monkeypatch):
+    """SIGINT or SIGTERM that arrives while the lock or the temporary folder is being
+    made (here: just after each is created) is held until both are named, then the
+    interrupt removes them: nothing is left beside --out."""
+    from jaxik._jobs import results
+
+    for name in ("_lock", "_prepare_out"):
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            real = getattr(results, name)
+
+            def made_then_signalled(*args, real=real, signum=signum):
+                made = real(*args)
+                os.kill(os.getpid(), signum)  # after the file exists, before it is named
+                return made
+
+            folder = tmp_path / f"{name}-{signum}"
+            folder.mkdir()
+            monkeypatch.setattr(results, name, made_then_signalled)
+            previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
+            try:
+                with pytest.raises(KeyboardInterrupt):
+                    _write(folder / "r")
+            finally:
+                signal.signal(signal.SIGTERM, previous)
+                monkeypatch.undo()
+            assert list(folder.iterdir()) == [], (name, signum)
+
+
 def test_the_cli_refuses_before_any_work(tmp_path):
     (tmp_path / "sub").mkdir()
     (tmp_path / "important.txt").write_text("precious")

@@ -314,18 +314,25 @@ def results_folder(out: str, job: str, overwrite: bool = False) -> Iterator[str]
     write into a temporary folder that is removed."""
     path = check_out(out, job, overwrite)
     if jax.process_index() != 0:
-        with tempfile.TemporaryDirectory(prefix=".jaxik-process-") as tmp:
-            yield tmp
+        with tempfile.TemporaryDirectory(prefix=".jaxik-process-") as scratch:
+            yield scratch
         return
-    lock = _lock(path, out, job)
+    lock: str | None = None
+    tmp: str | None = None
     try:
-        before = snapshot(path)
-        tmp = _prepare_out(path, out)
         try:
+            # SIGINT and SIGTERM wait until the lock and the folder exist and are named
+            # here: one that came while either was being made (once, in CI: the folder
+            # was made but not yet named) would leave it behind
+            with held():
+                lock = _lock(path, out, job)
+                before = snapshot(path)
+                tmp = _prepare_out(path, out)
             yield tmp
         except BaseException:
-            with held():  # a second interrupt does not leave the folder half-removed
-                shutil.rmtree(tmp, ignore_errors=True)
+            if tmp is not None:
+                with held():  # a second interrupt does not leave the folder half-removed
+                    shutil.rmtree(tmp, ignore_errors=True)
             raise
         try:
             _finish_out(tmp, path, out, job, before)
@@ -335,5 +342,6 @@ def results_folder(out: str, job: str, overwrite: bool = False) -> Iterator[str]
                 f"in {tmp!r}"
             ) from None
     finally:
-        with held(), contextlib.suppress(OSError):
-            os.remove(lock)
+        if lock is not None:
+            with held(), contextlib.suppress(OSError):
+                os.remove(lock)
