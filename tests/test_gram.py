@@ -5,6 +5,7 @@ from NumPy's SVD."""
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from jaxik._solver._gram import eigh, gram, resolved
 
@@ -134,15 +135,17 @@ def test_six_by_six_eigh_and_cholesky_match_lapack():
         np.testing.assert_allclose(x[:, b], ref_x, rtol=1e-10, atol=1e-12)
 
 
-def test_a_skeletons_large_systems_are_arrays_and_agree_with_numpy():
-    """A skeleton's 15 rows (5 position effectors): `gram` as one array, `eigh` by
-    LAPACK and `spd_solve` column by column, per lane, against NumPy; a singular lane
-    gets x = 0."""
-    from jaxik._solver._gram import UNROLLED, add_diagonal, spd_solve
+@pytest.mark.parametrize("k", [15, 30])
+def test_a_skeletons_large_systems_are_arrays_and_agree_with_numpy(k):
+    """A skeleton's 15 rows (5 position effectors; `spd_solve` a column at a time over
+    the lanes) and 30 (5 pose effectors; LAPACK's per lane): `gram` as one array,
+    `eigh` by LAPACK and `spd_solve`, per lane, against NumPy; a singular lane and a
+    lane with a NaN entry get x = 0."""
+    from jaxik._solver._gram import BY_COLUMNS, UNROLLED, add_diagonal, spd_solve
 
     rng = np.random.default_rng(15)
-    k, lanes = 15, 40
-    assert k > UNROLLED
+    lanes = 40
+    assert k > UNROLLED and (k <= BY_COLUMNS) == (k == 15)
     C = rng.normal(size=(20, 3, k, lanes))
     A = gram(jnp.asarray(C))
     w, U = eigh(A)
@@ -162,10 +165,12 @@ def test_a_skeletons_large_systems_are_arrays_and_agree_with_numpy():
         np.testing.assert_allclose(
             x[:, b], np.linalg.solve(G + 0.2 * np.eye(k), e[:, b]), rtol=1e-9
         )
-    singular = jnp.zeros((k, k, 2)).at[:, :, 1].set(jnp.eye(k))
-    x = np.asarray(spd_solve(singular, jnp.ones((k, 2))))
+    singular = jnp.zeros((k, k, 3)).at[:, :, 1].set(jnp.eye(k))
+    singular = singular.at[:, :, 2].set(jnp.eye(k)).at[k - 1, k - 2, 2].set(jnp.nan)
+    x = np.asarray(spd_solve(singular, jnp.ones((k, 3))))
     np.testing.assert_array_equal(x[:, 0], np.zeros(k))  # no pivot: no step
     np.testing.assert_allclose(x[:, 1], np.ones(k))
+    np.testing.assert_array_equal(x[:, 2], np.zeros(k))  # a NaN: no step
 
 
 def test_a_trees_products_add_only_its_non_zero_blocks_and_match_the_dense_ones():

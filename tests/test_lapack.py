@@ -1,7 +1,8 @@
 """No LAPACK call in a step is big enough for jaxlib 0.10 to split it over the thread
 pool (the split that deadlocked two CPU devices in one process): every call's batch ×
 jaxlib's flop estimate stays below its threshold, read off the lowered program, for the
-skeleton's Cholesky and eigen-solves and CCD's 3×3 SVDs at a full chunk of lanes."""
+skeleton's Cholesky (above `_gram.BY_COLUMNS` rows) and eigen-solves and CCD's 3×3 SVDs
+at a full chunk of lanes."""
 
 import re
 
@@ -49,7 +50,11 @@ def test_skeleton_solves_call_lapack_in_unsplit_blocks(k):
     A = jnp.ones((k, k, lanes), jnp.float32)
     b = jnp.ones((k, lanes), jnp.float32)
     calls = _calls(_gram.spd_solve, A, b) + _calls(lambda A: _gram.eigh(A)[0][0], A)
-    assert {c[0] for c in calls} >= {"lapack_spotrf_ffi", "lapack_strsm_ffi", "lapack_ssyevd_ffi"}
+    cholesky = {"lapack_spotrf_ffi", "lapack_strsm_ffi"}
+    if k <= _gram.BY_COLUMNS:  # solved a column at a time over the lanes, no LAPACK
+        assert {c[0] for c in calls} == {"lapack_ssyevd_ffi"}
+    else:
+        assert {c[0] for c in calls} >= cholesky | {"lapack_ssyevd_ffi"}
     for target, batch, cost in calls:
         assert batch * cost < 200_000, (target, batch, cost)
     # …and all lanes still solved: blocks, not a truncated batch

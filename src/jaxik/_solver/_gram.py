@@ -27,6 +27,10 @@ _SWEEPS = {3: 4, 6: 7}
 #: thousands of scalar ops, slow to compile, and a list of 225 entries as many slices
 #: (docs/skeleton.md).
 UNROLLED = 6
+#: Up to this size an array JJᵀ's Cholesky runs lanes-last, a column at a time
+#: (`_cholesky_by_columns`); above it LAPACK's per lane, which was the faster at 30
+#: rows and the slower at 9 to 27 (docs/performance.md).
+BY_COLUMNS = 27
 
 
 def gram(C: "Float[Array, 'n 3 k ...'] | Columns"):
@@ -106,10 +110,12 @@ def add_diagonal(A, d: Float[Array, "..."]):
 
 def spd_solve(A, b: Float[Array, "k ..."]):
     """x = A⁻¹b for a symmetric positive-definite k×k A (Cholesky, elementwise over the
-    trailing axes, unrolled up to `UNROLLED`; LAPACK's per lane on the array above);
-    x = 0 where a pivot is not positive."""
+    trailing axes: unrolled up to `UNROLLED`, a column at a time up to `BY_COLUMNS`,
+    LAPACK's per lane above); x = 0 where a pivot is not positive."""
     k = len(A)
     ok = jnp.ones(b.shape[1:], bool)
+    if not isinstance(A, list) and k <= BY_COLUMNS:
+        return _cholesky_by_columns(A, b)
     if not isinstance(A, list):  # one LAPACK factorisation per lane
         sol = _lanes_first(_cholesky_solve, max(k**3 // 3, k * k), A, b)
         good = jnp.all(jnp.isfinite(sol), axis=-1)
@@ -134,6 +140,42 @@ def spd_solve(A, b: Float[Array, "k ..."]):
         rest = sum((L[p][i] * x[p] for p in range(i + 1, k)), jnp.zeros_like(b[i]))
         x[i] = (y[i] - rest) * r[i]
     return jnp.where(ok, jnp.stack(x), 0.0)
+
+
+def _cholesky_by_columns(A: Float[Array, "k k ..."], b: Float[Array, "k ..."]):
+    """`spd_solve` of an array A, lanes-last: L's column j is
+    (A[j:, j] − Σ_{p<j} L[j:, p]·L[j, p]) / L[j, j], then L y = b and Lᵀ x = y.
+
+    Every column and every unknown ends in a division: XLA's fusion does not copy a
+    division (an expensive op) into each op that reads it, while a product it copies,
+    and each column is read by all the later ones. The select before the division
+    keeps XLA from rewriting v / √d as v·rsqrt(d), a product. x = 0 in a lane where a pivot
+    is not positive or x is not finite, as from LAPACK."""
+    k = A.shape[0]
+    cols: list = []  # cols[j]: L[j:, j]
+    positive: list = []
+    for j in range(k):
+        v = A[j:, j]
+        for p in range(j):
+            v = v - cols[p][j - p :] * cols[p][j - p]
+        good = v[0] > 0
+        root = jnp.where(good, jnp.sqrt(jnp.where(good, v[0], 1.0)), 1.0)
+        positive.append(good)
+        cols.append(v / root)
+    y, rest = [], b  # rest: b less what the unknowns found so far account for
+    for i in range(k):
+        y.append(rest[0] / cols[i][0])
+        if i + 1 < k:
+            rest = rest[1:] - cols[i][1:] * y[i]
+    x: list = [None] * k
+    for i in reversed(range(k)):
+        t = y[i]
+        for p in range(i + 1, k):
+            t = t - cols[i][p - i] * x[p]
+        x[i] = t / cols[i][0]
+    sol = jnp.stack(x)
+    ok = jnp.all(jnp.stack(positive), axis=0) & jnp.all(jnp.isfinite(sol), axis=0)
+    return jnp.where(ok, sol, 0.0)
 
 
 def _cholesky_solve(a: Float[Array, "b k k"], r: Float[Array, "b k"]) -> Float[Array, "b k"]:
