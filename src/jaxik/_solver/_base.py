@@ -174,6 +174,7 @@ def tangent_at_rim(arm: Lanes, y: Float[Array, "n 3 B"], Rs, dq: Float[Array, "n
     # use, as elsewhere in the step)
     n = y.shape[0]
     on = lambda x, rows: x if rows is None else x[rows]  # noqa: E731
+    values, moves = parts(C)
     units: list[tuple[Any, Array]] = []
     for k, (rows, normal) in enumerate(bound_normals(arm, y)):
         joints = range(n) if rows is None else rows.tolist()
@@ -186,7 +187,12 @@ def tangent_at_rim(arm: Lanes, y: Float[Array, "n 3 B"], Rs, dq: Float[Array, "n
             normal = jnp.moveaxis(
                 _so3.mtv(_so3.left_jacobian(at), jnp.moveaxis(normal, 1, 0)), 0, 1
             )
-        pushed = jnp.sum(normal * on(dq, rows), axis=1) > 0
+        step = on(dq, rows)
+        if moves is None:  # a chain's few joints: one reduction over the slots
+            pushed = jnp.sum(normal * step, axis=1) > 0
+        else:  # a tree's many: the slots added (XLA ran that reduction as a library call)
+            radial = normal[:, 0] * step[:, 0] + normal[:, 1] * step[:, 1]
+            pushed = radial + normal[:, 2] * step[:, 2] > 0
         unit = jnp.where(pushed[:, None], normal, 0.0)
         for taken, u in units:  # orthonormal to the surfaces already taken
             assert taken is None or taken is rows  # every joint's, or these rows'
@@ -196,7 +202,6 @@ def tangent_at_rim(arm: Lanes, y: Float[Array, "n 3 B"], Rs, dq: Float[Array, "n
             size = jnp.sum(unit * unit, axis=1, keepdims=True)
             unit = unit * jnp.where(size > 1e-6, jax.lax.rsqrt(jnp.where(size > 0, size, 1.0)), 0.0)
         units.append((rows, unit))
-    values, moves = parts(C)
     for rows, unit in units:
         unit = _barrier(unit)
         part = on(values, rows)
