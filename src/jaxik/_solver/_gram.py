@@ -144,13 +144,10 @@ def spd_solve(A, b: Float[Array, "k ..."]):
 
 def _cholesky_by_columns(A: Float[Array, "k k ..."], b: Float[Array, "k ..."]):
     """`spd_solve` of an array A, lanes-last: L's column j is
-    (A[j:, j] − Σ_{p<j} L[j:, p]·L[j, p]) / L[j, j], then L y = b and Lᵀ x = y.
-
-    Every column and every unknown ends in a division: XLA's fusion does not copy a
-    division (an expensive op) into each op that reads it, while a product it copies,
-    and each column is read by all the later ones. The select before the division
-    keeps XLA from rewriting v / √d as v·rsqrt(d), a product. x = 0 in a lane where a pivot
-    is not positive or x is not finite, as from LAPACK."""
+    (A[j:, j] − Σ_{p<j} L[j:, p]·L[j, p]) / L[j, j], one op over the column's rows (not
+    one per entry, nor LAPACK's call per lane with the lanes moved first), then
+    L y = b and Lᵀ x = y. x = 0 in a lane where a pivot is not positive or x is not
+    finite, as from LAPACK."""
     k = A.shape[0]
     cols: list = []  # cols[j]: L[j:, j]
     positive: list = []
@@ -159,7 +156,7 @@ def _cholesky_by_columns(A: Float[Array, "k k ..."], b: Float[Array, "k ..."]):
         for p in range(j):
             v = v - cols[p][j - p :] * cols[p][j - p]
         good = v[0] > 0
-        root = jnp.where(good, jnp.sqrt(jnp.where(good, v[0], 1.0)), 1.0)
+        root = jnp.sqrt(jnp.where(good, v[0], 1.0))
         positive.append(good)
         cols.append(v / root)
     y, rest = [], b  # rest: b less what the unknowns found so far account for
