@@ -191,8 +191,8 @@ def tangent_at_rim(arm: Lanes, y: Float[Array, "n 3 B"], Rs, dq: Float[Array, "n
         if moves is None:  # a chain's few joints: one reduction over the slots
             pushed = jnp.sum(normal * step, axis=1) > 0
         else:  # a tree's many: the slots added (XLA ran that reduction as a library call)
-            radial = normal[:, 0] * step[:, 0] + normal[:, 1] * step[:, 1]
-            pushed = radial + normal[:, 2] * step[:, 2] > 0
+            outward = normal[:, 0] * step[:, 0] + normal[:, 1] * step[:, 1]
+            pushed = outward + normal[:, 2] * step[:, 2] > 0
         unit = jnp.where(pushed[:, None], normal, 0.0)
         for taken, u in units:  # orthonormal to the surfaces already taken
             assert taken is None or taken is rows  # every joint's, or these rows'

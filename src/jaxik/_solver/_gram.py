@@ -113,9 +113,9 @@ def spd_solve(A, b: Float[Array, "k ..."]):
     trailing axes: unrolled up to `UNROLLED`, a column at a time up to `BY_COLUMNS`,
     LAPACK's per lane above); x = 0 where a pivot is not positive."""
     k = len(A)
-    ok = jnp.ones(b.shape[1:], bool)
     if not isinstance(A, list) and k <= BY_COLUMNS:
         return _cholesky_by_columns(A, b)
+    ok = jnp.ones(b.shape[1:], bool)
     if not isinstance(A, list):  # one LAPACK factorisation per lane
         sol = _lanes_first(_cholesky_solve, max(k**3 // 3, k * k), A, b)
         good = jnp.all(jnp.isfinite(sol), axis=-1)
