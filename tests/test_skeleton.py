@@ -2,6 +2,7 @@
 finite differences, solves of several effectors (reachable, conflicting, free, pose),
 limits by an independent check, and a chain as a tree."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -41,6 +42,28 @@ def test_flat_and_padded_q_agree():
     assert flat.shape == (HUMANOID.n_dof,)
     np.testing.assert_array_equal(
         jk.effector_positions(HUMANOID, flat), jk.effector_positions(HUMANOID, q)
+    )
+
+
+def test_the_public_kinematics_compile_once_per_topology(monkeypatch):
+    # run op by op, a humanoid's FK and Jacobian are thousands of dispatches a call;
+    # compiled, the kernel is traced at most once for any pose and any proportions
+    from jaxik import _jacobian, _kinematics
+
+    traced = []
+    for module in (_kinematics, _jacobian):
+        kernel = module.chain
+        monkeypatch.setattr(module, "chain", lambda *a, k=kernel: traced.append(1) or k(*a))
+    taller = eqx.tree_at(
+        lambda s: (s.offsets, s.points), HUMANOID, (HUMANOID.offsets * 1.2, HUMANOID.points * 1.2)
+    )
+    q0, q1 = (HUMANOID.to_flat(q) for q in _poses(HUMANOID, 2, 40))
+    for sk, q in ((HUMANOID, q0), (taller, q1), (HUMANOID, q1)):
+        jk.effector_positions(sk, q)
+        jk.jacobian(sk, q, "analytic")
+    assert len(traced) <= 2  # FK and Jacobian each traced once, or found compiled
+    np.testing.assert_allclose(  # a taller body: every effector's position scales
+        jk.effector_positions(taller, q0), 1.2 * jk.effector_positions(HUMANOID, q0), atol=1e-12
     )
 
 

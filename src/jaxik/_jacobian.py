@@ -21,6 +21,7 @@ of `_kinematics.chain` (no lane axes for one arm); `jacobian` is the public face
 
 from typing import Literal
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -237,9 +238,16 @@ def jacobian(
             raise ValueError(f"goal must have shape (3,) (the position), got {goal.shape}")
     if method == "heuristic" and goal is None:
         raise ValueError("method='heuristic' needs the goal (the report's ball axis uses it)")
-    view = tree(arm)
-    if method == "heuristic" and not view.is_chain:
+    if method == "heuristic" and not tree(arm).is_chain:
         raise ValueError("method='heuristic' is the report's ball axis of a chain")
+    return _compiled_jacobian(arm, qp, method, goal, pose, flat)
+
+
+@eqx.filter_jit
+def _compiled_jacobian(arm, qp: Float[Array, "n 3"], method: str, goal, pose: bool, flat: bool):
+    """`jacobian`'s kernel, compiled once per model structure and method (run op by op,
+    a humanoid's is thousands of dispatched ops)."""
+    view = tree(arm)
     n, K = qp.shape[0], len(view.effector_joints)
 
     def tip(x):  # the positions, and for a pose Jacobian the effectors' rotations

@@ -270,7 +270,7 @@ def _one_effector(model, name: str) -> None:
 def end_effector(arm: "Arm", q) -> Float[Array, "3"]:
     """The end-effector position E(q), shape (3,)."""
     _one_effector(arm, "end_effector")
-    return effector(arm, pose_input(arm, q))
+    return _compiled_frames(arm, pose_input(arm, q), False)[0]
 
 
 def _homogeneous(R: Float[Array, "3 3"], p: Float[Array, "3"]) -> Float[Array, "4 4"]:
@@ -296,13 +296,18 @@ def effector_frames(model, qp: Float[Array, "n 3"], pose: bool) -> Float[Array, 
     return jnp.stack([_homogeneous(R, p) for R, p in zip(rots, ends, strict=True)])
 
 
+#: The public functions' kernel, compiled once per model structure: run op by op, a
+#: humanoid's FK is thousands of dispatched ops.
+_compiled_frames = eqx.filter_jit(effector_frames)
+
+
 def effector_positions(model, q) -> Float[Array, "k 3"]:
     """Every effector's position, shape (k, 3), in ``model.effector_names`` order (an
     arm: its one end effector)."""
-    return effector_frames(model, pose_input(model, q), False)
+    return _compiled_frames(model, pose_input(model, q), False)
 
 
 def effector_poses(model, q) -> Float[Array, "k 4 4"]:
     """Every effector's frame as a homogeneous transform [[R, E], [0, 1]], shape
     (k, 4, 4): the target form of its pose goal."""
-    return effector_frames(model, pose_input(model, q), True)
+    return _compiled_frames(model, pose_input(model, q), True)
