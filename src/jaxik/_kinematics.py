@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float, Int
 
 from . import _so3
@@ -164,12 +165,18 @@ def pose_input(arm: "AbstractModel", q) -> Float[Array, "n 3"]:
         )
     if isinstance(q, str):
         raise TypeError(f"q must be an array of numbers, got {q!r}")
-    qp = arm.to_padded(q)
+    if isinstance(q, jax.core.Tracer):
+        qp = arm.to_padded(q)
+    else:  # a concrete q is laid out and checked on the host: no dispatched ops
+        q = np.asarray(q)
+        if q.dtype.kind not in "biuf":
+            raise TypeError(f"q must be an array of numbers, got dtype {q.dtype}")
+        qp = arm._padded(q)
     if not jnp.issubdtype(qp.dtype, jnp.floating):
         raise TypeError(f"q must be a floating array, got dtype {qp.dtype}")
-    if not isinstance(qp, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(qp))):
+    if not isinstance(qp, jax.core.Tracer) and not np.all(np.isfinite(qp)):
         raise ValueError(f"q must be finite, got {q}")
-    return qp.astype(arm.dtype) if qp.dtype != arm.dtype else qp
+    return jnp.asarray(qp, arm.dtype)
 
 
 def joint_motion(arm: "Lanes", q: Float[Array, "n 3 ..."], i: int):
