@@ -60,8 +60,9 @@ def test_the_public_kinematics_compile_once_per_topology(monkeypatch):
     q0, q1 = (HUMANOID.to_flat(q) for q in _poses(HUMANOID, 2, 40))
     for sk, q in ((HUMANOID, q0), (taller, q1), (HUMANOID, q1)):
         jk.effector_positions(sk, q)
+        jk.forward(sk, q)
         jk.jacobian(sk, q, "analytic")
-    assert len(traced) <= 2  # FK and Jacobian each traced once, or found compiled
+    assert len(traced) <= 3  # each traced once, or found compiled
     np.testing.assert_allclose(  # a taller body: every effector's position scales
         jk.effector_positions(taller, q0), 1.2 * jk.effector_positions(HUMANOID, q0), atol=1e-12
     )
