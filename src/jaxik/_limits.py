@@ -284,7 +284,7 @@ def project_joint(arm: "Lanes", j: int, row: Float[Array, "3 ..."]) -> Float[Arr
 
 
 def within_limits(
-    arm: "AbstractModel", q: Float[Array, "n 3"], slack: float = 0.0
+    arm: "AbstractModel", q: Float[Array, "n 3"], slack: float | Float[Array, ""] = 0.0
 ) -> Bool[Array, ""]:
     """True when q lies in the limit set (to ``slack``)."""
     box = jnp.all((q >= arm.lower - slack) & (q <= arm.upper + slack))
