@@ -236,11 +236,6 @@ def parent_rotation(arm: Lanes, Rs: list, i: int):
     return Rs[arm.parents[i] + 1]
 
 
-def effector(arm, q: Float[Array, "n 3 ..."]) -> Float[Array, "3 *lanes"]:
-    """E(q) of a one-effector model, lanes-last (the kernel's end effector)."""
-    return chain(arm, q)[0][-1]
-
-
 def effector_rotations(model, Rs: list) -> list:
     """Each effector's frame rotation R_j·tip_k, from the kernel's rotations."""
     arm = tree(model)
