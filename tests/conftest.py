@@ -16,12 +16,15 @@ os.environ["JAXIK_NO_CACHE"] = "1"
 # the loop emitters contract a·b + c into an FMA in some loops and not in others, so
 # two programs of the same maths (one device and two, a coded arm and the general
 # step) rounded differently and the tests of their bit-for-bit agreement failed. The
-# suite passes with and without these flags; outside the tests (the benchmarks, the
-# CLI jobs a user runs) XLA's defaults apply. A user's own XLA_FLAGS win.
+# LLVM module is not split for parallel code generation: both cores are busy with the
+# two workers, and the split itself costs (optx-dogleg's contract program: 2–4 of ~44
+# CPU-seconds). The suite passes with and without these flags; outside the tests (the
+# benchmarks, the CLI jobs a user runs) XLA's defaults apply. A user's own XLA_FLAGS win.
 os.environ.setdefault(
     "XLA_FLAGS",
     "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
-    " --xla_cpu_use_fusion_emitters=false --xla_cpu_max_isa=AVX",
+    " --xla_cpu_use_fusion_emitters=false --xla_cpu_max_isa=AVX"
+    " --xla_cpu_parallel_codegen_split_count=1",
 )
 
 # No persistent compilation cache (one was shared by the workers for a round): a worker
@@ -30,6 +33,11 @@ os.environ.setdefault(
 
 import gc  # noqa: E402
 import signal  # noqa: E402
+
+# Tracing a solver's program allocates millions of short-lived objects, and Python's
+# cyclic collector ran every 700 allocations through them: with a larger first
+# generation, tracing optx-dogleg's contract program took 6.7–7.1 s instead of 8.4–10.3.
+gc.set_threshold(100_000, 50, 100)
 
 import pytest  # noqa: E402
 
