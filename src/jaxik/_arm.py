@@ -16,6 +16,7 @@ field. A stacked batch of arms (see `stack_arms`) has ``code=None`` and takes pa
 
 import abc
 import dataclasses
+import functools
 import math
 import weakref
 from collections.abc import Sequence
@@ -77,6 +78,21 @@ def _per_joint(value, n: int, name: str, width: int | None = None) -> np.ndarray
     if arr.shape != shape:
         raise ValueError(f"{name} must have shape {shape[1:] or '()'} or {shape}, got {arr.shape}")
     return arr
+
+
+@functools.cache
+def _layout(code: str) -> tuple[np.ndarray, np.ndarray]:
+    """A code's flat layout: the padded slot (into q_padded.reshape(-1)) of each flat
+    entry, and the flat entry each padded slot reads (n_dof: the zero appended after
+    the last). Kept per code: every public call lays its q out."""
+    flat: list[int] = []
+    for i, c in enumerate(code):
+        flat.extend(3 * i + k for k in range(_DOF[_LETTERS[c]]))
+    index = np.asarray(flat, dtype=np.int32)
+    source = np.full(3 * len(code), len(flat), np.int32)
+    source[index] = np.arange(len(flat))
+    index.flags.writeable = source.flags.writeable = False
+    return index, source
 
 
 class AbstractModel(eqx.Module):
@@ -182,10 +198,7 @@ class AbstractModel(eqx.Module):
     def _flat_index(self) -> np.ndarray:
         """Padded slot index (into q_padded.reshape(-1)) of each flat entry."""
         assert self.code is not None
-        idx: list[int] = []
-        for i, c in enumerate(self.code):
-            idx.extend(3 * i + k for k in range(_DOF[_LETTERS[c]]))
-        return np.asarray(idx, dtype=np.int32)
+        return _layout(self.code)[0]
 
     def to_padded(self, q: Float[Array, "..."]) -> Float[Array, "n 3"]:
         """A joint vector in padded (n, 3) form; flat (n_dof,) vectors are scattered."""
@@ -214,17 +227,19 @@ class AbstractModel(eqx.Module):
         n = self.n_joints
         if q.shape == (n, 3):
             return q
-        self._check_layout(q.shape)
+        # (through the class: an equinox Module's bound method is a Module built per
+        # access, ~40 µs, and this is every public call's input)
+        AbstractModel._check_layout(self, q.shape)
         xp = np if isinstance(q, np.ndarray) else jnp
         if not xp.issubdtype(q.dtype, xp.floating):
             q = q.astype(self.dtype)
-        # each padded slot reads its flat entry, or the zero appended after the last
-        source = np.full(3 * n, self.n_dof, np.int32)
-        source[self._flat_index()] = np.arange(self.n_dof)
+        assert self.code is not None
+        source = _layout(self.code)[1]
         return xp.concatenate([q, xp.zeros(1, q.dtype)])[source].reshape(n, 3)
 
     def to_flat(self, q_padded: Float[Array, "n 3"]) -> Float[Array, " n_dof"]:
-        return q_padded.reshape(-1)[self._flat_index()]
+        assert self.code is not None
+        return q_padded.reshape(-1)[_layout(self.code)[0]]
 
     def default_pose(self) -> Float[Array, "n 3"]:
         """The solvers' default start pose (padded): every joint at the middle of its

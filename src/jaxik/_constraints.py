@@ -5,7 +5,9 @@ here each is compiled once per model structure (run op by op, a humanoid's proje
 is hundreds of dispatched ops)."""
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from . import _limits
@@ -35,7 +37,9 @@ _within = eqx.filter_jit(_limits.within_limits)
 
 def within_limits(arm: Arm, q: Float[Array, "..."], slack: float = 0.0) -> Bool[Array, ""]:
     """True when q (flat or padded) lies in the limit set, to ``slack``."""
-    return _within(arm, pose_input(arm, q), jnp.asarray(slack, arm.dtype))
+    qp = pose_input(arm, q)
+    host = isinstance(qp, np.ndarray) and not isinstance(slack, jax.core.Tracer)
+    return _within(arm, qp, (np if host else jnp).asarray(slack, qp.dtype))
 
 
 def to_unconstrained(arm: Arm, q: Float[Array, "..."]) -> Float[Array, "..."]:

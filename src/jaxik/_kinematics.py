@@ -156,7 +156,9 @@ class Frames(eqx.Module):
 
 def pose_input(arm: "AbstractModel", q) -> Float[Array, "n 3"]:
     """The public functions' check of (arm, q): one `checked` arm (a stacked batch is
-    refused: vmap over it) and q flat (n_dof,) or padded (n, 3), finite, in its dtype."""
+    refused: vmap over it) and q flat (n_dof,) or padded (n, 3), finite, in its dtype:
+    padded, a NumPy array for a concrete q (a compiled kernel takes it across itself;
+    `jnp.asarray` here cost more than the kernel's call), a JAX one for a traced q."""
     checked(arm)
     if arm.joint_types.ndim != 1:
         raise ValueError(
@@ -171,12 +173,12 @@ def pose_input(arm: "AbstractModel", q) -> Float[Array, "n 3"]:
         q = np.asarray(q)
         if q.dtype.kind not in "biuf":
             raise TypeError(f"q must be an array of numbers, got dtype {q.dtype}")
-        qp = arm._padded(q)
+        qp = type(arm)._padded(arm, q)  # (through the class: see `_padded`)
     if not jnp.issubdtype(qp.dtype, jnp.floating):
         raise TypeError(f"q must be a floating array, got dtype {qp.dtype}")
     if not isinstance(qp, jax.core.Tracer) and not np.all(np.isfinite(qp)):
         raise ValueError(f"q must be finite, got {q}")
-    return jnp.asarray(qp, arm.dtype)
+    return qp.astype(arm.dtype) if isinstance(qp, jax.core.Tracer) else np.asarray(qp, arm.dtype)
 
 
 def joint_motion(arm: "Lanes", q: Float[Array, "n 3 ..."], i: int):
