@@ -28,7 +28,7 @@ whole tree.
 """
 
 import dataclasses
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import equinox as eqx
 import jax
@@ -178,7 +178,10 @@ def pose_input(arm: "AbstractModel", q) -> Float[Array, "n 3"]:
         raise TypeError(f"q must be a floating array, got dtype {qp.dtype}")
     if not isinstance(qp, jax.core.Tracer) and not np.all(np.isfinite(qp)):
         raise ValueError(f"q must be finite, got {q}")
-    return qp.astype(arm.dtype) if isinstance(qp, jax.core.Tracer) else np.asarray(qp, arm.dtype)
+    if isinstance(qp, jax.core.Tracer):
+        return qp.astype(arm.dtype)
+    # (typed as an Array: the compiled kernels and jnp take the NumPy array alike)
+    return cast(Array, np.asarray(qp, arm.dtype))
 
 
 def joint_motion(arm: "Lanes", q: Float[Array, "n 3 ..."], i: int):
