@@ -136,3 +136,19 @@ def test_float32_arm_stays_float32():
     np.testing.assert_allclose(
         jk.forward(arm, q), jk.forward(arm64, q.astype(jnp.float64)), atol=1e-5
     )
+
+
+def test_each_new_arm_object_is_its_own_whatever_the_kept_leaves():
+    # the public calls keep each model object's leaves (`_dispatch.kept_leaves`): arms
+    # made and dropped in turn (ids reused) still answer with their own lengths, judged
+    # by the NumPy FK
+    from helpers import numpy_effector
+
+    rng = np.random.default_rng()
+    q = np.asarray([0.4, -0.9, 1.3])
+    for _ in range(12):
+        arm = jk.Arm.from_code("HHH", lengths=rng.uniform(0.2, 2.0, 3).tolist())
+        np.testing.assert_allclose(
+            jk.end_effector(arm, q), numpy_effector(arm, arm.to_padded(q)), atol=1e-12
+        )
+        del arm

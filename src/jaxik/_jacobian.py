@@ -21,7 +21,6 @@ of `_kinematics.chain` (no lane axes for one arm); `jacobian` is the public face
 
 from typing import Literal
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -29,6 +28,7 @@ from jaxtyping import Array, Float
 
 from . import _so3
 from ._arm import Arm
+from ._dispatch import compiled
 from ._joints import BALL, HINGE, PRISMATIC, joint_type, pick
 from ._kinematics import (
     Frames,
@@ -240,11 +240,11 @@ def jacobian(
         raise ValueError("method='heuristic' needs the goal (the report's ball axis uses it)")
     if method == "heuristic" and not tree(arm).is_chain:
         raise ValueError("method='heuristic' is the report's ball axis of a chain")
-    return _compiled_jacobian(arm, qp, method, goal, pose, flat)
+    return _compiled_jacobian(arm, qp, goal, method=method, pose=pose, flat=flat)
 
 
-@eqx.filter_jit
-def _compiled_jacobian(arm, qp: Float[Array, "n 3"], method: str, goal, pose: bool, flat: bool):
+@compiled
+def _compiled_jacobian(arm, qp: Float[Array, "n 3"], goal, method: str, pose: bool, flat: bool):
     """`jacobian`'s kernel, compiled once per model structure and method (run op by op,
     a humanoid's is thousands of dispatched ops)."""
     view = tree(arm)

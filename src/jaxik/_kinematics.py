@@ -38,6 +38,7 @@ from jaxtyping import Array, Float, Int
 
 from . import _so3
 from ._arm import checked
+from ._dispatch import compiled
 
 if TYPE_CHECKING:
     from ._arm import AbstractModel, Arm
@@ -256,7 +257,7 @@ def frames(arm: "Arm", q) -> Frames:
     return _compiled_joint_frames(arm, pose_input(arm, q))
 
 
-@eqx.filter_jit
+@compiled
 def _compiled_joint_frames(arm, qp: Float[Array, "n 3"]) -> Frames:
     """`frames`' kernel, compiled once per model structure (as `_compiled_effectors`)."""
     ps, Rs = chain(arm, qp)
@@ -283,7 +284,7 @@ def _one_effector(model, name: str) -> None:
 def end_effector(arm: "Arm", q) -> Float[Array, "3"]:
     """The end-effector position E(q), shape (3,)."""
     _one_effector(arm, "end_effector")
-    return _compiled_effectors(arm, pose_input(arm, q), False)[0]
+    return _compiled_effectors(arm, pose_input(arm, q), pose=False)[0]
 
 
 def _homogeneous(R: Float[Array, "3 3"], p: Float[Array, "3"]) -> Float[Array, "4 4"]:
@@ -311,16 +312,16 @@ def effector_frames(model, qp: Float[Array, "n 3"], pose: bool) -> Float[Array, 
 
 #: The public functions' kernel, compiled once per model structure: run op by op, a
 #: humanoid's FK is thousands of dispatched ops.
-_compiled_effectors = eqx.filter_jit(effector_frames)
+_compiled_effectors = compiled(effector_frames)
 
 
 def effector_positions(model, q) -> Float[Array, "k 3"]:
     """Every effector's position, shape (k, 3), in ``model.effector_names`` order (an
     arm: its one end effector)."""
-    return _compiled_effectors(model, pose_input(model, q), False)
+    return _compiled_effectors(model, pose_input(model, q), pose=False)
 
 
 def effector_poses(model, q) -> Float[Array, "k 4 4"]:
     """Every effector's frame as a homogeneous transform [[R, E], [0, 1]], shape
     (k, 4, 4): the target form of its pose goal."""
-    return _compiled_effectors(model, pose_input(model, q), True)
+    return _compiled_effectors(model, pose_input(model, q), pose=True)

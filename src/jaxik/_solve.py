@@ -23,6 +23,7 @@ from jaxtyping import Array, Float
 from . import _checks as checks, _goal
 from ._arm import AbstractModel, Arm, checked, compiled_default_pose, default_poses
 from ._batching import TRACES, bucket, first_rows, padded
+from ._dispatch import kept_leaves
 from ._driver import Policy, map_arms, solve_lanes
 from ._implicit import arm_tangents, implicit_solution
 from ._inputs import float_input, goal_input, model_input
@@ -173,14 +174,13 @@ def _checked_model(arm: AbstractModel, solver: AbstractSolver) -> _Checked:
     if arm.joint_types.ndim != 1:
         raise ValueError("solve takes one arm; use solve_batch for a stacked arm batch")
     model_input(solver, arm)
-    leaves, treedef = jax.tree_util.tree_flatten(arm)
-    concrete = not any(isinstance(x, jax.core.Tracer) for x in leaves)
+    treedef, leaves, concrete = kept_leaves(arm)
     record = _Checked(
         weakref.ref(arm),
         solver,
         np.dtype(arm.dtype),
         arm.code is not None,
-        tuple(leaves) if concrete else None,
+        leaves if concrete else None,
         treedef,
     )
     if len(_PAIRS) > 4096:
