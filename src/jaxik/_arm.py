@@ -228,7 +228,7 @@ class AbstractModel(eqx.Module):
         if q.shape == (n, 3):
             return q
         # (through the class: an equinox Module's bound method is a Module built per
-        # access, ~40 µs, and this is every public call's input)
+        # access, and this is every public call's input)
         AbstractModel._check_layout(self, q.shape)
         xp = np if isinstance(q, np.ndarray) else jnp
         if not xp.issubdtype(q.dtype, xp.floating):

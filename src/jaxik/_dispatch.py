@@ -1,7 +1,7 @@
 """Compiled calls on a model with little Python around them. A concrete model's leaves
 are flattened once per model object and kept; the call is `jax.jit` on that tuple with
 the model's treedef static, which dispatches in C++ (equinox's `filter_jit` partitions
-the model into arrays and static fields in Python on every call, ~90 µs)."""
+the model into arrays and static fields in Python on every call: docs/performance.md)."""
 
 import weakref
 from collections.abc import Callable
