@@ -229,7 +229,7 @@ class AbstractModel(eqx.Module):
             return q
         # (through the class: an equinox Module's bound method is a Module built per
         # access, and this is every public call's input)
-        AbstractModel._check_layout(self, q.shape)
+        type(self)._check_layout(self, q.shape)
         xp = np if isinstance(q, np.ndarray) else jnp
         if not xp.issubdtype(q.dtype, xp.floating):
             q = q.astype(self.dtype)
