@@ -12,6 +12,19 @@ import jax
 _KEPT: dict[int, tuple] = {}
 
 
+def weak_key(obj, table: dict, key) -> "weakref.ref":
+    """A weak reference to ``obj`` that removes ``table[key]`` when ``obj`` is freed, if
+    that entry is still the one that holds this reference (a tuple of fields): a table
+    keyed by ids then holds nothing of a dead object."""
+
+    def forget(ref, table=table, key=key):
+        entry = table.get(key)
+        if entry is not None and any(field is ref for field in entry):
+            del table[key]
+
+    return weakref.ref(obj, forget)
+
+
 def kept_leaves(model) -> tuple[jax.tree_util.PyTreeDef, tuple, bool]:
     """(treedef, leaves, concrete) of ``model``: a concrete model's kept per object (it
     is immutable), a traced one's flattened anew."""
@@ -24,7 +37,7 @@ def kept_leaves(model) -> tuple[jax.tree_util.PyTreeDef, tuple, bool]:
     if concrete:
         if len(_KEPT) > 4096:
             _KEPT.clear()
-        _KEPT[id(model)] = (weakref.ref(model), treedef, leaves)
+        _KEPT[id(model)] = (weak_key(model, _KEPT, id(model)), treedef, leaves)
     return treedef, leaves, concrete
 
 

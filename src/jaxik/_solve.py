@@ -23,7 +23,7 @@ from jaxtyping import Array, Float
 from . import _checks as checks, _goal
 from ._arm import AbstractModel, Arm, checked, compiled_default_pose, default_poses
 from ._batching import TRACES, bucket, first_rows, padded
-from ._dispatch import kept_leaves
+from ._dispatch import kept_leaves, weak_key
 from ._driver import Policy, map_arms, solve_lanes
 from ._implicit import arm_tangents, implicit_solution
 from ._inputs import float_input, goal_input, model_input
@@ -151,8 +151,8 @@ class _Checked(NamedTuple):
     equinox Module in Python costs more than a tuple's flattening in the compiled call's
     dispatch; a traced one's are not kept)."""
 
-    ref: "weakref.ref[AbstractModel]"
-    solver: AbstractSolver
+    ref: "weakref.ref[AbstractModel]"  # both `weak_key`s: the record goes with either
+    solver: "weakref.ref[AbstractSolver]"
     dtype: np.dtype
     flat: bool  # q answers in the arm's layout, whatever q0's
     leaves: tuple | None
@@ -168,16 +168,17 @@ def _checked_model(arm: AbstractModel, solver: AbstractSolver) -> _Checked:
     `model_input`), once per (model object, solver object): both are immutable, and the
     checks cost more than a warm compiled call (docs/performance.md)."""
     hit = _PAIRS.get((id(arm), id(solver)))
-    if hit is not None and hit.ref() is arm and hit.solver is solver:
+    if hit is not None and hit.ref() is arm and hit.solver() is solver:
         return hit
     checked(arm)
     if arm.joint_types.ndim != 1:
         raise ValueError("solve takes one arm; use solve_batch for a stacked arm batch")
     model_input(solver, arm)
     treedef, leaves, concrete = kept_leaves(arm)
+    key = (id(arm), id(solver))
     record = _Checked(
-        weakref.ref(arm),
-        solver,
+        weak_key(arm, _PAIRS, key),
+        weak_key(solver, _PAIRS, key),
         np.dtype(arm.dtype),
         arm.code is not None,
         leaves if concrete else None,
@@ -185,7 +186,7 @@ def _checked_model(arm: AbstractModel, solver: AbstractSolver) -> _Checked:
     )
     if len(_PAIRS) > 4096:
         _PAIRS.clear()
-    _PAIRS[(id(arm), id(solver))] = record
+    _PAIRS[key] = record
     return record
 
 
