@@ -155,18 +155,19 @@ def test_each_new_arm_object_is_its_own_whatever_the_kept_leaves():
 
 
 def test_a_freed_model_leaves_nothing_kept():
-    # the tables keyed by ids (`_dispatch._KEPT`, `_solve._PAIRS`) let go of a model's
-    # leaves and checks when the model is freed, not at their size bound
+    # the tables keyed by ids (`_dispatch._KEPT`, `_solve._PAIRS`, `_arm._CHECKED`) let
+    # go of a model's leaves and checks when the model is freed, not at their size bound
     import gc
 
-    from jaxik import _dispatch, _solve
+    from jaxik import _arm, _dispatch, _solve
 
     arm = jk.Arm.from_code("HHH", lengths=[0.7, 1.1, 0.9])
     goal = np.asarray(jk.end_effector(arm, np.asarray([0.4, -0.9, 1.3])))
     assert jk.solve(arm, goal).converged
-    held = lambda i: i in _dispatch._KEPT or any(k[0] == i for k in _solve._PAIRS)  # noqa: E731
+    paired = lambda i: any(k[0] == i for k in _solve._PAIRS)  # noqa: E731
     i = id(arm)
-    assert i in _dispatch._KEPT and any(k[0] == i for k in _solve._PAIRS)
+    assert i in _dispatch._KEPT and paired(i) and i in _arm._CHECKED
+    held = lambda i: i in _dispatch._KEPT or paired(i) or i in _arm._CHECKED  # noqa: E731
     del arm
     gc.collect()
     assert not held(i)

@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
+from ._dispatch import weak_key
 from ._joints import BALL, CODE, DOF as _DOF, HINGE, LETTERS as _LETTERS, PRISMATIC, may_have_balls
 from ._limits import project, rest_axis
 
@@ -718,7 +719,8 @@ def _validate_swing_twist(
         )
 
 
-_CHECKED: dict[int, "weakref.ref[AbstractModel]"] = {}
+#: id(arm) → (weak reference,): the arm objects `checked` passed
+_CHECKED: dict[int, tuple["weakref.ref[AbstractModel]"]] = {}
 
 
 def checked(arm, name: str = "arm") -> "AbstractModel":
@@ -728,14 +730,14 @@ def checked(arm, name: str = "arm") -> "AbstractModel":
     checked where it was made); each arm object is checked once."""
     if not isinstance(arm, AbstractModel):
         raise TypeError(f"{name} must be a jaxik.Arm or jaxik.Skeleton, got {type(arm).__name__}")
-    ref = _CHECKED.get(id(arm))
-    if ref is not None and ref() is arm:
+    hit = _CHECKED.get(id(arm))
+    if hit is not None and hit[0]() is arm:
         return arm
     if all(_is_concrete(x) for x in jax.tree_util.tree_leaves(arm)):
         validate(arm)
         if len(_CHECKED) > 4096:
             _CHECKED.clear()
-        _CHECKED[id(arm)] = weakref.ref(arm)
+        _CHECKED[id(arm)] = (weak_key(arm, _CHECKED, id(arm)),)
     return arm
 
 
