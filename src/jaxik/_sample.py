@@ -13,7 +13,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int, PRNGKeyArray
 
-from ._arm import BALL, HINGE, AbstractModel, Arm, concat_arms, stack_arms
+from ._arm import BALL, HINGE, AbstractModel, Arm, checked, concat_arms, stack_arms
+from ._dispatch import compiled
 from ._kinematics import Lanes, end_effector
 from ._limits import (
     from_swing_twist,
@@ -114,10 +115,18 @@ def counter_draws(
     return u[:, :3], d, u[:, 7]
 
 
+#: `draws` compiled once per (joints, dtype), whatever the model: `jax.random`'s part of
+#: a compile is most of it (`counter_draws`), and many arms share a joint count
+_draws = jax.jit(draws, static_argnums=(1, 2, 3))
+#: `pose_from_draws` compiled once per model structure (`_dispatch.compiled`)
+_pose_from_draws = compiled(pose_from_draws)
+
+
 def random_pose(key: PRNGKeyArray, arm: AbstractModel) -> Float[Array, "n 3"]:
     """A padded pose drawn uniformly from the limit box (ball: uniform in |ω| ≤ θmax) of
     an arm or a skeleton."""
-    return pose_from_draws(arm, *draws(key, arm.n_joints, arm.dtype))
+    checked(arm)
+    return _pose_from_draws(arm, *_draws(key, arm.n_joints, arm.dtype))
 
 
 def reachable_goals(
