@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from ._dispatch import weak_key
+from ._dispatch import compiled, weak_key
 from ._joints import BALL, CODE, DOF as _DOF, HINGE, LETTERS as _LETTERS, PRISMATIC, may_have_balls
 from ._limits import project, rest_axis
 
@@ -247,18 +247,9 @@ class AbstractModel(eqx.Module):
         range — a hinge or slide at the middle of its box (0 where unbounded), a ball
         at ω = 0 (the middle of its |ω| ball and swing cone) twisted about its link to
         the middle of its twist range. TRAC-IK's seed, and the mean of `random_pose`.
+        Compiled once per model structure (`_dispatch.compiled`).
         """
-
-        def middle(lo, hi):
-            finite = jnp.isfinite(lo) & jnp.isfinite(hi)
-            return jnp.where(
-                finite, 0.5 * (jnp.where(finite, lo, 0.0) + jnp.where(finite, hi, 0.0)), 0.0
-            )
-
-        twist = middle(self.twist_lower, self.twist_upper)[..., None] * rest_axis(self)
-        ball = (self.joint_types == BALL)[..., None]
-        q = jnp.where(ball, twist, middle(self.lower, self.upper))
-        return project(self, q)
+        return _default_pose(self)
 
     def _joint_mask(self, joints, what: str) -> np.ndarray:
         """A boolean mask (n,) of ``joints``: joint names (a skeleton's
@@ -765,9 +756,26 @@ def arm_fields(arm) -> tuple:
 #: `Arm.default_pose` of every arm of a stacked batch, (B, n, 3): one compiled call
 #: (eager, the vmap would be traced again on every call).
 default_poses = jax.jit(jax.vmap(Arm.default_pose))
-#: `AbstractModel.default_pose` of one model as one compiled call: eager, a skeleton's
-#: projection onto its swing–twist limits is hundreds of dispatches (docs/performance.md).
-compiled_default_pose = jax.jit(AbstractModel.default_pose)
+
+
+def _middle_pose(model: AbstractModel) -> Float[Array, "n 3"]:
+    """`AbstractModel.default_pose`'s kernel."""
+
+    def middle(lo, hi):
+        finite = jnp.isfinite(lo) & jnp.isfinite(hi)
+        return jnp.where(
+            finite, 0.5 * (jnp.where(finite, lo, 0.0) + jnp.where(finite, hi, 0.0)), 0.0
+        )
+
+    twist = middle(model.twist_lower, model.twist_upper)[..., None] * rest_axis(model)
+    ball = (model.joint_types == BALL)[..., None]
+    q = jnp.where(ball, twist, middle(model.lower, model.upper))
+    return project(model, q)
+
+
+#: one compiled call: op by op, a skeleton's projection onto its swing–twist limits is
+#: hundreds of dispatches (docs/performance.md)
+_default_pose = compiled(_middle_pose)
 
 
 _Model = TypeVar("_Model", bound=AbstractModel)

@@ -31,7 +31,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from . import _checks as checks, _goal, _so3
-from ._arm import BALL, AbstractModel, Arm, checked, compiled_default_pose, default_poses
+from ._arm import BALL, AbstractModel, Arm, checked, default_poses
 from ._batching import TRACES, append_copies, bucket, first_rows
 from ._driver import attempt, map_arms
 from ._inputs import goal_input
@@ -260,7 +260,7 @@ def follow(
     _check_max_steps(max_steps)
     _check_tol(tol)
     goals = _path_input(goals, solver, orientation_weight, arm, ("T",))
-    qp0 = compiled_default_pose(arm) if q0 is None else project(arm, pose_input(arm, q0))
+    qp0 = arm.default_pose() if q0 is None else project(arm, pose_input(arm, q0))
     k = jnp.asarray(max_steps, jnp.int32)[None]
     tol_arr = jnp.asarray(tol, arm.dtype)
     m = _follow_batch_jit(
@@ -296,7 +296,7 @@ def follow_batch(
         q0 = (
             default_poses(arms)
             if arm_batched
-            else jnp.broadcast_to(compiled_default_pose(arms), (batch, arms.n_joints, 3))
+            else jnp.broadcast_to(arms.default_pose(), (batch, arms.n_joints, 3))
         )
     q0 = jnp.asarray(q0)
     if q0.shape != (batch, arms.n_joints, 3):

@@ -21,7 +21,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from . import _checks as checks, _goal
-from ._arm import AbstractModel, Arm, checked, compiled_default_pose, default_poses
+from ._arm import AbstractModel, Arm, checked, default_poses
 from ._batching import TRACES, bucket, first_rows, padded
 from ._dispatch import kept_leaves, weak_key
 from ._driver import Policy, map_arms, solve_lanes
@@ -226,7 +226,7 @@ def prepare_batch(
         if arm_batched:
             q0 = default_poses(arms)
         else:
-            q0 = jnp.broadcast_to(compiled_default_pose(arms), (batch, n, 3))
+            q0 = jnp.broadcast_to(arms.default_pose(), (batch, n, 3))
     else:
         nd = jnp.ndim(q0) if jnp.ndim(q0) in (2, 3) else 3  # else: the shape error below
         q0 = float_input("q0", q0, arms.dtype, "(batch, n, 3) or (batch, n_dof)", nd)
