@@ -68,16 +68,17 @@ def test_the_public_kinematics_compile_once_per_topology(monkeypatch):
     )
 
 
-def test_random_poses_compile_once_per_topology(monkeypatch):
+def test_random_and_default_poses_compile_once_per_topology(monkeypatch):
     # op by op, a humanoid's random pose was seconds of first dispatches; compiled, the
-    # mapping of the draws is traced at most once for any key and any proportions, and
-    # the pose depends on the limits alone (judged by the independent check)
-    from jaxik import _sample
+    # mapping of the draws (and the default pose) is traced at most once for any key and
+    # any proportions, and the pose depends on the limits alone (the independent check)
+    from jaxik import _arm, _sample
 
     assert HUMANOID.has_swing_twist  # so the mapping calls _swing_twist_pose once a trace
-    traced = []
-    kernel = _sample._swing_twist_pose
+    traced, middles = [], []
+    kernel, axis = _sample._swing_twist_pose, _arm.rest_axis
     monkeypatch.setattr(_sample, "_swing_twist_pose", lambda *a: traced.append(1) or kernel(*a))
+    monkeypatch.setattr(_arm, "rest_axis", lambda *a: middles.append(1) or axis(*a))
     taller = eqx.tree_at(lambda s: s.offsets, HUMANOID, HUMANOID.offsets * 1.2)
     seed = int(np.random.default_rng().integers(2**20))
     draws = [(HUMANOID, seed), (taller, seed), (HUMANOID, seed + 1)]
@@ -86,6 +87,10 @@ def test_random_poses_compile_once_per_topology(monkeypatch):
     np.testing.assert_allclose(q[0], q[1], atol=1e-12)  # the cones scale with the links
     assert np.abs(q[0] - q[2]).max() > 1e-3
     assert numpy_all_within(HUMANOID, np.stack(q))
+    rest = [np.asarray(sk.default_pose()) for sk, _ in draws]
+    assert len(middles) <= 1
+    np.testing.assert_allclose(rest[0], rest[1], atol=1e-12)
+    assert numpy_all_within(HUMANOID, np.stack(rest))
 
 
 def test_a_chain_built_as_a_skeleton_is_the_arm():
