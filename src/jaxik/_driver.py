@@ -47,6 +47,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 from jaxtyping import Array, Bool, Float, Int
 
+from ._kernel import one_kernel
 from ._kinematics import Lanes, lanes, tree
 from ._limits import project
 from ._sample import counter_draws, pose_from_draws
@@ -202,6 +203,14 @@ def _advance(solver, arm, goal, c: _Loop, static, tol, patience) -> _Loop:
     )
 
 
+def _loop(cond, body, init, lanes: int):
+    """``lax.while_loop(cond, body, init)`` over ``lanes`` lanes; one lane's as one
+    XLA:CPU kernel (`_kernel`: its ~100 tiny fusions a step cost more to run one by one
+    than their arithmetic)."""
+    run = lambda init: jax.lax.while_loop(cond, body, init)  # noqa: E731
+    return one_kernel(run, init) if lanes == 1 else run(init)
+
+
 def attempt(
     solver: AbstractSolver,
     arm: Lanes,
@@ -223,10 +232,11 @@ def attempt(
     takes the step; so a lane with budget K is evaluated K + 1 times and the pose it
     ends on is always scored."""
     loop, static = _start(solver, arm, goal, q, budget, tol, carried=carried)
-    out = jax.lax.while_loop(
+    out = _loop(
         lambda c: jnp.any(c.active),
         lambda c: _advance(solver, arm, goal, c, static, tol, patience),
         loop,
+        budget.shape[-1],
     )
     handed = solver.carry(eqx.combine(out.state, static))
     return out.best_q, out.best_err, out.steps, out.result, handed
@@ -469,8 +479,8 @@ def solve_lanes(
             s = eqx.tree_at(lambda s: s.loop, s, loop)
             return hand_in(r, lanes, s, was & ~loop.active), s
 
-        lanes, _ = jax.lax.while_loop(
-            lambda c: jnp.any(c[1].loop.active) | (c[1].head < queue.total), tick, (lanes, slots)
+        lanes, _ = _loop(
+            lambda c: jnp.any(c[1].loop.active) | (c[1].head < queue.total), tick, (lanes, slots), W
         )
         return r + 1, lanes
 
