@@ -1,7 +1,9 @@
 """Single-call latency of `jaxik.solve`: one arm, one goal, warm (after the first call).
 
 Run: python experiments/latency.py [--solvers lm,dls,jt-buss,optx-lm] [--goals 50] [--sync]
-[--keywords] [--passes 1]
+[--keywords] [--passes 1] [--model BHH|panda-pose|humanoid]
+``--model``: the BHH arm's position goals (default), the Panda's hand poses (4×4) or the
+humanoid's 5 effector positions, each FK of in-limit poses.
 Prints the first call (compilation) and the median and p90 of warm calls with
 `jax.block_until_ready` on the answer, float64; with ``--sync`` also the median of the
 call alone (inline dispatch computes the answer before the call returns; blocking on
@@ -30,6 +32,21 @@ import numpy as np  # noqa: E402
 import jaxik as jk  # noqa: E402
 
 
+def _problem(model: str, count: int):
+    """The model and ``count`` goals: FK of in-limit poses (NumPy arrays)."""
+    if model == "BHH":
+        arm = jk.Arm.from_code("BHH")
+        return arm, np.asarray(jk.reachable_goals(jax.random.key(0), arm, count)[0])
+    if model == "panda-pose":
+        arm = jk.Arm.from_urdf(jk.PANDA_URDF, tip="panda_hand")
+        fk = lambda q: jk.effector_poses(arm, q)[-1]  # noqa: E731
+    else:
+        arm = jk.humanoid()
+        fk = lambda q: jk.effector_positions(arm, q)  # noqa: E731
+    keys = jax.random.split(jax.random.key(0), count)
+    return arm, np.asarray(jax.vmap(lambda k: fk(jk.random_pose(k, arm)))(keys))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--solvers", default="lm,dls,jt-buss,optx-lm")
@@ -37,12 +54,13 @@ def main() -> None:
     parser.add_argument("--sync", action="store_true", help="inline CPU dispatch")
     parser.add_argument("--keywords", action="store_true", help="settings as keywords")
     parser.add_argument("--passes", type=int, default=1, help="report the least median")
+    parser.add_argument("--model", choices=["BHH", "panda-pose", "humanoid"], default="BHH")
     args = parser.parse_args()
-    arm = jk.Arm.from_code("BHH")
-    goals, _ = jk.reachable_goals(jax.random.key(0), arm, args.goals)
+    arm, goals = _problem(args.model, args.goals)
     mode = "inline (--sync)" if args.sync else "asynchronous (default)"
     mode += ", settings as keywords" if args.keywords else ""
-    print(f"BHH, {args.goals} reachable goals, float64, {jax.devices()[0].device_kind}, {mode}")
+    kind = jax.devices()[0].device_kind
+    print(f"{args.model}, {args.goals} reachable goals, float64, {kind}, {mode}")
     names, first, runs = args.solvers.split(","), {}, {}
     settings = {}
     for name in names:
