@@ -45,6 +45,8 @@ def test_what_the_one_kernel_emitter_can_write():
         return x
 
     assert not emittable(_jaxpr(printed, x))
+    summed = jax.make_jaxpr(lambda x: jax.lax.psum(x, "i"), axis_env=[("i", 2)])(x)
+    assert not emittable(summed.jaxpr)  # a collective
     # inside a loop's body too
     assert not emittable(_jaxpr(lambda x: jax.lax.fori_loop(0, 2, lambda i, y: jnp.sort(y), x), x))
 

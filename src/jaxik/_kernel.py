@@ -21,27 +21,30 @@ from jax.experimental.xla_metadata import set_xla_metadata
 from jax.extend.core import ClosedJaxpr, Jaxpr, jaxpr_as_fun, subjaxprs
 
 #: primitives whose XLA:CPU code is not the elemental emitter's: custom calls (LAPACK's
-#: factorisations and solves, FFI calls), library fusions (a dot goes to YNNPACK), sorts,
-#: collectives
+#: factorisations and solves, FFI calls), library fusions (a dot goes to YNNPACK), sorts
 _FOREIGN = {
-    "dot_general", "conv_general_dilated", "fft", "ragged_dot_general",
-    "cholesky", "cholesky_update", "eig", "eigh", "lu", "lu_pivots_to_permutation",
-    "geqrf", "geqp3", "householder_product", "qr", "svd", "schur", "hessenberg",
-    "tridiagonal", "tridiagonal_solve", "triangular_solve", "ffi_call", "custom_call",
-    "sort", "top_k", "approx_top_k", "infeed", "outfeed", "psum", "pmax", "pmin",
-    "all_gather", "all_to_all", "ppermute", "psum_scatter", "reduce_scatter",
+    "dot_general", "ragged_dot_general", "conv_general_dilated", "fft", "ffi_call",
+    "cholesky", "cholesky_update", "eig", "eigh", "geqp3", "geqrf", "hessenberg",
+    "householder_product", "lu", "lu_pivots_to_permutation", "ormqr", "qr", "schur",
+    "svd", "symmetric_product", "triangular_solve", "tridiagonal", "tridiagonal_solve",
+    "sort", "top_k", "approx_top_k", "infeed", "outfeed",
 }  # fmt: skip
-_SCATTERS = ("scatter", "scatter-add", "scatter_add", "scatter-mul", "scatter_mul",
-             "scatter-min", "scatter_min", "scatter-max", "scatter_max")  # fmt: skip
+#: collectives, by the prefixes of their names (psum, psum_start, all_gather_done, …)
+_COLLECTIVES = ("psum", "pmax", "pmin", "ppermute", "pbroadcast", "psend", "precv",
+                "preduced", "all_gather", "all_to_all", "ragged_all_to_all",
+                "reduce_scatter", "unreduced")  # fmt: skip
+_SCATTERS = ("scatter", "scatter-add", "scatter-mul", "scatter-min", "scatter-max")
 
 
 def emittable(jaxpr: Jaxpr) -> bool:
     """Whether XLA:CPU's one-kernel emitter can write this program: no primitive of
-    `_FOREIGN`, callback or side effect (a print) anywhere in it, and every scatter one
-    update (XLA rewrites those as dynamic updates; the emitter has no scatter)."""
+    `_FOREIGN`, collective, callback or side effect anywhere in it, and every scatter
+    one update (XLA rewrites those as dynamic updates; the emitter has no scatter)."""
     for eqn in jaxpr.eqns:
         name = eqn.primitive.name
-        if name in _FOREIGN or "callback" in name or eqn.effects:  # effects: host calls
+        if name in _FOREIGN or name.startswith(_COLLECTIVES) or "callback" in name:
+            return False
+        if eqn.effects:  # a print, an ordered host call
             return False
         if name in _SCATTERS:
             indices = getattr(eqn.invars[1].aval, "shape", ())  # (…, index vector)
