@@ -3,6 +3,7 @@ LAPACK (float64): eigenvalues, orthonormal eigenvectors, and J's singular values
 pseudo-inverse and SDLS directions built on them, against the same formulas written
 from NumPy's SVD."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -203,7 +204,9 @@ def test_a_trees_products_add_only_its_non_zero_blocks_and_match_the_dense_ones(
                     dense[i, :, k * r : (k + 1) * r] = 0.0
         planted = dense.copy()
         planted[names.index("l_knee"), :, 0:r] = 5.0  # the head's rows: no knee moves them
-        C = Columns(jnp.asarray(planted), moves)
+        C = Columns.pack(jnp.asarray(planted), moves)  # only the blocks a joint moves kept
+        assert C.values.shape == (30, 3, r, lanes) and C.shape == dense.shape
+        np.testing.assert_array_equal(np.asarray(C.dense), dense)
         v = rng.normal(size=(K * r, lanes))
         z = rng.normal(size=(n, 3, lanes))
         A = np.asarray(gram(C))
@@ -217,3 +220,27 @@ def test_a_trees_products_add_only_its_non_zero_blocks_and_match_the_dense_ones(
             np.testing.assert_allclose(Jz[:, b], J @ z[..., b].reshape(-1), **close)
     chain = tree(jk.Arm.from_code("BHB"))
     assert sparsity(chain) is None  # a chain: every joint moves its one effector
+
+
+def test_a_trees_packed_columns_are_the_dense_columns_non_zero_blocks():
+    """`_jacobian.columns` given a tree's sparsity builds its non-zero blocks alone, in
+    `_columns.blocks` order: the same values as the dense columns' blocks (position and
+    weighted pose rows), at a random in-limit pose of the humanoid."""
+    import jaxik as jk
+    from jaxik._jacobian import columns
+    from jaxik._kinematics import chain, tree
+    from jaxik._solver._columns import blocks, sparsity
+
+    sk = jk.humanoid()
+    view = tree(sk)
+    moves = sparsity(view)
+    q = jk.random_pose(jax.random.key(3), sk)
+    ps, Rs = jax.jit(chain)(view, q)
+    for weight in (None, jnp.asarray(0.7)):
+        dense = np.asarray(columns(view, ps, Rs, None, weight))
+        packed = np.asarray(columns(view, ps, Rs, None, weight, None, moves))
+        r = dense.shape[2] // 5
+        assert packed.shape == (len(blocks(moves)), 3, r)
+        for b, (i, k) in enumerate(blocks(moves)):
+            np.testing.assert_array_equal(packed[b], dense[i, :, k * r : (k + 1) * r])
+        assert np.abs(dense).sum() == pytest.approx(np.abs(packed).sum(), rel=1e-12)

@@ -73,6 +73,7 @@ def columns(
     ball_axis: Float[Array, "n 3 ..."] | None = None,
     weight=None,
     scale: list | None = None,
+    moves: tuple | None = None,
 ) -> Float[Array, "n 3 k ..."]:
     """Jacobian columns per joint and slot, (n, 3 slots, k, *lanes): per effector 3
     position rows, or with ``weight`` (a pose goal's orientation weight w; one, or a
@@ -81,13 +82,15 @@ def columns(
     effectors' rows stacked, each times its ``scale`` (√c of a weighted goal). A ball
     joint's slots rotate about the world axes, or (``ball_axis``, the heuristic) slot 0
     about that axis and the other two not at all. A joint that is not above an
-    effector has zero columns for it, decided from the static topology."""
+    effector has zero columns for it, decided from the static topology; given a tree's
+    ``moves`` (`_solver._columns.sparsity`) only the other blocks are built, packed
+    (b, 3 slots, rows, *lanes) in `_solver._columns.blocks` order."""
     arm = tree(model)
     n = len(Rs) - 1
     K = len(arm.effector_joints)
     weights = weight if isinstance(weight, list | tuple) else [weight] * K
     above = [ancestors(arm.parents, j) for j in arm.effector_joints]
-    cols = []
+    cols, packed = [], []
     for i in range(n):
         t = joint_type(arm, i)  # static for a coded arm: only its type's columns traced
         w = _so3.mv(parent_rotation(arm, Rs, i), arm.axes[i])
@@ -122,8 +125,11 @@ def columns(
                 slots = [scale[k] * a for a in slots]
             for slot in range(3):
                 rows[slot].append(slots[slot])
-        cols.append(jnp.stack([r[0] if K == 1 else jnp.concatenate(r) for r in rows]))
-    return jnp.stack(cols)
+            if moves is not None:
+                packed.append(jnp.stack(slots))
+        if moves is None:
+            cols.append(jnp.stack([r[0] if K == 1 else jnp.concatenate(r) for r in rows]))
+    return jnp.stack(cols) if moves is None else jnp.stack(packed)
 
 
 def tip_curvature(u: Float[Array, "n 3 ..."], w: Float[Array, "n 3 ..."]) -> Float[Array, "3 ..."]:
@@ -166,12 +172,14 @@ def retract(
         balls = [i for i, t in enumerate(types) if t == BALL]
         if not balls:
             return q_add
-        # joints as a lane axis (3, balls, …): one fused update, not one per joint
-        R = jnp.stack([parent_rotation(arm, Rs, i) for i in balls], axis=2)
-        ax = None if ball_axis is None else jnp.moveaxis(ball_axis[np.asarray(balls)], 0, 1)
-        d = jnp.moveaxis(step[np.asarray(balls)], 0, 1)
+        # joints as a lane axis (3, balls, …): one fused update, not one per joint; each
+        # ball's R_{i-1}ᵀδ first (stacking those, not the rotations: a third of the copy)
+        turns = [step[i] if ball_axis is None else ball_axis[i] * step[i, 0] for i in balls]
+        local = jnp.stack(
+            [_so3.mtv(parent_rotation(arm, Rs, i), d) for i, d in zip(balls, turns, strict=True)],
+            axis=1,
+        )
         w = jnp.moveaxis(q[np.asarray(balls)], 0, 1)
-        local = _so3.mtv(R, d if ax is None else ax * d[:1])
         omega = _so3.wrap_rotvec(w + _so3.left_jacobian_inverse_times(w, local))
         return q_add.at[np.asarray(balls)].set(jnp.moveaxis(omega, 1, 0))
     rows = []

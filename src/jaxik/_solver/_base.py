@@ -21,6 +21,7 @@ from typing import Any, ClassVar
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from .. import _checks as checks, _goal, _so3
@@ -28,7 +29,7 @@ from .._jacobian import columns, heuristic_axes, retract
 from .._joints import BALL
 from .._kinematics import Lanes, chain, parent_rotation
 from .._limits import bound_normals, project
-from ._columns import Columns, parts, sparse_transpose_times, sparsity, times
+from ._columns import Columns, block_joints, parts, sparse_transpose_times, sparsity, times
 from ._gram import damped_solve, gram
 
 _JACOBIANS = ("analytic", "autodiff", "heuristic")
@@ -204,17 +205,24 @@ def tangent_at_rim(arm: Lanes, y: Float[Array, "n 3 B"], Rs, dq: Float[Array, "n
         units.append((rows, unit))
     for rows, unit in units:
         unit = _barrier(unit)
-        part = on(values, rows)
         if moves is None:  # a chain's few columns: one fused reduction
+            part = on(values, rows)
             radial = jnp.sum(unit[:, :, None] * part, axis=1)
             part = part - unit[:, :, None] * radial[:, None]
-        else:  # a tree's many: the slots added, materialised after each surface (`_columns`)
-            radial = unit[:, 0, None] * part[:, 0]
-            for s in range(1, part.shape[1]):
-                radial = radial + unit[:, s, None] * part[:, s]
-            part = part - unit[:, :, None] * radial[:, None]
-        values = part if rows is None else values.at[rows].set(part)
-        values = values if moves is None else _barrier(values)
+            values = part if rows is None else values.at[rows].set(part)
+            continue
+        # a tree's many, packed (`_columns`): the blocks of these rows' joints, each with
+        # its joint's normal; the slots added, materialised after each surface
+        spot = {i: j for j, i in enumerate(range(n) if rows is None else rows.tolist())}
+        taken = [b for b, i in enumerate(block_joints(moves).tolist()) if i in spot]
+        whose = np.asarray([spot[i] for i in block_joints(moves)[taken].tolist()], np.int32)
+        unit, part = unit[whose], values[np.asarray(taken, np.int32)]
+        radial = unit[:, 0, None] * part[:, 0]
+        for s in range(1, part.shape[1]):
+            radial = radial + unit[:, s, None] * part[:, s]
+        part = part - unit[:, :, None] * radial[:, None]
+        whole = len(taken) == values.shape[0]
+        values = _barrier(part if whole else values.at[np.asarray(taken, np.int32)].set(part))
     return Columns(values, moves) if isinstance(C, Columns) else values
 
 
@@ -358,20 +366,22 @@ class AbstractDifferentialSolver(AbstractSolver):
                 r = jax.jacfwd(lambda x: _goal.residual(a, g, *chain(a, x)))(q)
                 return -jnp.moveaxis(r, 0, -1)
 
-            C = per_lane(one, goal, y, arm=arm)
+            moves = sparsity(arm)
+            C = Columns.pack(per_lane(one, goal, y, arm=arm), moves)
         else:
             axis = heuristic_axes(ps, goal[:3]) if self.jacobian == "heuristic" else None
             weight, scale = _goal.row_weights(arm, goal)
             if weight is None and self.spin_rows():
                 weight = jnp.ones((), y.dtype)
-            C = _barrier(columns(arm, ps, Rs, axis, weight, scale))
+            moves = sparsity(arm)  # a tree's: only its non-zero blocks built (packed)
+            C = Columns(_barrier(columns(arm, ps, Rs, axis, weight, scale, moves)), moves)
         # An arm without balls moves slot 0 of each joint alone (its other slots are
         # pinned at 0): the step's linear algebra runs on those n columns, not on 3n of
         # which 2n are zero (XLA does not fold a float times a zero).
         used = 3 if arm.has_balls else 1
-        C = Columns(C[:, :used], sparsity(arm))
+        C = Columns(C.values[:, :used], C.moves)
         yu, lower, upper = y[:, :used], arm.lower[:, :used], arm.upper[:, :used]
-        given = (lambda C: C) if self.sparse_columns else (lambda C: C.values)
+        given = (lambda C: C) if self.sparse_columns else (lambda C: C.dense)
         dq = self.trial_direction(given(C), e, state)
         # Active set, one pass: a joint at a box limit that the step pushes outward is
         # frozen (its column removed) and the step recomputed, so the other joints take
@@ -392,7 +402,7 @@ class AbstractDifferentialSolver(AbstractSolver):
             # would move the goals
             held = blocked | (lower >= upper)
             rows = e.shape[0]  # a chain's position rows, without LM's spin rows
-            cols = C if C.shape[2] == rows else Columns(C[:, :, :rows], C.moves)
+            cols = C if C.shape[2] == rows else Columns(C.values[:, :, :rows])  # a chain's
             frames = Rs if manifold else None
             pull = posture_pull(arm, y, frames, cols, held)
             pulled = dq + pull

@@ -38,11 +38,12 @@ def gram(C: "Float[Array, 'n 3 k ...'] | Columns"):
     k×k list (``A[r][s]`` a lane array), or above `UNROLLED` rows one (k, k, …) array
     (indexed the same way): a tree's by its non-zero blocks (`sparse_gram`). The
     entries are reductions, read by many ops (`_so3`'s rule)."""
-    C, moves = parts(C)
-    cols = C.reshape((-1,) + C.shape[2:])  # (m, k, …)
-    k = cols.shape[1]
+    values, moves = parts(C)
+    k = C.shape[2]
     if k > UNROLLED and moves is not None:
-        return sparse_gram(C, moves)
+        return sparse_gram(values, moves)
+    C = C.dense if isinstance(C, Columns) else C  # a small tree's few zeros: kept dense
+    cols = C.reshape((-1,) + C.shape[2:])  # (m, k, …)
     if k > UNROLLED:  # one contraction
         return jnp.einsum("mr...,ms...->rs...", cols, cols)
     A: list[list] = [[None] * k for _ in range(k)]
