@@ -360,20 +360,19 @@ class AbstractDifferentialSolver(AbstractSolver):
         if cap is not None:
             e = e * jnp.minimum(1.0, cap / jnp.where(err > 0, err, 1.0))
         axis = None
+        moves = sparsity(arm)  # a tree's: only its non-zero blocks built and kept (packed)
         if self.jacobian == "autodiff":
 
             def one(a, g, q):  # −∂r/∂q of one lane, as columns (n, 3 slots, k)
                 r = jax.jacfwd(lambda x: _goal.residual(a, g, *chain(a, x)))(q)
                 return -jnp.moveaxis(r, 0, -1)
 
-            moves = sparsity(arm)
             C = Columns.pack(per_lane(one, goal, y, arm=arm), moves)
         else:
             axis = heuristic_axes(ps, goal[:3]) if self.jacobian == "heuristic" else None
             weight, scale = _goal.row_weights(arm, goal)
             if weight is None and self.spin_rows():
                 weight = jnp.ones((), y.dtype)
-            moves = sparsity(arm)  # a tree's: only its non-zero blocks built (packed)
             C = Columns(_barrier(columns(arm, ps, Rs, axis, weight, scale, moves)), moves)
         # An arm without balls moves slot 0 of each joint alone (its other slots are
         # pinned at 0): the step's linear algebra runs on those n columns, not on 3n of

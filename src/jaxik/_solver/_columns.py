@@ -54,7 +54,7 @@ class Columns(eqx.Module):
             return self.values
         v, K = self.values, effectors(self.moves)
         zero = jnp.zeros(v.shape[1:], v.dtype)
-        index = {ik: b for b, ik in enumerate(blocks(self.moves))}
+        index = block_index(self.moves)
         rows = [
             jnp.concatenate([v[index[i, k]] if (i, k) in index else zero for k in range(K)], 1)
             for i in range(len(self.moves))
@@ -86,6 +86,11 @@ def blocks(moves: tuple) -> tuple[tuple[int, int], ...]:
     return tuple((i, k) for i, m in enumerate(moves) for k in m)
 
 
+def block_index(moves: tuple) -> dict[tuple[int, int], int]:
+    """Each (joint, effector) pair's packed block."""
+    return {ik: b for b, ik in enumerate(blocks(moves))}
+
+
 def block_joints(moves: tuple) -> np.ndarray:
     """Each packed block's joint."""
     return np.asarray([i for i, _ in blocks(moves)], np.int32)
@@ -105,7 +110,7 @@ def sparse_gram(values: Float[Array, "b s r ..."], moves: tuple) -> Float[Array,
     """JJᵀ of packed columns as one (k, k, …) array, each r×r block of effectors (a, b)
     the sum over the joints that move both, slot by slot."""
     K, r = effectors(moves), values.shape[2]
-    index = {ik: b for b, ik in enumerate(blocks(moves))}
+    index = block_index(moves)
     zero = jnp.zeros((r, r) + values.shape[3:], values.dtype)
     grid: list[list] = [[zero] * K for _ in range(K)]
     for a in range(K):
@@ -129,7 +134,7 @@ def sparse_transpose_times(
 ) -> Float[Array, "n s ..."]:
     """Jᵀv of packed columns: joint i's slots from the rows it moves only."""
     r = values.shape[2]
-    index = {ik: b for b, ik in enumerate(blocks(moves))}
+    index = block_index(moves)
     out = []
     for i, m in enumerate(moves):
         total = jnp.zeros(values.shape[1:2] + v.shape[1:], values.dtype)
@@ -146,7 +151,7 @@ def times(C, z: Float[Array, "n s ..."]) -> Float[Array, "k ..."]:
     if moves is None:
         return jnp.sum(values * z[:, :, None], axis=(0, 1))
     K, r = effectors(moves), values.shape[2]
-    index = {ik: b for b, ik in enumerate(blocks(moves))}
+    index = block_index(moves)
     rows = []
     for k in range(K):
         total = jnp.zeros((r,) + z.shape[2:], values.dtype)
